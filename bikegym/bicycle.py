@@ -218,7 +218,9 @@ def canonical_matrices(p: BicycleParameters) -> tuple[NDArray, NDArray, NDArray,
     xT = (p.xB * p.mB + p.xH * p.mH + p.w * p.mF) / mT
     zT = (-p.rR * p.mR + p.zB * p.mB + p.zH * p.mH - p.rF * p.mF) / mT
     # Total inertias about the rear contact point (A4-A6); wheels have Izz = Ixx
-    ITxx = p.IRxx + p.IBxx + p.IHxx + p.IFxx + p.mR * p.rR**2 + p.mB * p.zB**2 + p.mH * p.zH**2 + p.mF * p.rF**2
+    ITxx = (
+        p.IRxx + p.IBxx + p.IHxx + p.IFxx + p.mR * p.rR**2 + p.mB * p.zB**2 + p.mH * p.zH**2 + p.mF * p.rF**2
+    )
     ITxz = p.IBxz + p.IHxz - p.mB * p.xB * p.zB - p.mH * p.xH * p.zH + p.mF * p.w * p.rF
     ITzz = p.IRxx + p.IBzz + p.IHzz + p.IFxx + p.mB * p.xB**2 + p.mH * p.xH**2 + p.mF * p.w**2
     # Front assembly A = H + F (A7-A12)
@@ -461,7 +463,7 @@ class Bicycle:
         for i in range(num - 1):
             a, b = values[i], values[i + 1]
             if (a < 0 <= b) if rising else (a > 0 >= b):
-                return float(brentq(real_part, speeds[i], speeds[i + 1], xtol=1e-13, rtol=4e-16))
+                return float(brentq(real_part, speeds[i], speeds[i + 1], xtol=1e-13, rtol=1e-15))
         kind = "rises through" if rising else "falls through"
         raise ValueError(f"no speed in [{v_min}, {v_max}] m/s where mode column {column} {kind} zero")
 
@@ -480,7 +482,9 @@ class Bicycle:
     def summary(self) -> str:
         """A short human-readable description: matrices, Hfw and the stable speed range."""
         fmt = lambda a: np.array2string(np.asarray(a), precision=8, suppress_small=False)  # noqa: E731
-        lines = [f"Bicycle {self.name!r}: w = {self.w} m, c = {self.c} m, lam = {math.degrees(self.lam):.4g} deg"]
+        lines = [
+            f"Bicycle {self.name!r}: w = {self.w} m, c = {self.c} m, lam = {math.degrees(self.lam):.4g} deg"
+        ]
         for key in ("M", "C1", "K0", "K2", "Hfw"):
             lines.append(f"  {key} = " + fmt(getattr(self, key)).replace("\n", "\n" + " " * (len(key) + 5)))
         try:

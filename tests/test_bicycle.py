@@ -1,0 +1,170 @@
+"""The bicycle model against Meijaard et al. 2007 and Schwab et al. 2013."""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from bikegym import Bicycle, BicycleParameters, canonical_matrices
+from bikegym.bicycle import SEAT_POST_HEIGHT, SEAT_POST_X, lateral_force_input
+
+# Meijaard et al. 2007, eqs. (A1)-(A20) evaluated for Table 1 (their Section 3, 16 digits).
+BENCH_M = [[80.81722, 2.31941332208709], [2.31941332208709, 0.29784188199686]]
+BENCH_C1 = [[0.0, 33.86641391492494], [-0.85035641456978, 1.68540397397560]]
+BENCH_K0 = [[-80.95, -2.59951685249872], [-2.59951685249872, -0.80329488458618]]
+BENCH_K2 = [[0.0, 76.59734589573222], [0.0, 2.65431523794604]]
+
+# Meijaard et al. 2007, Table 2: eigenvalues at v = 0..10 m/s, as
+# (weave real, weave imag, capsize, caster); at v = 0 the four real roots.
+BENCH_TABLE2 = {
+    1: (3.52696170990070, 0.80774027519930, -3.13423125066578, -7.11008014637442),
+    2: (2.68234517512745, 1.68066296590675, -3.07158645641514, -8.67387984831735),
+    3: (1.70675605663975, 2.31582447384325, -2.63366137253667, -10.35101467245920),
+    4: (0.41325331521125, 3.07910818603206, -1.42944427361326, -12.15861426576447),
+    5: (-0.77534188219585, 4.46486771378823, -0.32286642900409, -14.07838969279822),
+    6: (-1.52644486584142, 5.87673060598709, -0.00406690076970, -16.08537123098030),
+    7: (-2.13875644258362, 7.19525913329805, 0.10268170574766, -18.15788466125260),
+    8: (-2.69348683581097, 8.46037971396931, 0.14327879765713, -20.27940894394570),
+    9: (-3.21675402252485, 9.69377351531791, 0.15790184030917, -22.43788559040860),
+    10: (-3.72016840437287, 10.90681139476287, 0.16105338653172, -24.62459635017404),
+}
+BENCH_V0 = (5.53094371765393, 3.13164324790656, -3.13164324790656, -5.53094371765393)
+
+
+def test_benchmark_canonical_matrices_meijaard2007():
+    M, C1, K0, K2 = canonical_matrices(BicycleParameters.benchmark())
+    for got, want in [(M, BENCH_M), (C1, BENCH_C1), (K0, BENCH_K0), (K2, BENCH_K2)]:
+        assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("v", range(11))
+def test_benchmark_eigenvalues_meijaard2007_table2(v):
+    e = Bicycle.benchmark().eigenvalues(float(v))
+    if v == 0:
+        want = np.array(BENCH_V0, dtype=complex)
+    else:
+        re, im, capsize, caster = BENCH_TABLE2[v]
+        want = np.array([re + 1j * im, re - 1j * im, capsize, caster])
+    assert_allclose(e, want, rtol=0, atol=1e-10)
+
+
+def test_eigenvalues_vectorised_over_speeds():
+    bike = Bicycle.benchmark()
+    speeds = np.arange(11.0)
+    stacked = bike.eigenvalues(speeds)
+    assert stacked.shape == (11, 4)
+    for i, v in enumerate(speeds):
+        assert_allclose(stacked[i], bike.eigenvalues(v), atol=1e-12)
+    grid = bike.eigenvalues(speeds.reshape(11, 1))
+    assert grid.shape == (11, 1, 4)
+
+
+def test_benchmark_weave_and_capsize_speeds():
+    bike = Bicycle.benchmark()
+    assert_allclose(bike.weave_speed(), 4.29238253634111, rtol=0, atol=1e-8)
+    assert_allclose(bike.capsize_speed(), 6.02426201538837, rtol=0, atol=1e-8)
+
+
+def test_state_space_structure_and_stacking():
+    bike = Bicycle.benchmark()
+    A, B = bike.state_space(5.0)
+    Minv = np.linalg.inv(np.array(BENCH_M))
+    assert_allclose(A[:2, 2:], np.eye(2))
+    assert_allclose(A[2:, :2], -Minv @ (9.81 * np.array(BENCH_K0) + 25.0 * np.array(BENCH_K2)), atol=1e-12)
+    assert_allclose(A[2:, 2:], -5.0 * Minv @ np.array(BENCH_C1), atol=1e-12)
+    assert_allclose(B[2:], Minv, atol=1e-14)
+    assert_allclose(B[:2], 0.0)
+    As, Bs = bike.state_space(np.array([[1.0, 5.0], [7.0, 9.0]]))
+    assert As.shape == (2, 2, 4, 4) and Bs.shape == (2, 2, 4, 2)
+    assert_allclose(As[0, 1], A)
+
+
+def test_schwab2013_table7_model():
+    bike = Bicycle.schwab2013()
+    assert_allclose(bike.M, [[133.31668525, 2.43885691], [2.43885691, 0.22419262]])
+    assert_allclose(bike.Hfw, [0.91, 0.014408])
+    # REFERENCE.md: weave speed 5.8267 m/s (the paper reads 5.8 off Fig. 4).
+    assert_allclose(bike.weave_speed(), 5.8267, atol=5e-5)
+    assert round(bike.weave_speed(), 2) == 5.83
+
+
+def test_schwab2013_table6_parameters_give_original_code_matrices():
+    """Table 6 through the Meijaard formulas vs. the matrices listed in the original code.
+
+    REFERENCE.md lists M = [[131.5085, 2.6812], [2.6812, 0.2495]], ... The printed (rounded)
+    Table 6 values reproduce these to 0.2 % (largest deviation: K0[1, 1], 0.19 %; M[1, 1], 0.12 %);
+    the same formulas reproduce the Meijaard benchmark to 1e-14, so the remaining difference lies
+    in the rounding of the printed parameters, not in the formulas (no single parameter, nor any
+    pair, moved within its printed precision closes it). The tolerance states that.
+    """
+    M, C1, K0, K2 = canonical_matrices(BicycleParameters.schwab2013())
+    assert_allclose(M, [[131.5085, 2.6812], [2.6812, 0.2495]], rtol=2e-3)
+    assert_allclose(C1, [[0, 42.748], [-0.31806, 1.6022]], rtol=2e-3, atol=1e-12)
+    assert_allclose(K0, [[-116.19, -2.7633], [-2.7633, -0.94874]], rtol=2e-3)
+    assert_allclose(K2, [[0, 102.02], [0, 2.5001]], rtol=2e-3, atol=1e-12)
+    # ... and they are clearly not the Table 7 matrices (REFERENCE.md: "Table 6 does NOT give Table 7").
+    assert abs(M[0, 0] - Bicycle.schwab2013().M[0, 0]) > 1.0
+
+
+def test_hfw_from_force_point_reproduces_table7():
+    p = BicycleParameters.schwab2013()
+    Hfw = lateral_force_input(p.w, p.c, p.lam, SEAT_POST_X, SEAT_POST_HEIGHT)
+    assert_allclose(Hfw, [0.91, 0.014408], rtol=1e-12)
+    assert_allclose(Bicycle.from_parameters(p).Hfw, Hfw)
+    # A force at the rear contact's height zero and x = 0 does no work.
+    assert_allclose(lateral_force_input(p.w, p.c, p.lam, 0.0, 0.0), [0.0, 0.0])
+
+
+def test_from_matrices_and_validation():
+    bike = Bicycle(BENCH_M, BENCH_C1, BENCH_K0, BENCH_K2, [1.0, 0.0], w=1.02, c=0.08, lam=math.pi / 10)
+    assert_allclose(bike.weave_speed(), 4.29238253634111, atol=1e-8)
+    with pytest.raises(ValueError, match="Bicycle.M must be symmetric"):
+        Bicycle([[1, 2], [0, 1]], BENCH_C1, BENCH_K0, BENCH_K2, [1, 0], 1.0, 0.1, 0.3)
+    with pytest.raises(ValueError, match="Bicycle.M must be positive definite"):
+        Bicycle([[1, 0], [0, -1]], BENCH_C1, BENCH_K0, BENCH_K2, [1, 0], 1.0, 0.1, 0.3)
+    with pytest.raises(ValueError, match=r"Bicycle.C1 must have shape \(2, 2\)"):
+        Bicycle(BENCH_M, [1, 2, 3], BENCH_K0, BENCH_K2, [1, 0], 1.0, 0.1, 0.3)
+    with pytest.raises(ValueError, match="Bicycle.K2 must be finite"):
+        Bicycle(BENCH_M, BENCH_C1, BENCH_K0, [[0, np.nan], [0, 1]], [1, 0], 1.0, 0.1, 0.3)
+    with pytest.raises(ValueError, match="Bicycle.w"):
+        Bicycle(BENCH_M, BENCH_C1, BENCH_K0, BENCH_K2, [1, 0], 0.0, 0.1, 0.3)
+    with pytest.raises(ValueError, match="speed must be finite"):
+        bike.state_space(np.inf)
+    with pytest.raises(ValueError, match="unknown bicycle 'penny'"):
+        Bicycle.from_name("penny")
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("mB", 0.0, "BicycleParameters.mB must be positive"),
+        ("mR", -1.0, "BicycleParameters.mR must be positive"),
+        ("rF", -0.3, "BicycleParameters.rF must be positive"),
+        ("w", 0.0, "BicycleParameters.w must be positive"),
+        ("lam", math.pi / 2, r"BicycleParameters.lam must lie in \(-pi/2, pi/2\)"),
+        ("c", math.nan, "BicycleParameters.c must be finite"),
+        ("IHzz", math.inf, "BicycleParameters.IHzz must be finite"),
+        ("IBxz", 10.0, "inertia tensor of body B .* not positive definite"),
+        ("IByy", 30.0, "principal inertias of body B .* triangle inequality"),
+        ("IRyy", 0.2, "BicycleParameters.IRyy .* triangle inequality"),
+        ("IFxx", -0.1, "BicycleParameters.IFxx must be positive"),
+        ("xB", "abc", "BicycleParameters.xB must be a real number"),
+    ],
+)
+def test_parameter_validation_names_the_field(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        BicycleParameters.benchmark().replace(**{field: value})
+
+
+def test_modes_are_continuous_through_weave_birth():
+    """Below ~0.7 m/s the weave pair is two real roots; the mode columns must not swap."""
+    bike = Bicycle.benchmark()
+    speeds = np.linspace(0.0, 10.0, 2001)
+    modes = bike.modes(speeds)
+    for series in (modes.capsize, modes.caster, modes.weave):
+        assert np.max(np.abs(np.diff(series))) < 0.5  # no jumps between neighbouring speeds
+    assert np.all(modes.caster.real < modes.capsize.real)
+    # Birth of the weave pair: real for v < v_b, complex above.
+    born = speeds[np.argmax(np.abs(modes.weave.imag) > 0)]
+    assert 0.6 < born < 0.7
