@@ -8,28 +8,12 @@ from numpy.testing import assert_allclose
 
 from bikegym import Bicycle, BicycleParameters, canonical_matrices
 from bikegym.bicycle import SEAT_POST_HEIGHT, SEAT_POST_X, lateral_force_input
+from bikegym.literature import MEIJAARD2007, SCHWAB2013_TABLE6_MATRICES
 
-# Meijaard et al. 2007, eqs. (A1)-(A20) evaluated for Table 1 (their Section 3, 16 digits).
-BENCH_M = [[80.81722, 2.31941332208709], [2.31941332208709, 0.29784188199686]]
-BENCH_C1 = [[0.0, 33.86641391492494], [-0.85035641456978, 1.68540397397560]]
-BENCH_K0 = [[-80.95, -2.59951685249872], [-2.59951685249872, -0.80329488458618]]
-BENCH_K2 = [[0.0, 76.59734589573222], [0.0, 2.65431523794604]]
-
-# Meijaard et al. 2007, Table 2: eigenvalues at v = 0..10 m/s, as
-# (weave real, weave imag, capsize, caster); at v = 0 the four real roots.
-BENCH_TABLE2 = {
-    1: (3.52696170990070, 0.80774027519930, -3.13423125066578, -7.11008014637442),
-    2: (2.68234517512745, 1.68066296590675, -3.07158645641514, -8.67387984831735),
-    3: (1.70675605663975, 2.31582447384325, -2.63366137253667, -10.35101467245920),
-    4: (0.41325331521125, 3.07910818603206, -1.42944427361326, -12.15861426576447),
-    5: (-0.77534188219585, 4.46486771378823, -0.32286642900409, -14.07838969279822),
-    6: (-1.52644486584142, 5.87673060598709, -0.00406690076970, -16.08537123098030),
-    7: (-2.13875644258362, 7.19525913329805, 0.10268170574766, -18.15788466125260),
-    8: (-2.69348683581097, 8.46037971396931, 0.14327879765713, -20.27940894394570),
-    9: (-3.21675402252485, 9.69377351531791, 0.15790184030917, -22.43788559040860),
-    10: (-3.72016840437287, 10.90681139476287, 0.16105338653172, -24.62459635017404),
-}
-BENCH_V0 = (5.53094371765393, 3.13164324790656, -3.13164324790656, -5.53094371765393)
+# Published values, transcribed in bikegym.literature (Meijaard et al. 2007, Section 3 and Table 2).
+BENCH_M, BENCH_C1, BENCH_K0, BENCH_K2 = (MEIJAARD2007[k] for k in ("M", "C1", "K0", "K2"))
+BENCH_TABLE2 = MEIJAARD2007["table2"]
+BENCH_V0 = MEIJAARD2007["eigenvalues_v0"]
 
 
 def test_benchmark_canonical_matrices_meijaard2007():
@@ -62,8 +46,8 @@ def test_eigenvalues_vectorised_over_speeds():
 
 def test_benchmark_weave_and_capsize_speeds():
     bike = Bicycle.benchmark()
-    assert_allclose(bike.weave_speed(), 4.29238253634111, rtol=0, atol=1e-8)
-    assert_allclose(bike.capsize_speed(), 6.02426201538837, rtol=0, atol=1e-8)
+    assert_allclose(bike.weave_speed(), MEIJAARD2007["weave_speed"], rtol=0, atol=1e-8)
+    assert_allclose(bike.capsize_speed(), MEIJAARD2007["capsize_speed"], rtol=0, atol=1e-8)
 
 
 def test_state_space_structure_and_stacking():
@@ -99,10 +83,9 @@ def test_schwab2013_table6_parameters_give_original_code_matrices():
     pair, moved within its printed precision closes it). The tolerance states that.
     """
     M, C1, K0, K2 = canonical_matrices(BicycleParameters.schwab2013())
-    assert_allclose(M, [[131.5085, 2.6812], [2.6812, 0.2495]], rtol=2e-3)
-    assert_allclose(C1, [[0, 42.748], [-0.31806, 1.6022]], rtol=2e-3, atol=1e-12)
-    assert_allclose(K0, [[-116.19, -2.7633], [-2.7633, -0.94874]], rtol=2e-3)
-    assert_allclose(K2, [[0, 102.02], [0, 2.5001]], rtol=2e-3, atol=1e-12)
+    ref = SCHWAB2013_TABLE6_MATRICES
+    for got, key in [(M, "M"), (C1, "C1"), (K0, "K0"), (K2, "K2")]:
+        assert_allclose(got, ref[key], rtol=2e-3, atol=1e-12)
     # ... and they are clearly not the Table 7 matrices (REFERENCE.md: "Table 6 does NOT give Table 7").
     assert abs(M[0, 0] - Bicycle.schwab2013().M[0, 0]) > 1.0
 

@@ -1,0 +1,58 @@
+"""The main job: `eval/reproduce.py --quick` writes every section and figure of the report."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("matplotlib")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report") / "report"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "eval" / "reproduce.py"), "--out", str(out), "--quick", "--no-progress"],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return out, proc.stdout
+
+
+def test_every_section_and_figure_is_written(quick_report):
+    out, stdout = quick_report
+    from riders.report import _sections
+
+    text = (out / "index.md").read_text()
+    n = len(_sections())
+    headings = re.findall(r"^## (\d+)\. (.+)$", text, flags=re.M)
+    assert [int(i) for i, _ in headings] == list(range(1, n + 1))
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert figures, "the report shows no figure"
+    for rel in figures:
+        path = out / rel
+        assert path.is_file() and path.stat().st_size > 5_000, rel
+    for _, title in headings:
+        assert title in stdout  # progress: each section is announced as it finishes
+    # nothing half-written beside the report
+    assert not [p for p in out.parent.iterdir() if ".partial-" in p.name or ".old-" in p.name]
+
+
+def test_bicycle_section_numbers(quick_report):
+    out, _ = quick_report
+    text = (out / "index.md").read_text()
+    assert "| weave speed [m/s] | 5.8267 | 5.8000 |" in text
+    assert "4.29238253634111" in text  # the Meijaard benchmark weave speed, to 15 digits
+
+
+def test_bad_arguments():
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "eval" / "reproduce.py"), "--workers", "0"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and "--workers must be at least 1, got 0" in proc.stderr
