@@ -1,0 +1,303 @@
+"""The bicycle and rider in closed loop (Schwab et al. 2013, eq. 18 and Table 3).
+
+The loop is the one of the paper's code (REFERENCE.md): the bicycle ``x' = A(v) x + B [0, T_delta]
++ B Hfw w`` with ``y = [phi, delta]``, and the rider ``T_delta = +K(s) y`` of
+:func:`riders.controller.rider_state_space`. Two inputs enter the loop:
+
+* ``w`` [N], the lateral seat-post force (``f = Hfw w``);
+* ``T_remnant`` [N m], a remnant torque added to the rider's torque at the handlebar (after the
+  neuromuscular lag and the delay): ``T_delta = K(s) y + T_remnant``.
+
+Outputs are ``[phi, delta, T_delta]`` [rad, rad, N m] (``T_delta`` is the total applied torque),
+plus ``[psi, y_P]`` [rad, m] when an outer loop is closed.
+
+With ``neuromuscular=False`` (the paper's Table 3 and the LQR design) the rider is the bare
+``K(s) = kp + ki/s + kd s + kdd s^2`` on each channel; its rate terms use the bicycle's rate
+states and its ``kdd`` terms the bicycle's accelerations, which makes an algebraic loop in
+``T_delta`` that is solved exactly (it is singular only if ``1 = kdd . M^-1[:, delta]``). Table
+3's eigenvalues are those of this 5-state loop (4 bicycle states and ``int_u``, the integral
+of ``kdelta_i delta``).
+
+A time delay ``delay`` [s] enters the analysis as a Pade approximant of order ``pade_order``
+(default :data:`PADE_ORDER`, from :func:`control.pade`) in series after the rider; the env riders
+use an exact delay line instead (:mod:`riders.controller`).
+
+State order: bicycle ``[phi, delta, phi_dot, delta_dot]`` (``+ [psi, y_P]`` with an outer loop),
+then the rider's states (:func:`riders.controller.rider_state_names`), then the Pade states
+``pade1 ...``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bikegym.bicycle import Bicycle
+from bikegym.kinematics import augmented_state_space
+
+from .controller import (
+    WC_DEFAULT,
+    ZETA_DEFAULT,
+    as_gains,
+    as_outer_gains,
+    rider_state_names,
+    rider_state_space,
+)
+
+__all__ = [
+    "PADE_ORDER",
+    "as_bicycle",
+    "pade_state_space",
+    "closed_loop_matrices",
+    "closed_loop",
+    "closed_loop_eigenvalues",
+]
+
+#: Default order of the Pade approximant of a rider time delay in the analysis.
+PADE_ORDER = 5
+
+
+def as_bicycle(bicycle: Bicycle | str | None) -> Bicycle:
+    """A :class:`~bikegym.bicycle.Bicycle` from itself, a name (``"schwab2013"``, ``"benchmark"``)
+    or ``None`` (the paper's bicycle, Table 7)."""
+    if bicycle is None:
+        return Bicycle.schwab2013()
+    if isinstance(bicycle, str):
+        return Bicycle.from_name(bicycle)
+    if not isinstance(bicycle, Bicycle):
+        raise TypeError(f"bicycle must be a bikegym Bicycle or a name, got {type(bicycle).__name__}")
+    return bicycle
+
+
+def _check_speed(speed: Any) -> float:
+    try:
+        v = float(speed)
+    except (TypeError, ValueError):
+        raise TypeError(f"speed must be a real number [m/s], got {speed!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"speed must be finite [m/s], got {speed!r}")
+    return v
+
+
+def pade_state_space(delay: float, order: int = PADE_ORDER) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """State space of the Pade approximant of ``exp(-s delay)`` of the given order.
+
+    The approximant of :func:`control.pade` for a unit delay is realised and then time-scaled
+    (``A / delay``, ``B / delay``), which keeps the matrices well scaled for short delays.
+
+    Returns
+    -------
+    A : ndarray, shape (order, order)
+    B : ndarray, shape (order, 1)
+    C : ndarray, shape (1, order)
+    D : ndarray, shape (1, 1)
+        ``(0, 0, 0, 1)``-sized identity (no states) if ``delay == 0``.
+    """
+    import control
+    from scipy.signal import tf2ss
+
+    delay = float(delay)
+    if not (math.isfinite(delay) and delay >= 0):
+        raise ValueError(f"delay must be a non-negative finite time [s], got {delay!r}")
+    if isinstance(order, bool) or int(order) != order or order < 1:
+        raise ValueError(f"pade_order must be a positive integer, got {order!r}")
+    if delay == 0.0:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
+    num, den = control.pade(1.0, int(order))
+    A, B, C, D = tf2ss(num, den)
+    return A / delay, B / delay, C, D
+
+
+def closed_loop_matrices(
+    bicycle: Bicycle | str | None,
+    gains: Mapping[str, Any],
+    speed: float,
+    neuromuscular: bool = True,
+    delay: float = 0.0,
+    wc: float = WC_DEFAULT,
+    zeta: float = ZETA_DEFAULT,
+    pade_order: int = PADE_ORDER,
+    keep_integrator: bool = False,
+    outer: Mapping[str, Any] | None = None,
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Closed-loop matrices, as :func:`closed_loop` but plain arrays (fast, for fits).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, 2)
+        inputs ``[w, T_remnant]`` [N, N m]
+    C : ndarray, shape (3, n) or (5, n) with ``outer``
+    D : ndarray, shape (3, 2) or (5, 2)
+        outputs ``[phi, delta, T_delta]`` (``+ [psi, y_P]``)
+    """
+    bike = as_bicycle(bicycle)
+    v = _check_speed(speed)
+    g = as_gains(gains)
+    o = as_outer_gains(outer)
+    if o is None:
+        A, Bf = bike.state_space(v)
+        sense = [0, 1]  # rider inputs [phi, delta]
+    else:
+        A, Bf = augmented_state_space(bike, v)
+        sense = [0, 1, 4, 5]  # [phi, delta, psi, y_P]
+    nx = A.shape[0]
+    b = Bf[:, 1]
+    bw = Bf @ bike.Hfw
+    Cy = np.eye(nx)[sense]
+
+    if neuromuscular:
+        Ar, Br, Cr, Dr = rider_state_space(g, wc, zeta, True, keep_integrator, outer=o)
+        Fx = (Dr @ Cy)[0]
+        h, gw = 0.0, 0.0
+    else:
+        stripped = {k: val for k, val in g.items() if not k.endswith("_d") and not k.endswith("_dd")}
+        Ar, Br, Cr, Dr = rider_state_space(
+            stripped, neuromuscular=False, keep_integrator=keep_integrator, outer=o
+        )
+        kd = np.array([g["kphi_d"], g["kdelta_d"]])
+        kdd = np.array([g["kphi_dd"], g["kdelta_dd"]])
+        Fx = (Dr @ Cy)[0] + kd @ np.eye(nx)[[2, 3]] + kdd @ A[2:4]
+        h = float(kdd @ b[2:4])
+        gw = float(kdd @ bw[2:4])
+    Fq = Cr[0]
+    nq = Ar.shape[0]
+    Ap, Bp, Cp, Dp = pade_state_space(delay, pade_order)
+    npd = Ap.shape[0]
+    dp = float(Dp[0, 0])
+    den = 1.0 - dp * h
+    if abs(den) < 1e-9:
+        raise ValueError(
+            f"the loop is singular: the steer-acceleration gains kdd give 1 - kdd . M^-1 b = {den!r} "
+            "(the rider's torque would be undetermined)"
+        )
+    n = nx + nq + npd
+    # Applied torque T = Trow X + Tw w + Tr r; rider (pre-delay) torque Tr_ = Rrow X + Rw w + Rr r.
+    Trow = np.concatenate([dp * Fx, dp * Fq, Cp[0]]) / den
+    Tw, Tr = dp * gw / den, 1.0 / den
+    Rrow = np.concatenate([Fx, Fq, np.zeros(npd)]) + h * Trow
+    Rw, Rr = gw + h * Tw, h * Tr
+
+    Acl = np.zeros((n, n))
+    Bcl = np.zeros((n, 2))
+    Acl[:nx, :nx] = A
+    Acl[:nx] += np.outer(b, Trow)
+    Bcl[:nx, 0] = bw + b * Tw
+    Bcl[:nx, 1] = b * Tr
+    Acl[nx : nx + nq, :nx] = Br @ Cy
+    Acl[nx : nx + nq, nx : nx + nq] = Ar
+    if npd:
+        Acl[nx + nq :, nx + nq :] = Ap
+        Acl[nx + nq :] += np.outer(Bp[:, 0], Rrow)
+        Bcl[nx + nq :, 0] = Bp[:, 0] * Rw
+        Bcl[nx + nq :, 1] = Bp[:, 0] * Rr
+    out_states = [0, 1] + ([4, 5] if o is not None else [])
+    C = np.zeros((len(out_states) + 1, n))
+    D = np.zeros((len(out_states) + 1, 2))
+    C[0, 0] = C[1, 1] = 1.0
+    C[2] = Trow
+    D[2] = Tw, Tr
+    if o is not None:
+        C[3, 4] = C[4, 5] = 1.0
+    return Acl, Bcl, C, D
+
+
+def closed_loop(
+    bicycle: Bicycle | str | None,
+    gains: Mapping[str, Any],
+    speed: float,
+    neuromuscular: bool = True,
+    delay: float = 0.0,
+    wc: float = WC_DEFAULT,
+    zeta: float = ZETA_DEFAULT,
+    pade_order: int = PADE_ORDER,
+    keep_integrator: bool = False,
+    outer: Mapping[str, Any] | None = None,
+):
+    """The closed loop of bicycle and rider as a :class:`control.StateSpace`.
+
+    Parameters
+    ----------
+    bicycle : Bicycle, str or None
+        the bicycle (``None``: the paper's, :meth:`Bicycle.schwab2013`)
+    gains : mapping
+        rider gains by the names of :data:`riders.controller.GAIN_NAMES` (missing ones are 0)
+    speed : float
+        forward speed [m/s]
+    neuromuscular : bool
+        include ``G_nm`` (``False``: the paper's Table 3 loop)
+    delay : float
+        rider time delay [s], as a Pade approximant of order ``pade_order``
+    wc, zeta : float
+        neuromuscular cut-off [rad/s] and damping ratio [-]
+    pade_order : int
+        order of the Pade approximant (default :data:`PADE_ORDER`)
+    keep_integrator : bool
+        keep the integrator state even if both integral gains are 0 (see :func:`~riders.controller.rider_state_space`)
+    outer : mapping, optional
+        outer-loop gains :data:`riders.controller.OUTER_GAIN_NAMES` (an extension beyond the
+        paper); closes the loop on ``[psi, y_P]`` through the augmented bicycle.
+
+    Returns
+    -------
+    control.StateSpace
+        inputs ``["w", "T_remnant"]``, outputs ``["phi", "delta", "T_delta"]`` (``+ ["psi", "y_P"]``),
+        named states (see the module docstring).
+
+    Examples
+    --------
+    >>> from riders.paper import table3_gains, TABLE3
+    >>> sys = closed_loop(None, table3_gains(252), TABLE3[252].speed)
+    >>> sys.nstates, sys.ninputs, sys.noutputs
+    (7, 2, 3)
+    """
+    import control
+
+    A, B, C, D = closed_loop_matrices(
+        bicycle, gains, speed, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
+    )
+    o = as_outer_gains(outer)
+    bike_states = ["phi", "delta", "phi_dot", "delta_dot"] + (["psi", "y_P"] if o is not None else [])
+    if neuromuscular:
+        rstates = list(rider_state_names(gains, True, keep_integrator))
+    else:
+        stripped = {
+            k: val for k, val in as_gains(gains).items() if not k.endswith("_d") and not k.endswith("_dd")
+        }
+        rstates = list(rider_state_names(stripped, False, keep_integrator))
+    npd = A.shape[0] - len(bike_states) - len(rstates)
+    states = bike_states + rstates + [f"pade{i + 1}" for i in range(npd)]
+    outputs = ["phi", "delta", "T_delta"] + (["psi", "y_P"] if o is not None else [])
+    return control.StateSpace(A, B, C, D, inputs=["w", "T_remnant"], outputs=outputs, states=states)
+
+
+def closed_loop_eigenvalues(
+    bicycle: Bicycle | str | None,
+    gains: Mapping[str, Any],
+    speed: float,
+    neuromuscular: bool = True,
+    delay: float = 0.0,
+    wc: float = WC_DEFAULT,
+    zeta: float = ZETA_DEFAULT,
+    pade_order: int = PADE_ORDER,
+    keep_integrator: bool = False,
+    outer: Mapping[str, Any] | None = None,
+) -> NDArray[np.complex128]:
+    """Eigenvalues [1/s] of :func:`closed_loop`, sorted by descending real part.
+
+    The first entry is thus the slowest (least stable) mode; the loop is stable if its real part
+    is negative. Arguments as :func:`closed_loop`.
+
+    Returns
+    -------
+    ndarray, shape (n,), complex
+    """
+    A, _, _, _ = closed_loop_matrices(
+        bicycle, gains, speed, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
+    )
+    lam = np.linalg.eigvals(A)
+    return lam[np.lexsort((-lam.imag, -lam.real))]
