@@ -1,0 +1,264 @@
+"""The rider interface: Stable-Baselines3's ``predict``, per-episode state, and a perturbation rollout.
+
+Every rider answers SB3's ``PolicyPredictor`` protocol::
+
+    action, state = rider.predict(observation, state=None, episode_start=None, deterministic=True)
+
+for one observation of shape (8,) (``bikegym.envs.OBS_NAMES``) or a batch of shape (n, 8), and
+returns the steer torque ``T_delta`` [N m] as float32 of shape (1,) or (n, 1). A rider with
+internal dynamics (integrators, neuromuscular lag, delay line) keeps that state per batch row
+and per episode: row ``i`` is reset to zero where ``episode_start[i]`` is true (and on the very
+first call). The returned ``state`` is a copy of the internal state; passing it back as
+``state`` continues from it (so SB3's evaluation loop, which threads ``state`` through, and a
+caller holding the state itself both work).
+
+:class:`LinearRider` is the discrete LTI rider shared by the identified and LQR riders: at
+control step ``k`` it reads its inputs ``y_k`` from chosen observation components, outputs
+``T_k = Cd z_k + Dd y_k``, updates ``z_{k+1} = Ad z_k + Bd y_k`` and applies ``T_{k - n_d}``
+through a delay line of ``n_d`` control periods (see :mod:`riders.controller`).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
+
+#: Length of the treadmill observation ``[phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]``.
+OBS_DIM = 8
+#: Index of each observation component (docs/conventions.md).
+OBS_INDEX = {
+    name: i for i, name in enumerate(("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v"))
+}
+
+RiderState = tuple[NDArray[np.float64], NDArray[np.float64]]
+
+
+def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+    obs = np.asarray(observation, dtype=np.float64)
+    if obs.shape == (OBS_DIM,):
+        return obs[None, :], True
+    if obs.ndim == 2 and obs.shape[1] == OBS_DIM and obs.shape[0] >= 1:
+        return obs, False
+    raise ValueError(
+        f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}) "
+        f"([phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]), got shape {obs.shape}"
+    )
+
+
+def _episode_start_mask(episode_start: ArrayLike | None, n: int) -> NDArray[np.bool_] | None:
+    if episode_start is None:
+        return None
+    mask = np.asarray(episode_start, dtype=bool).reshape(-1)
+    if mask.size == 1 and n > 1:
+        mask = np.repeat(mask, n)
+    if mask.shape != (n,):
+        raise ValueError(
+            f"episode_start must have one entry per observation row ({n}), got shape {np.shape(episode_start)}"
+        )
+    return mask
+
+
+class Rider(ABC):
+    """A rider: maps treadmill observations to steer torque, SB3-``predict`` style.
+
+    Subclasses implement :meth:`_act` on a float64 batch and keep their own state.
+    """
+
+    #: control period [s] the rider was built for (``None``: any)
+    dt: float | None = None
+
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: tuple[NDArray, ...] | None = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], tuple[NDArray, ...] | None]:
+        """Steer torque for one observation or a batch.
+
+        Parameters
+        ----------
+        observation : array_like, shape (8,) or (n, 8)
+            ``[phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]`` [rad, rad, rad/s, rad/s, rad, m, m, m/s]
+        state : tuple of ndarray, optional
+            a state returned by an earlier call (continues from it); ``None``: the internal state
+        episode_start : array_like of bool, shape (n,), optional
+            rows whose episode starts at this observation: their state is reset first
+        deterministic : bool
+            accepted for SB3 compatibility; the linear riders are deterministic
+
+        Returns
+        -------
+        action : ndarray, float32, shape (1,) or (n, 1)
+            steer torque ``T_delta`` [N m]
+        state : tuple of ndarray or None
+            a copy of the rider's state after this step
+
+        Raises
+        ------
+        ValueError
+            on an observation of the wrong shape or non-finite values, or an ``episode_start``
+            that does not match the batch.
+        """
+        obs, single = _as_batch(observation)
+        if not np.all(np.isfinite(obs)):
+            raise ValueError(
+                f"observation must be finite, got {obs.tolist() if obs.size <= 16 else 'non-finite values'}"
+            )
+        mask = _episode_start_mask(episode_start, obs.shape[0])
+        action, new_state = self._act(obs, state, mask)
+        action = np.asarray(action, dtype=np.float32).reshape(obs.shape[0], 1)
+        return (action[0] if single else action), new_state
+
+    @abstractmethod
+    def _act(
+        self,
+        obs: NDArray[np.float64],
+        state: tuple[NDArray, ...] | None,
+        episode_start: NDArray[np.bool_] | None,
+    ) -> tuple[NDArray, tuple[NDArray, ...] | None]:
+        """Torques, shape (n,), for the batch ``obs`` (n, 8); update and return the state."""
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Forget all internal state (the next call starts new episodes on every row)."""
+
+    def __call__(self, observation: ArrayLike) -> NDArray[np.float32]:
+        """``predict(observation)[0]``."""
+        return self.predict(observation)[0]
+
+
+class LinearRider(Rider):
+    """A discrete LTI rider reading chosen observation components (see the module docstring).
+
+    Parameters
+    ----------
+    Ad, Bd, Cd, Dd : array_like, shapes (nz, nz), (nz, m), (1, nz), (1, m)
+        discrete rider from :func:`riders.controller.discretize_rider`
+    inputs : sequence of str
+        names (``OBS_INDEX``) of the ``m`` observation components the rider reads, in order
+    dt : float
+        control period [s] of the discretisation
+    n_delay : int
+        delay line length in control periods (0: none)
+    name : str
+        a label for logs and reports
+    """
+
+    def __init__(
+        self,
+        Ad: ArrayLike,
+        Bd: ArrayLike,
+        Cd: ArrayLike,
+        Dd: ArrayLike,
+        inputs: tuple[str, ...],
+        dt: float,
+        n_delay: int = 0,
+        name: str = "linear rider",
+    ) -> None:
+        self._set_system(Ad, Bd, Cd, Dd, inputs)
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive control period [s], got {dt!r}")
+        if isinstance(n_delay, bool) or int(n_delay) != n_delay or n_delay < 0:
+            raise ValueError(
+                f"n_delay must be a non-negative integer number of control periods, got {n_delay!r}"
+            )
+        self.dt = float(dt)
+        self.n_delay = int(n_delay)
+        self.name = name
+        self._z: NDArray | None = None
+        self._buf: NDArray | None = None
+        self._rows: tuple[NDArray, NDArray, NDArray, NDArray] | None = None
+
+    def _set_system(self, Ad, Bd, Cd, Dd, inputs) -> None:
+        Ad, Bd, Cd, Dd = (np.asarray(a, dtype=np.float64) for a in (Ad, Bd, Cd, Dd))
+        nz, m = Bd.shape
+        if Ad.shape != (nz, nz) or Cd.shape != (1, nz) or Dd.shape != (1, m):
+            raise ValueError(
+                f"inconsistent rider shapes Ad {Ad.shape}, Bd {Bd.shape}, Cd {Cd.shape}, Dd {Dd.shape}"
+            )
+        unknown = [i for i in inputs if i not in OBS_INDEX]
+        if unknown or len(inputs) != m:
+            raise ValueError(f"inputs must be {m} names from {list(OBS_INDEX)}, got {list(inputs)}")
+        self.Ad, self.Bd, self.Cd, self.Dd = Ad, Bd, Cd, Dd
+        self.inputs = tuple(inputs)
+        self._idx = np.array([OBS_INDEX[i] for i in inputs])
+
+    @property
+    def n_states(self) -> int:
+        """Number of rider states ``nz``."""
+        return self.Ad.shape[0]
+
+    def reset(self) -> None:
+        self._z = None
+        self._buf = None
+        self._rows = None
+
+    def _fresh(self, n: int) -> None:
+        self._z = np.zeros((n, self.n_states))
+        self._buf = np.zeros((n, self.n_delay))
+        self._rows = None
+
+    def _system(self, n: int) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """The matrices for each of ``n`` rows: shapes (n, nz, nz), (n, nz, m), (n, nz), (n, m)."""
+        if self._rows is not None:
+            return self._rows
+        return (
+            np.broadcast_to(self.Ad, (n,) + self.Ad.shape),
+            np.broadcast_to(self.Bd, (n,) + self.Bd.shape),
+            np.broadcast_to(self.Cd[0], (n, self.n_states)),
+            np.broadcast_to(self.Dd[0], (n, self.Dd.shape[1])),
+        )
+
+    def _act(self, obs, state, episode_start):
+        n = obs.shape[0]
+        if state is not None:
+            if len(state) != 2:
+                raise ValueError("state must be the (z, delay line) pair returned by predict")
+            z, buf = (np.array(s, dtype=np.float64) for s in state)
+            if z.shape != (n, self.n_states) or buf.shape != (n, self.n_delay):
+                raise ValueError(
+                    f"state must be (z, delay line) of shapes {(n, self.n_states)} and {(n, self.n_delay)}, "
+                    f"got {z.shape} and {buf.shape}"
+                )
+            if self._z is None or self._z.shape[0] != n:
+                self._fresh(n)
+                self._on_episode_start(obs, np.ones(n, dtype=bool))
+            self._z, self._buf = z, buf
+        elif self._z is None:
+            self._fresh(n)
+            self._on_episode_start(obs, np.ones(n, dtype=bool))
+        elif self._z.shape[0] != n:
+            if episode_start is None or not episode_start.all():
+                raise ValueError(
+                    f"the batch size changed from {self._z.shape[0]} to {n} without a new episode on every "
+                    "row; call reset() or pass episode_start=True for all rows"
+                )
+            self._fresh(n)
+        if episode_start is not None and episode_start.any():
+            self._z[episode_start] = 0.0
+            self._buf[episode_start] = 0.0
+            self._on_episode_start(obs, episode_start)
+        Ad, Bd, Cd, Dd = self._system(n)
+        y = obs[:, self._idx]
+        T = np.einsum("ij,ij->i", Cd, self._z) + np.einsum("ij,ij->i", Dd, y)
+        self._z = np.einsum("ijk,ik->ij", Ad, self._z) + np.einsum("ijk,ik->ij", Bd, y)
+        if self.n_delay:
+            applied = self._buf[:, 0].copy()
+            self._buf = np.concatenate([self._buf[:, 1:], T[:, None]], axis=1)  # oldest first
+        else:
+            applied = T
+        return applied, (self._z.copy(), self._buf.copy())
+
+    def _on_episode_start(self, obs: NDArray, mask: NDArray[np.bool_]) -> None:
+        """Hook for subclasses (e.g. a speed-scheduled rider) at the start of episodes."""
+
+
+def rollout(*args: Any, **kwargs: Any):  # replaced below once the environment exists
+    raise NotImplementedError("rollout needs bikegym.envs; see riders.base.rollout")

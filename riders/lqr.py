@@ -1,0 +1,483 @@
+"""Optimal-control riders: LQR with Bryson weights, the inverse LQR of Tables 4-5, and the LQR rider.
+
+LQR design (Schwab et al. 2013, eqs. 25-27; REFERENCE.md "Optimal control")
+---------------------------------------------------------------------------
+Plant: the bicycle without ``G_nm`` with the state (Table 4's column order,
+:data:`LQR_STATE_NAMES`)::
+
+    x = [phi_dot, delta_dot, phi, delta, int delta],   u = T_delta [N m]
+
+Bryson weights ``Q = diag(1 / xhat_i^2)``, ``R = 1 / tauhat^2``; the Riccati solution
+(:func:`scipy.linalg.solve_continuous_are`) gives ``u = -K x``, so the rider gains (signs as
+:data:`riders.controller.GAIN_NAMES`) are ``-K`` in the order :data:`LQR_GAIN_ORDER`:
+``kphi_d, kdelta_d, kphi_p, kdelta_p, kdelta_i``. Only ``xhat / tauhat`` matters; results are
+normalised to ``tauhat = 1`` as in Table 4.
+
+Heading weight
+--------------
+The fifth weight is given as a maximum allowable *heading* ``psi_hat`` [rad] and converted to the
+weight on ``int delta`` [rad s] in one of two conventions (``heading=``):
+
+* ``"paper"``: the original code's ``psi_hat = xhat_intdelta w / v``, so
+  ``xhat_intdelta = psi_hat v / w``. Reproducing Table 5 from Table 4 needs this one.
+* ``"physical"``: the kinematics ``psi = (v cos(lam) / w) int delta`` (eq. 2 without the trail
+  term, as the text states), so ``xhat_intdelta = psi_hat w / (v cos(lam))``.
+
+Inverse LQR
+-----------
+:func:`inverse_lqr` finds the weights whose LQR gains are closest to a given rider's gains in
+``J = sum_i (k_identified,i - k_lqr,i)^2`` over the five gains (``kdelta_p = 0`` for the reduced
+riders), as in Tables 4 and 5. The paper used Nelder-Mead from all weights = 1; here a seeded
+multi-start in ``log10 xhat`` (a box, default ``[-4, 8]``) is polished by
+:func:`scipy.optimize.least_squares` on the five residuals. ``J`` is often flat in several
+weights (a weight that no longer matters, typically because it is far larger than the state ever
+gets); each weight whose change by a decade either way moves ``J`` by less than 1 % is reported
+as unconstrained, with the range over which ``J`` stays within 1 %.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import LinAlgError, solve_continuous_are
+from scipy.optimize import least_squares
+
+from bikegym.bicycle import Bicycle
+
+from .base import LinearRider
+from .closed_loop import _check_speed, as_bicycle
+from .controller import WC_DEFAULT, ZETA_DEFAULT, as_gains, discretize_rider, rider_state_space
+
+__all__ = [
+    "LQR_STATE_NAMES",
+    "LQR_GAIN_ORDER",
+    "HEADING_CONVENTIONS",
+    "lqr_plant",
+    "heading_to_intdelta",
+    "intdelta_to_heading",
+    "lqr_gains",
+    "gain_cost",
+    "InverseLQRResult",
+    "inverse_lqr",
+    "LQRRider",
+]
+
+#: Order of the LQR state (Table 4's columns).
+LQR_STATE_NAMES = ("phi_dot", "delta_dot", "phi", "delta", "int_delta")
+#: Rider gain belonging to each LQR state: ``-K`` in this order.
+LQR_GAIN_ORDER = ("kphi_d", "kdelta_d", "kphi_p", "kdelta_p", "kdelta_i")
+#: Accepted values of ``heading``.
+HEADING_CONVENTIONS = ("physical", "paper")
+
+_PERM = [2, 3, 0, 1]  # bicycle state [phi, delta, phi_dot, delta_dot] -> [phi_dot, delta_dot, phi, delta]
+
+
+def lqr_plant(bicycle: Bicycle | str | None, speed: float) -> tuple[NDArray, NDArray]:
+    """The LQR plant at ``speed`` [m/s]: ``x = [phi_dot, delta_dot, phi, delta, int delta]``.
+
+    Returns
+    -------
+    A : ndarray, shape (5, 5)
+    B : ndarray, shape (5, 1)
+        input ``T_delta`` [N m]
+    """
+    bike = as_bicycle(bicycle)
+    v = _check_speed(speed)
+    A4, B4 = bike.state_space(v)
+    A = np.zeros((5, 5))
+    A[:4, :4] = A4[np.ix_(_PERM, _PERM)]
+    A[4, 3] = 1.0  # d/dt int delta = delta
+    B = np.zeros((5, 1))
+    B[:4, 0] = B4[_PERM, 1]
+    return A, B
+
+
+def _check_heading(heading: str) -> str:
+    if heading not in HEADING_CONVENTIONS:
+        raise ValueError(f"heading must be one of {HEADING_CONVENTIONS}, got {heading!r}")
+    return heading
+
+
+def _heading_factor(bike: Bicycle, v: float, heading: str) -> float:
+    """``xhat_intdelta / psi_hat`` [s] in the given convention."""
+    _check_heading(heading)
+    if v <= 0:
+        raise ValueError(f"the heading weight needs a positive speed [m/s], got {v!r}")
+    if heading == "paper":
+        return v / bike.w
+    return bike.w / (v * math.cos(bike.lam))
+
+
+def heading_to_intdelta(
+    psi_hat: ArrayLike, bicycle: Bicycle | str | None, speed: float, heading: str = "physical"
+):
+    """Convert a maximum heading ``psi_hat`` [rad] to the weight ``xhat`` on ``int delta`` [rad s]."""
+    bike = as_bicycle(bicycle)
+    return np.asarray(psi_hat, dtype=float) * _heading_factor(bike, _check_speed(speed), heading)
+
+
+def intdelta_to_heading(
+    xhat_int: ArrayLike, bicycle: Bicycle | str | None, speed: float, heading: str = "physical"
+):
+    """Inverse of :func:`heading_to_intdelta`."""
+    bike = as_bicycle(bicycle)
+    return np.asarray(xhat_int, dtype=float) / _heading_factor(bike, _check_speed(speed), heading)
+
+
+def _check_xhat(xhat: ArrayLike) -> NDArray:
+    x = np.asarray(xhat, dtype=float)
+    if x.shape != (5,):
+        raise ValueError(
+            f"xhat must have shape (5,): maximum allowable {list(LQR_STATE_NAMES[:4]) + ['psi']}, got shape {x.shape}"
+        )
+    if not np.all(np.isfinite(x)) or np.any(x <= 0):
+        raise ValueError(f"xhat must be positive and finite, got {x.tolist()}")
+    return x
+
+
+def _lqr_vector(A: NDArray, B: NDArray, xhat_lqr: NDArray, tauhat: float) -> NDArray:
+    """``-K`` in LQR_GAIN_ORDER for weights on the LQR states themselves."""
+    Q = np.diag(1.0 / xhat_lqr**2)
+    R = np.array([[1.0 / tauhat**2]])
+    X = solve_continuous_are(A, B, Q, R)
+    return -(np.linalg.solve(R, B.T @ X))[0]
+
+
+def lqr_gains(
+    bicycle: Bicycle | str | None,
+    speed: float,
+    xhat: ArrayLike,
+    tauhat: float = 1.0,
+    heading: str = "physical",
+) -> dict[str, float]:
+    """LQR rider gains for Bryson weights.
+
+    Parameters
+    ----------
+    bicycle : Bicycle, str or None
+        the bicycle (``None``: the paper's)
+    speed : float
+        forward speed [m/s], positive
+    xhat : array_like, shape (5,)
+        maximum allowable ``[phi_dot, delta_dot, phi, delta, psi]`` [rad/s, rad/s, rad, rad, rad]
+        (Table 4's columns, not in log10); the heading is converted per ``heading``
+    tauhat : float
+        maximum allowable steer torque [N m]
+    heading : {"physical", "paper"}
+        how ``psi_hat`` maps to the weight on ``int delta`` (module docstring)
+
+    Returns
+    -------
+    dict
+        all eight gains by name (:data:`riders.controller.GAIN_NAMES`; ``kphi_i``, ``kphi_dd``,
+        ``kdelta_dd`` are 0), rider sign convention.
+
+    Examples
+    --------
+    Table 4, run 252 (log10 weights, paper heading) gives Table 5's gains to within rounding:
+
+    >>> g = lqr_gains(None, 4.25, 10.0 ** np.array([5.9, 6.2, 5.3, 5.6, -2.8]), heading="paper")
+    >>> round(g["kphi_p"]), round(g["kdelta_i"])
+    (96, 160)
+    """
+    bike = as_bicycle(bicycle)
+    v = _check_speed(speed)
+    x = _check_xhat(xhat).copy()
+    tauhat = float(tauhat)
+    if not (math.isfinite(tauhat) and tauhat > 0):
+        raise ValueError(f"tauhat must be a positive finite torque [N m], got {tauhat!r}")
+    x[4] *= _heading_factor(bike, v, heading)
+    A, B = lqr_plant(bike, v)
+    k = _lqr_vector(A, B, x, tauhat)
+    return as_gains(dict(zip(LQR_GAIN_ORDER, k.tolist(), strict=True)))
+
+
+def gain_cost(identified: Mapping[str, Any], lqr: Mapping[str, Any]) -> float:
+    """``J = sum over LQR_GAIN_ORDER of (k_identified - k_lqr)^2`` (Tables 4, 5); missing gains are 0."""
+    a, b = as_gains(identified), as_gains(lqr)
+    return float(sum((a[n] - b[n]) ** 2 for n in LQR_GAIN_ORDER))
+
+
+@dataclass(frozen=True)
+class InverseLQRResult:
+    """Best Bryson weights for a rider's gains (:func:`inverse_lqr`).
+
+    All weights are ``log10 xhat`` normalised to ``tauhat = 1``, in the order
+    ``[phi_dot, delta_dot, phi, delta, psi]``, with the heading in both conventions.
+    """
+
+    speed: float  # [m/s]
+    target: dict[str, float]  # the gains that were matched
+    log10_xhat_paper: NDArray  # shape (5,), heading in the paper's (code's) convention
+    log10_xhat_physical: NDArray  # shape (5,), heading in the physical convention
+    gains: dict[str, float]  # the LQR gains of these weights
+    J: float  # [-] sum of squared gain differences
+    unconstrained: tuple[bool, ...]  # per weight: a decade either way moves J by < 1 %
+    log10_range_paper: NDArray  # shape (5, 2): log10 xhat (paper heading) over which J stays within 1 %
+    bounds: tuple[float, float]  # the search box in log10 xhat (paper heading)
+    n_starts: int
+    nfev: int  # LQR evaluations used
+    starts_J: NDArray = field(repr=False)  # J after polishing each polished start, ascending
+
+    def summary(self) -> str:
+        """One line: J and the weights, unconstrained ones marked with '*'."""
+        parts = [
+            f"{v:+.2f}{'*' if u else ''}"
+            for v, u in zip(self.log10_xhat_paper, self.unconstrained, strict=True)
+        ]
+        return (
+            f"v = {self.speed:.2f} m/s  J = {self.J:.1f}  log10 xhat (paper heading) = [{', '.join(parts)}]"
+        )
+
+
+def inverse_lqr(
+    bicycle: Bicycle | str | None,
+    speed: float,
+    gains: Mapping[str, Any],
+    n_starts: int = 256,
+    n_polish: int = 6,
+    seed: int = 0,
+    bounds: tuple[float, float] = (-4.0, 8.0),
+    profile_step: float = 0.25,
+) -> InverseLQRResult:
+    """Bryson weights whose LQR gains best match ``gains`` (the inverse problem of Tables 4 and 5).
+
+    Parameters
+    ----------
+    bicycle : Bicycle, str or None
+        the bicycle (``None``: the paper's)
+    speed : float
+        forward speed [m/s], positive
+    gains : mapping
+        the rider's gains by name (missing ones are 0; only :data:`LQR_GAIN_ORDER` enter ``J``)
+    n_starts : int
+        random starts, drawn uniformly in the box of ``log10 xhat`` (plus the paper's start, all
+        weights 1, i.e. ``log10 xhat = 0``)
+    n_polish : int
+        the best ``n_polish`` starts are polished with :func:`scipy.optimize.least_squares`
+    seed : int
+        seed of the random starts
+    bounds : (float, float)
+        search box of each ``log10 xhat`` (paper heading convention); the Riccati equation
+        becomes ill-conditioned far outside ``[-4, 8]``
+    profile_step : float
+        grid step [decades] of the 1 % profiles that decide which weights are unconstrained
+
+    Returns
+    -------
+    InverseLQRResult
+
+    Examples
+    --------
+    >>> from riders.paper import table3_gains, TABLE4
+    >>> res = inverse_lqr(None, 4.25, table3_gains(252))
+    >>> res.J <= TABLE4[252].J
+    True
+    """
+    bike = as_bicycle(bicycle)
+    v = _check_speed(speed)
+    target = as_gains(gains)
+    t = np.array([target[n] for n in LQR_GAIN_ORDER])
+    lo, hi = (float(b) for b in bounds)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ValueError(f"bounds must be finite (low, high) with low < high, got {bounds!r}")
+    if isinstance(n_starts, bool) or int(n_starts) != n_starts or n_starts < 0:
+        raise ValueError(f"n_starts must be a non-negative integer, got {n_starts!r}")
+    if isinstance(n_polish, bool) or int(n_polish) != n_polish or n_polish < 1:
+        raise ValueError(f"n_polish must be a positive integer, got {n_polish!r}")
+    A, B = lqr_plant(bike, v)
+    factor = _heading_factor(bike, v, "paper")
+    penalty = np.full(5, 1e6)
+    nfev = 0
+
+    def residuals(p: NDArray) -> NDArray:
+        nonlocal nfev
+        nfev += 1
+        x = 10.0 ** np.asarray(p, dtype=float)
+        x[4] *= factor
+        try:
+            k = _lqr_vector(A, B, x, 1.0)
+        except (LinAlgError, ValueError):
+            return penalty
+        if not np.all(np.isfinite(k)):
+            return penalty
+        return k - t
+
+    def cost(p: NDArray) -> float:
+        r = residuals(p)
+        return float(r @ r)
+
+    rng = np.random.default_rng(seed)
+    starts = np.vstack([np.zeros((1, 5)), rng.uniform(lo, hi, size=(int(n_starts), 5))])
+    starts = np.clip(starts, lo, hi)
+    J0 = np.array([cost(p) for p in starts])
+    polished = []
+    for i in np.argsort(J0)[: int(n_polish)]:
+        res = least_squares(residuals, starts[i], bounds=(lo, hi), method="trf", x_scale=1.0, diff_step=1e-6)
+        polished.append((float(res.fun @ res.fun), res.x))
+    polished.sort(key=lambda item: item[0])
+    J, p = polished[0]
+    p = np.clip(p, lo, hi)
+    J = cost(p)
+
+    # 1 % profiles, one weight at a time (the others held at the optimum)
+    grid = np.arange(lo, hi + 0.5 * profile_step, profile_step)
+    ranges = np.zeros((5, 2))
+    unconstrained = []
+    for i in range(5):
+        vals = np.unique(np.concatenate([grid, [p[i]]]))
+        Ji = np.empty(len(vals))
+        for k, val in enumerate(vals):
+            q = p.copy()
+            q[i] = val
+            Ji[k] = cost(q)
+        ok = Ji <= 1.01 * J
+        at = int(np.searchsorted(vals, p[i]))
+        a = at
+        while a > 0 and ok[a - 1]:
+            a -= 1
+        b = at
+        while b < len(vals) - 1 and ok[b + 1]:
+            b += 1
+        ranges[i] = vals[a], vals[b]
+        near = (vals >= p[i] - 1.0) & (vals <= p[i] + 1.0)
+        unconstrained.append(bool(np.all(ok[near])))
+
+    log_paper = p.copy()
+    log_phys = p.copy()
+    log_phys[4] = p[4] + math.log10(factor / _heading_factor(bike, v, "physical"))
+    x = 10.0**p
+    x[4] *= factor
+    k = _lqr_vector(A, B, x, 1.0)
+    lqr = as_gains(dict(zip(LQR_GAIN_ORDER, k.tolist(), strict=True)))
+    return InverseLQRResult(
+        speed=v,
+        target=target,
+        log10_xhat_paper=log_paper,
+        log10_xhat_physical=log_phys,
+        gains=lqr,
+        J=gain_cost(target, lqr),
+        unconstrained=tuple(unconstrained),
+        log10_range_paper=ranges,
+        bounds=(lo, hi),
+        n_starts=int(n_starts),
+        nfev=nfev,
+        starts_J=np.array([j for j, _ in polished]),
+    )
+
+
+class LQRRider(LinearRider):
+    """Full-state-feedback rider ``T_delta = kphi_p phi + kdelta_p delta + kphi_d phi_dot +
+    kdelta_d delta_dot + kdelta_i int delta`` (+ ``kphi_i int phi``), optionally through ``G_nm``.
+
+    Reads ``[phi, delta, phi_dot, delta_dot]`` (observation indices 0-3) and integrates
+    ``kphi_i phi + kdelta_i delta`` itself (exactly, for inputs held over each control period).
+    The steps follow :mod:`riders.controller`.
+
+    Parameters
+    ----------
+    gains : mapping
+        gains by name (rider sign convention); ``kphi_dd`` and ``kdelta_dd`` must be 0 (a
+        full-state rider has no accelerations)
+    dt : float
+        control period [s] (the env's ``dt``)
+    neuromuscular : bool
+        pass the torque through ``G_nm`` (the paper's LQR design neglects it; default False)
+    wc, zeta : float
+        neuromuscular cut-off [rad/s] and damping ratio [-] when ``neuromuscular``
+    delay : float
+        time delay [s], a whole number of control periods
+    speed : float, optional
+        the design speed [m/s], kept for reference and reports
+    name : str
+        label
+
+    Examples
+    --------
+    >>> from riders.paper import table5_gains
+    >>> rider = LQRRider(table5_gains(252), speed=4.25)
+    >>> rider.predict(np.zeros(8))[0].shape
+    (1,)
+    """
+
+    def __init__(
+        self,
+        gains: Mapping[str, Any],
+        dt: float = 0.005,
+        neuromuscular: bool = False,
+        wc: float = WC_DEFAULT,
+        zeta: float = ZETA_DEFAULT,
+        delay: float = 0.0,
+        speed: float | None = None,
+        name: str = "LQR rider",
+    ) -> None:
+        from .controller import delay_steps
+
+        g = as_gains(gains)
+        if g["kphi_dd"] != 0.0 or g["kdelta_dd"] != 0.0:
+            raise ValueError(
+                f"an LQR (full-state) rider has no acceleration gains, got kphi_dd = {g['kphi_dd']!r}, "
+                f"kdelta_dd = {g['kdelta_dd']!r}"
+            )
+        n_delay = delay_steps(delay, dt)
+        position = {k: g[k] for k in ("kphi_p", "kphi_i", "kdelta_p", "kdelta_i")}
+        rates = np.array([g["kphi_d"], g["kdelta_d"]])
+        if neuromuscular:
+            A, B2, C, D2 = rider_state_space(position, wc, zeta, neuromuscular=True, keep_integrator=True)
+            B = np.zeros((A.shape[0], 4))
+            B[:, :2] = B2
+            B[-1, 2:] = wc**2 * rates  # G_nm numerator wc^2 kd on the measured rates
+            D = np.zeros((1, 4))
+            D[0, :2] = D2[0]
+        else:
+            A, B2, C, D2 = rider_state_space(position, neuromuscular=False, keep_integrator=True)
+            B = np.zeros((1, 4))
+            B[0, :2] = B2[0]
+            D = np.concatenate([D2[0], rates])[None, :]
+        super().__init__(
+            *discretize_rider(A, B, C, D, dt), ("phi", "delta", "phi_dot", "delta_dot"), dt, n_delay, name
+        )
+        self.gains = g
+        self.neuromuscular = bool(neuromuscular)
+        self.speed = None if speed is None else _check_speed(speed)
+        self.delay = float(delay)
+
+    @classmethod
+    def from_weights(
+        cls,
+        bicycle: Bicycle | str | None,
+        speed: float,
+        xhat: ArrayLike,
+        tauhat: float = 1.0,
+        heading: str = "physical",
+        **kwargs: Any,
+    ) -> LQRRider:
+        """The LQR rider of Bryson weights (:func:`lqr_gains`) at ``speed`` [m/s]."""
+        gains = lqr_gains(bicycle, speed, xhat, tauhat, heading)
+        kwargs.setdefault("name", f"LQR rider ({heading} heading) at {float(speed):.2f} m/s")
+        return cls(gains, speed=speed, **kwargs)
+
+    @classmethod
+    def from_paper(cls, run_id: int, source: str = "table5", **kwargs: Any) -> LQRRider:
+        """The paper's LQR rider of run ``run_id`` at its exact speed.
+
+        ``source="table5"`` uses Table 5's printed gains; ``"table4"`` recomputes the gains from
+        Table 4's weights (paper heading convention) with :func:`lqr_gains`.
+        """
+        from . import paper
+
+        rid = paper.check_run_id(run_id)
+        v = paper.RUN_SPEEDS[rid]
+        if source == "table5":
+            kwargs.setdefault("name", f"LQR rider, Table 5 run {rid}")
+            return cls(paper.table5_gains(rid), speed=v, **kwargs)
+        if source == "table4":
+            kwargs.setdefault("name", f"LQR rider, Table 4 run {rid}")
+            xhat = 10.0 ** np.array(paper.TABLE4[rid].log10_xhat)
+            return cls(lqr_gains(kwargs.pop("bicycle", None), v, xhat, heading="paper"), speed=v, **kwargs)
+        raise ValueError(f"source must be 'table5' or 'table4', got {source!r}")
