@@ -1,0 +1,195 @@
+"""The treadmill's sampled-data physics: one discretisation and one transition for every env.
+
+The continuous model is the linear Whipple bicycle with heading and rear-contact lateral
+position (:func:`bikegym.kinematics.augmented_state_space`), state
+``x = [phi, delta, phi_dot, delta_dot, psi, y_P]``, driven by the steer torque ``T_delta``
+[N m] and the lateral seat-post force ``w`` [N] (which enters as ``Hfw * w``, Schwab et al.
+2013, Table 7)::
+
+    x' = A(v) x + B_T(v) T_delta + B_w(v) w,   B_T = B[:, 1],  B_w = B @ Hfw
+
+Both inputs are held constant over each physics step of ``physics_dt`` (200 Hz, the paper's
+sample rate), so the zero-order-hold discretisation (:func:`bikegym.linear.zoh`) is exact::
+
+    x[k+1] = Ad x[k] + Bd_T T_delta[k] + Bd_w w[k]
+
+The single env (:class:`~bikegym.envs.treadmill.TreadmillEnv`), the batched env
+(:class:`~bikegym.envs.vector.TreadmillVectorEnv`), the gray-box identification and the riders
+all use :func:`discrete_model`, and both envs advance the state with :func:`transition`.
+
+:func:`transition` is written with ``*`` and ``+`` only, in a fixed order, so that it gives
+bit-for-bit the same numbers on Python floats (the single env, where that is fastest) and on
+NumPy arrays of any length (the batched env, one array per state component). A matrix product
+(``einsum``, ``matmul``) would round differently for different batch sizes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..bicycle import Bicycle
+from ..kinematics import AUGMENTED_STATE_NAMES, augmented_state_space, front_contact_row
+from ..linear import zoh
+
+__all__ = [
+    "PHYSICS_DT",
+    "STATE_NAMES",
+    "discrete_model",
+    "ModelCache",
+    "transition",
+    "front_contact",
+]
+
+#: Physics sample period [s]: 200 Hz, the paper's sample rate.
+PHYSICS_DT = 0.005
+#: Order of the env's physical state (the augmented state of :mod:`bikegym.kinematics`).
+STATE_NAMES = AUGMENTED_STATE_NAMES
+
+
+def discrete_model(
+    bicycle: Bicycle, speed: ArrayLike, physics_dt: float = PHYSICS_DT
+) -> tuple[NDArray, NDArray, NDArray]:
+    """The exact sampled-data model of the treadmill env at forward speed(s) ``speed``.
+
+    Parameters
+    ----------
+    bicycle : Bicycle
+    speed : float or array_like, shape S
+        forward speed(s) [m/s], finite
+    physics_dt : float
+        sample period [s] over which ``T_delta`` and ``w`` are held (default 0.005 s)
+
+    Returns
+    -------
+    Ad : ndarray, shape S + (6, 6)
+        state transition matrix for ``x = [phi, delta, phi_dot, delta_dot, psi, y_P]``
+    Bd_T : ndarray, shape S + (6,)
+        response to a steer torque ``T_delta`` [N m] held over the step
+    Bd_w : ndarray, shape S + (6,)
+        response to a seat-post force ``w`` [N] held over the step
+
+    Examples
+    --------
+    Simulate exactly what the env simulates for a force pulse ``w`` (shape (n,)):
+
+    >>> from bikegym import Bicycle
+    >>> Ad, Bd_T, Bd_w = discrete_model(Bicycle.schwab2013(), 4.3)
+    >>> Ad.shape, Bd_T.shape, Bd_w.shape
+    ((6, 6), (6,), (6,))
+    """
+    v = np.asarray(speed, dtype=float)
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"speed must be finite [m/s], got {speed!r}")
+    A, B = augmented_state_space(bicycle, v)
+    inputs = np.stack([B[..., :, 1], B @ bicycle.Hfw], axis=-1)
+    Ad, Bd = zoh(A, inputs, physics_dt)
+    # The structure that transition() relies on; expm gives it exactly (checked, not assumed).
+    if not (
+        np.all(Ad[..., :4, 4:] == 0)
+        and np.all(Ad[..., 4, 5] == 0)
+        and np.all(Ad[..., 4, 4] == 1)
+        and np.all(Ad[..., 5, 5] == 1)
+    ):
+        raise ArithmeticError("discrete_model: the kinematic rows of Ad lost their exact structure")
+    return Ad, Bd[..., 0], Bd[..., 1]
+
+
+class ModelCache:
+    """:func:`discrete_model` memoised on the speed (a dict keyed by the float speed).
+
+    Speeds not yet cached are discretised together in one stacked call. The cache holds at
+    most ``max_size`` speeds; beyond that the oldest entries are dropped (random speeds are
+    rarely reused).
+
+    Parameters
+    ----------
+    bicycle : Bicycle
+    physics_dt : float
+        [s]
+    max_size : int
+        most speeds kept
+    """
+
+    def __init__(self, bicycle: Bicycle, physics_dt: float = PHYSICS_DT, max_size: int = 4096) -> None:
+        self.bicycle = bicycle
+        self.physics_dt = float(physics_dt)
+        self.max_size = int(max_size)
+        self._cache: dict[float, tuple[NDArray, NDArray, NDArray]] = {}
+
+    def get(self, speeds: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+        """``(Ad, Bd_T, Bd_w)`` stacked for ``speeds``, shape (M,): (M, 6, 6), (M, 6), (M, 6)."""
+        speeds = [float(s) for s in np.atleast_1d(np.asarray(speeds, dtype=float))]
+        missing = sorted({s for s in speeds if s not in self._cache})
+        if missing:
+            Ad, BT, Bw = discrete_model(self.bicycle, np.array(missing), self.physics_dt)
+            for i, s in enumerate(missing):
+                self._cache[s] = (Ad[i], BT[i], Bw[i])
+        out = [self._cache[s] for s in speeds]
+        while len(self._cache) > self.max_size:
+            self._cache.pop(next(iter(self._cache)))
+        if not out:
+            return np.zeros((0, 6, 6)), np.zeros((0, 6)), np.zeros((0, 6))
+        return tuple(np.stack(parts) for parts in zip(*out, strict=True))  # type: ignore[return-value]
+
+    def __len__(self) -> int:
+        return len(self._cache)
+
+
+def transition(
+    A: Sequence[Sequence[Any]],
+    b_T: Sequence[Any],
+    b_w: Sequence[Any],
+    x: Sequence[Any],
+    T: Any,
+    w: Any = None,
+) -> list:
+    """One physics step ``x' = Ad x + Bd_T T + Bd_w w``, in a fixed order of operations.
+
+    Works on Python floats and on NumPy arrays alike (every entry may be a float or an array
+    of shape (N,), one value per sub-env), giving identical bits for the same numbers.
+
+    It uses the structure of the augmented model, exact in :func:`discrete_model`'s output:
+    the heading and lateral position do not act back on the bicycle (``Ad[:4, 4:] = 0``,
+    ``Ad[4, 5] = 0``) and are integrators (``Ad[4, 4] = Ad[5, 5] = 1``). Row ``i`` is
+    evaluated left to right as
+    ``Ad[i,0] x0 + Ad[i,1] x1 + Ad[i,2] x2 + Ad[i,3] x3 (+ Ad[5,4] x4) (+ x_i) + Bd_T[i] T + Bd_w[i] w``.
+
+    Parameters
+    ----------
+    A : 6 x 6 nested sequence
+        ``A[i][j]`` = ``Ad[i, j]`` (float or array (N,))
+    b_T, b_w : sequence of 6
+        ``Bd_T[i]``, ``Bd_w[i]``
+    x : sequence of 6
+        state components ``[phi, delta, phi_dot, delta_dot, psi, y_P]``
+    T : float or array (N,)
+        steer torque [N m] held over the step
+    w : float or array (N,) or None
+        seat-post force [N] held over the step; ``None`` for none (the same values as zeros)
+
+    Returns
+    -------
+    list of 6
+        the next state's components, in the type of the inputs
+    """
+    x0, x1, x2, x3, x4, x5 = x
+    out = [a[0] * x0 + a[1] * x1 + a[2] * x2 + a[3] * x3 for a in A]
+    out[4] = out[4] + x4
+    out[5] = out[5] + A[5][4] * x4 + x5
+    if w is None:
+        return [xi + bt * T for xi, bt in zip(out, b_T, strict=True)]
+    return [xi + bt * T + bw * w for xi, bt, bw in zip(out, b_T, b_w, strict=True)]
+
+
+def front_contact(bicycle: Bicycle) -> tuple[float, float]:
+    """Coefficients ``(k_delta, k_psi)`` with ``y_Q = y_P + k_psi psi + k_delta delta``.
+
+    Use as ``y_P + k_psi * psi + k_delta * delta`` (this order) on floats or arrays;
+    ``k_psi = w`` [m] and ``k_delta = -c cos(lam)`` [m] (:func:`bikegym.kinematics.front_contact_row`).
+    """
+    row = front_contact_row(bicycle)
+    return float(row[1]), float(row[4])

@@ -1,0 +1,93 @@
+"""Named reward terms and episode-end conditions of the treadmill, shared by both envs.
+
+Each step pays ``reward = dt * sum(weight[name] * term[name])`` over the terms below, where
+``dt`` [s] is the control period, so that an episode's return is in seconds of riding minus
+time-integrated costs, whatever ``dt``. The weights are env arguments of the same names.
+
+==================  ===================================================  ==============  =======
+term                value after the step                                 range on belt   weight
+==================  ===================================================  ==============  =======
+``alive_reward``    1 while not terminated, 0 on the terminating step    {0, 1}          1.0
+``lateral_reward``  ``-(y_P^2 + y_Q^2) / 2 / (belt_width / 2)^2``         [-1, 0]         0.5
+``heading_reward``  ``-psi^2`` [rad^2]                                     <= 0            0.5
+``effort_reward``   ``-(T_delta / max_torque)^2``                          [-1, 0]         0.1
+==================  ===================================================  ==============  =======
+
+With the default weights a step on the belt pays at least ``dt * (1 - 0.5 - 0.1 - 0.5 psi^2)``
+> 0 for ``|psi| < 0.89 rad``, so staying up and on the belt always beats falling, and the
+rider that does it near the centre with little torque is paid most (at most 1 per second).
+
+The functions use ``*``, ``+`` and ``abs`` only, so they work on floats (single env) and on
+arrays of shape (N,) (batched env) and give identical bits for identical inputs.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["REWARD_TERMS", "DEFAULT_WEIGHTS", "reward_terms", "weighted_reward", "episode_end"]
+
+#: Names of the reward terms, also the names of their weight arguments.
+REWARD_TERMS = ("alive_reward", "lateral_reward", "heading_reward", "effort_reward")
+#: Default weight of each term.
+DEFAULT_WEIGHTS = {"alive_reward": 1.0, "lateral_reward": 0.5, "heading_reward": 0.5, "effort_reward": 0.1}
+
+
+def reward_terms(
+    terminated: Any, y_P: Any, y_Q: Any, psi: Any, T_delta: Any, belt_width: float, max_torque: float
+) -> dict[str, Any]:
+    """The unweighted reward terms (see the module table).
+
+    Parameters
+    ----------
+    terminated : bool or ndarray of bool, shape (N,)
+    y_P, y_Q : float or ndarray, shape (N,)
+        rear and front contact lateral positions from the belt centre [m]
+    psi : float or ndarray, shape (N,)
+        heading relative to the belt [rad]
+    T_delta : float or ndarray, shape (N,)
+        applied steer torque [N m]
+    belt_width : float
+        [m]
+    max_torque : float
+        the action bound [N m]
+
+    Returns
+    -------
+    dict
+        one entry per name of :data:`REWARD_TERMS`, floats or arrays (N,)
+    """
+    lateral_scale = 2.0 / (belt_width * belt_width)  # 1 / 2 / (belt_width / 2)^2
+    torque_scale = 1.0 / (max_torque * max_torque)
+    return {
+        "alive_reward": 1.0 - terminated,
+        "lateral_reward": -(y_P * y_P + y_Q * y_Q) * lateral_scale,
+        "heading_reward": -(psi * psi),
+        "effort_reward": -(T_delta * T_delta) * torque_scale,
+    }
+
+
+def weighted_reward(terms: dict[str, Any], weights: dict[str, float], dt: float) -> Any:
+    """``dt * sum(weights[name] * terms[name])`` in the order of :data:`REWARD_TERMS`."""
+    total = 0.0
+    for name in REWARD_TERMS:
+        total = total + weights[name] * terms[name]
+    return dt * total
+
+
+def episode_end(
+    phi: Any, y_P: Any, y_Q: Any, max_roll: float, belt_width: float, terminate_off_belt: bool
+) -> tuple[Any, Any, Any]:
+    """Whether the episode terminates: the bicycle fell or a wheel contact left the belt.
+
+    Returns
+    -------
+    terminated, fallen, off_belt : bool or ndarray of bool, shape (N,)
+        ``fallen = |phi| > max_roll``; ``off_belt = |y_P| > belt_width / 2 or |y_Q| > belt_width / 2``;
+        ``terminated = fallen or (off_belt and terminate_off_belt)``.
+    """
+    half = 0.5 * belt_width
+    fallen = abs(phi) > max_roll
+    off_belt = (abs(y_P) > half) | (abs(y_Q) > half)
+    terminated = (fallen | off_belt) if terminate_off_belt else fallen
+    return terminated, fallen, off_belt
