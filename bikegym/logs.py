@@ -1,0 +1,310 @@
+"""Run logs: one row per physics sample, the format that the identification reads.
+
+A :class:`RunLog` holds the columns below (all float64, one row per 200 Hz physics sample) and
+a metadata dict. Row ``k`` holds the state at ``t[k]`` and the inputs ``w[k]``, ``T_delta[k]``
+applied (held constant) over ``[t[k], t[k] + physics_dt)`` (``docs/conventions.md``, "Logs").
+
+===========  ======  =======================================================
+column       unit    meaning
+===========  ======  =======================================================
+``t``        s       time since the reset
+``v``        m/s     forward speed (constant within an episode)
+``phi``      rad     roll angle, positive leaning right
+``delta``    rad     steer angle, positive turning right
+``phi_dot``  rad/s   roll rate
+``delta_dot`` rad/s  steer rate
+``psi``      rad     heading relative to the belt, positive turning right
+``y_P``      m       rear contact lateral position from the belt centre
+``y_Q``      m       front contact lateral position from the belt centre
+``w``        N       lateral seat-post force, positive pushing right
+``T_delta``  N m     steer torque applied by the rider
+===========  ======  =======================================================
+
+Metadata always has the keys ``bicycle`` (name), ``speed`` [m/s], ``seed`` and ``rider``
+(``None`` where unknown); the env adds ``episode``, ``dt``, ``physics_dt``, ``belt_width``,
+``pulses`` and more. Values must be JSON-serialisable.
+
+Files:
+
+* CSV (:meth:`RunLog.to_csv`, :meth:`RunLog.from_csv`): first line ``# bikegym-runlog 1 ``
+  followed by the metadata as JSON, second line the column names, then one row per sample
+  written with ``%.17g`` (every float64 round-trips exactly).
+* NPZ (:meth:`RunLog.save_npz`, :meth:`RunLog.load_npz`): one array per column plus
+  ``__metadata__``, the JSON string; loaded without pickle.
+
+:meth:`RunLog.save` and :meth:`RunLog.load` choose by the suffix (``.csv`` or ``.npz``). Files
+are written atomically (temporary file, then ``os.replace``).
+
+The single env records its episode's log with ``record=True``:
+``env.unwrapped.run_log()`` (see :class:`bikegym.envs.TreadmillEnv`).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["RunLog", "COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
+
+#: Column names, in file order.
+COLUMNS = ("t", "v", "phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "w", "T_delta")
+#: Unit of each column.
+COLUMN_UNITS = dict(
+    zip(COLUMNS, ("s", "m/s", "rad", "rad", "rad/s", "rad/s", "rad", "m", "m", "N", "N m"), strict=True)
+)
+#: Metadata keys always present (``None`` when unknown).
+METADATA_KEYS = ("bicycle", "speed", "seed", "rider")
+_MAGIC = "# bikegym-runlog 1 "
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"RunLog metadata value {value!r} ({type(value).__name__}) is not JSON-serialisable")
+
+
+def _check_metadata(metadata: Mapping[str, Any] | None) -> dict[str, Any]:
+    meta = {key: None for key in METADATA_KEYS}
+    if metadata is not None:
+        if not isinstance(metadata, Mapping):
+            raise TypeError(f"RunLog metadata must be a dict, got {type(metadata).__name__}")
+        for key in metadata:
+            if not isinstance(key, str):
+                raise TypeError(f"RunLog metadata keys must be strings, got {key!r}")
+        meta.update(metadata)
+    try:
+        # normalise numpy values to plain JSON types, so that a file round trip is exact
+        meta = json.loads(json.dumps(meta, default=_json_default, allow_nan=True))
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"RunLog metadata must be JSON-serialisable: {err}") from None
+    speed = meta["speed"]
+    if speed is not None and (isinstance(speed, bool) or not isinstance(speed, int | float)):
+        raise TypeError(f"RunLog metadata 'speed' must be a number [m/s] or None, got {speed!r}")
+    return meta
+
+
+def _check_column(name: str, values: ArrayLike) -> NDArray[np.float64]:
+    arr = np.asarray(values)
+    if arr.ndim != 1:
+        raise ValueError(f"RunLog column {name!r} must be 1-D (one value per sample), got shape {arr.shape}")
+    if arr.dtype.kind not in "fiu":
+        raise TypeError(f"RunLog column {name!r} must hold real numbers, got dtype {arr.dtype}")
+    arr = np.array(arr, dtype=np.float64)
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ValueError(f"RunLog column {name!r} must be finite; row {bad} is {arr[bad]!r}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class RunLog:
+    """A run's samples by column (see the module docstring) and its metadata.
+
+    Parameters
+    ----------
+    columns : mapping of str to array_like, shape (n,)
+        exactly the names of :data:`COLUMNS`, real and finite, all of one length, ``t``
+        strictly increasing
+    metadata : mapping, optional
+        JSON-serialisable; :data:`METADATA_KEYS` are filled with ``None`` if missing
+
+    Raises
+    ------
+    ValueError, TypeError
+        naming the column (or metadata key) that is missing, unexpected, of the wrong type or
+        shape, or not finite.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cols = {name: np.zeros(3) for name in COLUMNS}
+    >>> cols["t"] = np.arange(3) * 0.005
+    >>> log = RunLog(cols, {"speed": 4.3})
+    >>> len(log), log["t"][-1], log.metadata["speed"]
+    (3, 0.01, 4.3)
+    """
+
+    columns: Mapping[str, NDArray[np.float64]]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.columns, Mapping):
+            raise TypeError(f"RunLog columns must be a dict of arrays, got {type(self.columns).__name__}")
+        missing = [name for name in COLUMNS if name not in self.columns]
+        if missing:
+            raise ValueError(f"RunLog is missing column(s) {missing}; required: {list(COLUMNS)}")
+        extra = [name for name in self.columns if name not in COLUMNS]
+        if extra:
+            raise ValueError(f"RunLog has unexpected column(s) {extra}; allowed: {list(COLUMNS)}")
+        cols = {name: _check_column(name, self.columns[name]) for name in COLUMNS}
+        n = len(cols["t"])
+        for name, arr in cols.items():
+            if len(arr) != n:
+                raise ValueError(f"RunLog column {name!r} has {len(arr)} rows, but 't' has {n}")
+        if n > 1 and not np.all(np.diff(cols["t"]) > 0):
+            bad = int(np.flatnonzero(np.diff(cols["t"]) <= 0)[0]) + 1
+            raise ValueError(f"RunLog column 't' must be strictly increasing; row {bad} is not")
+        object.__setattr__(self, "columns", cols)
+        object.__setattr__(self, "metadata", _check_metadata(self.metadata))
+
+    # -- access ---------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.columns["t"])
+
+    def __getitem__(self, name: str) -> NDArray[np.float64]:
+        """A column by name (read-only array)."""
+        try:
+            return self.columns[name]
+        except KeyError:
+            raise KeyError(f"RunLog has no column {name!r}; columns: {list(COLUMNS)}") from None
+
+    def __getattr__(self, name: str) -> NDArray[np.float64]:
+        # columns as attributes: log.phi, log.w, ...
+        if name in COLUMNS:
+            return self.__dict__["columns"][name]
+        raise AttributeError(f"'RunLog' object has no attribute {name!r}")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, RunLog):
+            return NotImplemented
+        return self.metadata == other.metadata and all(
+            np.array_equal(self.columns[c], other.columns[c]) for c in COLUMNS
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def to_array(self) -> NDArray[np.float64]:
+        """The samples as an array of shape (n, 11), columns in :data:`COLUMNS` order."""
+        return (
+            np.column_stack([self.columns[c] for c in COLUMNS]) if len(self) else np.zeros((0, len(COLUMNS)))
+        )
+
+    @classmethod
+    def from_array(cls, data: ArrayLike, metadata: Mapping[str, Any] | None = None) -> RunLog:
+        """From an array of shape (n, 11) in :data:`COLUMNS` order."""
+        data = np.asarray(data)
+        if data.ndim != 2 or data.shape[1] != len(COLUMNS):
+            raise ValueError(f"RunLog.from_array needs shape (n, {len(COLUMNS)}), got {data.shape}")
+        return cls({c: data[:, i] for i, c in enumerate(COLUMNS)}, dict(metadata or {}))
+
+    def __repr__(self) -> str:
+        return f"RunLog({len(self)} rows, metadata={self.metadata!r})"
+
+    # -- CSV ------------------------------------------------------------------------------------
+    def to_csv(self, path: str | os.PathLike) -> Path:
+        """Write the log as CSV (lossless, see the module docstring); returns the path."""
+        buf = io.StringIO()
+        buf.write(_MAGIC + json.dumps(self.metadata, sort_keys=True) + "\n")
+        buf.write(",".join(COLUMNS) + "\n")
+        if len(self):
+            np.savetxt(buf, self.to_array(), fmt="%.17g", delimiter=",")
+        return _write_atomic(Path(path), buf.getvalue().encode("utf-8"))
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike) -> RunLog:
+        """Read a log written by :meth:`to_csv` (validated as on construction)."""
+        path = Path(path)
+        with open(path, encoding="utf-8") as f:
+            first = f.readline()
+            header = f.readline().strip()
+            body = f.read()
+        if not first.startswith(_MAGIC):
+            raise ValueError(f"{path}: not a bikegym run log (first line must start with {_MAGIC.strip()!r})")
+        try:
+            metadata = json.loads(first[len(_MAGIC) :])
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: the metadata line is not valid JSON: {err}") from None
+        names = header.split(",") if header else []
+        if len(set(names)) != len(names):
+            raise ValueError(f"{path}: repeated column names in header {names}")
+        rows = [line for line in body.splitlines() if line.strip()]
+        data: dict[str, list[float]] = {name: [] for name in names}
+        for lineno, line in enumerate(rows, start=3):
+            fields = line.split(",")
+            if len(fields) != len(names):
+                raise ValueError(f"{path}: line {lineno} has {len(fields)} fields, the header {len(names)}")
+            for name, text in zip(names, fields, strict=True):
+                try:
+                    data[name].append(float(text))
+                except ValueError:
+                    raise TypeError(
+                        f"{path}: line {lineno}, column {name!r}: {text!r} is not a number"
+                    ) from None
+        return cls({name: np.array(values, dtype=float) for name, values in data.items()}, metadata)
+
+    # -- NPZ ------------------------------------------------------------------------------------
+    def save_npz(self, path: str | os.PathLike) -> Path:
+        """Write the log as ``.npz`` (one array per column and ``__metadata__``); returns the path."""
+        buf = io.BytesIO()
+        np.savez(buf, __metadata__=np.array(json.dumps(self.metadata, sort_keys=True)), **self.columns)
+        return _write_atomic(Path(path), buf.getvalue())
+
+    @classmethod
+    def load_npz(cls, path: str | os.PathLike) -> RunLog:
+        """Read a log written by :meth:`save_npz` (without pickle; validated)."""
+        with np.load(Path(path), allow_pickle=False) as npz:
+            if "__metadata__" not in npz.files:
+                raise ValueError(f"{path}: not a bikegym run log (no '__metadata__' entry)")
+            metadata = json.loads(str(npz["__metadata__"]))
+            columns = {name: npz[name] for name in npz.files if name != "__metadata__"}
+        return cls(columns, metadata)
+
+    # -- by suffix ------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> Path:
+        """:meth:`to_csv` for ``.csv``, :meth:`save_npz` for ``.npz``."""
+        suffix = Path(path).suffix.lower()
+        if suffix == ".csv":
+            return self.to_csv(path)
+        if suffix == ".npz":
+            return self.save_npz(path)
+        raise ValueError(f"RunLog.save: unknown file type {suffix!r} of {path}: expected .csv or .npz")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> RunLog:
+        """:meth:`from_csv` for ``.csv``, :meth:`load_npz` for ``.npz``."""
+        suffix = Path(path).suffix.lower()
+        if suffix == ".csv":
+            return cls.from_csv(path)
+        if suffix == ".npz":
+            return cls.load_npz(path)
+        raise ValueError(f"RunLog.load: unknown file type {suffix!r} of {path}: expected .csv or .npz")
+
+    @property
+    def duration(self) -> float:
+        """``t[-1] - t[0]`` [s] (0 for fewer than two rows)."""
+        return float(self.columns["t"][-1] - self.columns["t"][0]) if len(self) > 1 else 0.0
+
+    @property
+    def sample_rate(self) -> float:
+        """Mean sample rate [Hz] (``nan`` for fewer than two rows)."""
+        return (len(self) - 1) / self.duration if len(self) > 1 else math.nan
+
+
+def _write_atomic(path: Path, data: bytes) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
