@@ -5,11 +5,24 @@ using lateral force perturbation tests". See ``docs/conventions.md`` for state o
 signs.
 """
 
+from gymnasium.envs.registration import register as _register
+from gymnasium.envs.registration import registry as _registry
+
 from .bicycle import MODE_NAMES, STATE_NAMES, Bicycle, BicycleParameters, canonical_matrices
 from .kinematics import augmented_state_space, heading_coefficient
 from .linear import zoh
+from .logs import RunLog
 
 __version__ = "0.1.0"
+
+# Gymnasium registration; the entry points are strings, so bikegym.envs is imported only by make.
+if "bikegym/Treadmill-v0" not in _registry:
+    _register(
+        id="bikegym/Treadmill-v0",
+        entry_point="bikegym.envs.treadmill:TreadmillEnv",
+        vector_entry_point="bikegym.envs.vector:TreadmillVectorEnv",
+        max_episode_steps=12000,  # 60 s at the default dt = 0.005 s
+    )
 
 __all__ = [
     "Bicycle",
@@ -18,6 +31,7 @@ __all__ = [
     "augmented_state_space",
     "heading_coefficient",
     "zoh",
+    "RunLog",
     "MODE_NAMES",
     "STATE_NAMES",
 ]

@@ -1,0 +1,40 @@
+"""The treadmill environments: the paper's experiment for RL and control users alike.
+
+* :class:`TreadmillEnv` (``gym.make("bikegym/Treadmill-v0", ...)``): one bicycle.
+* :class:`TreadmillVectorEnv` (``gym.make_vec(..., vectorization_mode="vector_entry_point")``):
+  N bicycles stepped at once with NumPy, sub-env ``i`` equal to the single env seeded alike.
+* :func:`discrete_model`: the exact sampled-data matrices both envs simulate, for the
+  identification and the riders.
+
+Modules: :mod:`~bikegym.envs.dynamics` (discretisation and transition),
+:mod:`~bikegym.envs.perturbations` (seat-post force pulses), :mod:`~bikegym.envs.rewards`
+(reward terms and episode end), :mod:`~bikegym.envs.config` (settings and reset draws),
+:mod:`~bikegym.envs.render` (frames). See ``docs/environment.md``.
+"""
+
+from .config import OBS_NAMES, OBS_UNITS, TreadmillConfig, max_episode_steps
+from .dynamics import PHYSICS_DT, STATE_NAMES, discrete_model, transition
+from .perturbations import Pulse, PulseDistribution, draw_schedule, pulse_force, sampled_force
+from .rewards import DEFAULT_WEIGHTS, REWARD_TERMS
+from .treadmill import TreadmillEnv
+from .vector import TreadmillVectorEnv
+
+__all__ = [
+    "TreadmillEnv",
+    "TreadmillVectorEnv",
+    "TreadmillConfig",
+    "OBS_NAMES",
+    "OBS_UNITS",
+    "STATE_NAMES",
+    "PHYSICS_DT",
+    "REWARD_TERMS",
+    "DEFAULT_WEIGHTS",
+    "discrete_model",
+    "transition",
+    "max_episode_steps",
+    "Pulse",
+    "PulseDistribution",
+    "draw_schedule",
+    "pulse_force",
+    "sampled_force",
+]

@@ -1,0 +1,451 @@
+"""The paper's experiment as a Gymnasium environment: a bicycle balanced on a narrow treadmill."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from .. import __version__
+from ..bicycle import Bicycle
+from ..logs import RunLog
+from .config import (
+    NOISE_CHUNK,
+    OBS_NAMES,
+    TreadmillConfig,
+    check_options,
+    check_speed,
+    draw_episode,
+    noise_chunk,
+    reset_pulses,
+)
+from .dynamics import PHYSICS_DT, ModelCache, front_contact, transition
+from .render import HumanViewer, render_frame
+from .rewards import episode_end, reward_terms, weighted_reward
+
+__all__ = ["TreadmillEnv", "check_action"]
+
+ENV_ID = "bikegym/Treadmill-v0"
+
+
+def check_action(action: object) -> float:
+    """The steer torque [N m] of a single-env action, or a clear error.
+
+    Raises
+    ------
+    ValueError
+        if the action does not have shape (1,) or is NaN or infinite.
+    TypeError
+        if it is not real numbers.
+    """
+    a = action if isinstance(action, np.ndarray) else np.asarray(action)
+    if a.shape != (1,):
+        raise ValueError(
+            f"action must have shape (1,): the steer torque T_delta [N m], e.g. np.array([2.0]); "
+            f"got shape {a.shape}: {action!r}"
+        )
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"action must be a real number (steer torque [N m]), got dtype {a.dtype}: {action!r}")
+    T = float(a[0])
+    if not math.isfinite(T):
+        raise ValueError(f"action must be finite (steer torque [N m]), got {T!r}")
+    return T
+
+
+class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    r"""A rider balancing a bicycle on a narrow treadmill while the seat post is pushed sideways.
+
+    ## Description
+
+    The experiment of Schwab, de Lange, Happee & Moore (2013): a bicycle ridden at constant
+    forward speed on a treadmill 1 m wide, perturbed by short lateral pulls and pushes at the
+    seat post. The bicycle is the linear Whipple model (default the paper's bicycle,
+    :meth:`bikegym.Bicycle.schwab2013`; any :class:`bikegym.Bicycle` is accepted) with heading
+    and lateral position (:mod:`bikegym.kinematics`). The agent is the rider's steer torque.
+
+    The physics runs at 200 Hz (``physics_dt = 0.005`` s, the paper's sample rate) and is exact:
+    the steer torque and the seat-post force are held constant over each physics step and the
+    model is discretised by zero-order hold once per speed (:func:`bikegym.envs.discrete_model`,
+    cached). A control step of ``dt`` runs ``dt / physics_dt`` physics steps with the same torque.
+    The seat-post force is held over each physics step at its value at the step's midpoint.
+
+    ## Action Space
+
+    ``Box(-max_torque, max_torque, (1,), float32)``:
+
+    | Num | Action                          | Min          | Max         | Unit |
+    |-----|---------------------------------|--------------|-------------|------|
+    | 0   | steer torque ``T_delta``         | -max_torque  | max_torque  | N m  |
+
+    ``max_torque`` defaults to 50 N m. Actions outside the box are clipped to it; the amount
+    (applied - requested) is ``info["action_clipped"]`` [N m]. An action that is NaN or
+    infinite, not of shape (1,), or not real raises ``ValueError``/``TypeError`` before the
+    state is touched.
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (8,), float32)`` (names in :data:`bikegym.envs.OBS_NAMES`):
+
+    | Num | Observation                                  | Unit  |
+    |-----|----------------------------------------------|-------|
+    | 0   | roll angle ``phi`` (positive leaning right)  | rad   |
+    | 1   | steer angle ``delta`` (positive right)       | rad   |
+    | 2   | roll rate ``phi_dot``                        | rad/s |
+    | 3   | steer rate ``delta_dot``                     | rad/s |
+    | 4   | heading ``psi`` relative to the belt         | rad   |
+    | 5   | rear contact lateral position ``y_P``        | m     |
+    | 6   | front contact lateral position ``y_Q``       | m     |
+    | 7   | forward speed ``v``                          | m/s   |
+
+    Lateral positions are from the belt centre, positive to the right. With ``obs_noise`` > 0
+    each component gets independent Gaussian noise of that standard deviation (a number for
+    all, or 8 numbers in the units above); ``info`` always has the true state.
+
+    ## Rewards
+
+    ``reward = dt * sum(weight * term)`` over the named terms of :mod:`bikegym.envs.rewards`
+    (``alive_reward`` 1 per second up, ``lateral_reward`` minus the squared distance from the
+    belt centre relative to the half width, ``heading_reward`` minus ``psi^2``,
+    ``effort_reward`` minus ``(T_delta / max_torque)^2``), so the return is in seconds. The
+    weights are the arguments of the same names (defaults 1.0, 0.5, 0.5, 0.1); the unweighted
+    terms are ``info["reward_terms"]``. The default pays a rider that stays up on the belt
+    near its centre with little torque.
+
+    ## Starting State
+
+    Upright and at rest relative to the belt at its centre: all six states zero. With
+    ``initial_noise`` = a > 0, ``phi, delta, phi_dot, delta_dot`` are drawn uniformly from
+    ``[-a, a]`` (rad, rad/s). The speed is ``speed`` or, for a range ``(low, high)``, drawn
+    uniformly at each reset.
+
+    ## Episode End
+
+    * Termination: the bicycle falls, ``|phi| > max_roll`` (default 45 deg), or, with
+      ``terminate_off_belt=True`` (default), a wheel contact leaves the belt,
+      ``|y_P| > belt_width / 2`` or ``|y_Q| > belt_width / 2``. Checked after each control step.
+    * Truncation: by Gymnasium's ``TimeLimit``; ``gym.make`` uses ``max_episode_steps=12000``
+      (60 s at the default ``dt = 0.005`` s). With another ``dt`` pass
+      ``max_episode_steps=bikegym.envs.max_episode_steps(dt)`` to keep 60 s episodes.
+
+    ## Perturbations
+
+    Half-sine pulses of the seat-post force (:mod:`bikegym.envs.perturbations`), by default
+    drawn from ``np_random``: peak 150-280 N of random sign, 0.15-0.25 s long, one every
+    5-10 s (``pulse_peak``, ``pulse_duration``, ``pulse_interval``). ``pulses=None`` switches
+    them off and a list of ``(start_s, duration_s, peak_N)`` fixes them for every episode;
+    ``reset(options={"pulses": [...]})`` fixes them for one episode (``[]``: none).
+
+    ## Info
+
+    After ``step``: the true state by name (``phi, delta, phi_dot, delta_dot, psi, y_P,
+    y_Q``), ``v`` [m/s], ``t`` [s since reset], ``w`` (the seat-post force [N], mean over the
+    step), ``T_delta`` (the applied torque [N m]), ``action_clipped`` [N m], ``fallen``,
+    ``off_belt`` (bools) and ``reward_terms`` (dict). After ``reset``: the state, ``v`` and ``t``.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import bikegym
+
+    env = gym.make(
+        "bikegym/Treadmill-v0",
+        bicycle=None,               # bikegym.Bicycle or "schwab2013"/"benchmark"; None: schwab2013
+        speed=4.3,                  # [m/s], or a range (2.0, 7.0) drawn at each reset
+        dt=0.005,                   # control period [s], a multiple of 0.005
+        belt_width=1.0,             # [m]
+        max_torque=50.0,            # action bound [N m]
+        max_roll=math.radians(45),  # fall threshold [rad]
+        terminate_off_belt=True,
+        pulses="random",            # "random", None, or [(start_s, duration_s, peak_N), ...]
+        pulse_peak=(150.0, 280.0), pulse_duration=(0.15, 0.25), pulse_interval=(5.0, 10.0),
+        initial_noise=0.0, obs_noise=0.0,
+        alive_reward=1.0, lateral_reward=0.5, heading_reward=0.5, effort_reward=0.1,
+        record=False,               # keep the 200 Hz RunLog of the episode: env.unwrapped.run_log()
+        render_mode=None,           # "rgb_array" or "human"
+    )
+    obs, info = env.reset(seed=0, options={"speed": 5.0, "pulses": [(1.0, 0.2, 250.0)]})
+    ```
+
+    ``reset(options=...)`` accepts ``speed`` [m/s] and ``pulses`` for that episode only.
+    ``env.unwrapped.dt`` is the control period; ``env.unwrapped.physics_dt`` the physics step.
+
+    ## Logging
+
+    With ``record=True`` the env keeps one row per physics sample, and
+    ``env.unwrapped.run_log(**metadata)`` returns the current episode's
+    :class:`bikegym.logs.RunLog` (row k: the state at ``t[k]`` and the ``w``, ``T_delta``
+    held over the next physics step; the state reached by the last step has no row yet).
+
+    ## Vectorized environment
+
+    ``gym.make_vec("bikegym/Treadmill-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+    gives :class:`bikegym.envs.TreadmillVectorEnv`, a batched NumPy env with the same
+    arguments whose sub-env ``i`` reproduces this env seeded with ``seed + i`` exactly.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
+
+    def __init__(
+        self,
+        bicycle: Bicycle | str | None = None,
+        speed: float | tuple[float, float] = 4.3,
+        dt: float = PHYSICS_DT,
+        belt_width: float = 1.0,
+        max_torque: float = 50.0,
+        max_roll: float = math.radians(45.0),
+        terminate_off_belt: bool = True,
+        pulses: str | Sequence | None = "random",
+        pulse_peak: tuple[float, float] = (150.0, 280.0),
+        pulse_duration: tuple[float, float] = (0.15, 0.25),
+        pulse_interval: tuple[float, float] = (5.0, 10.0),
+        initial_noise: float = 0.0,
+        obs_noise: float | Sequence[float] = 0.0,
+        alive_reward: float = 1.0,
+        lateral_reward: float = 0.5,
+        heading_reward: float = 0.5,
+        effort_reward: float = 0.1,
+        record: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        self.config = cfg = TreadmillConfig.from_kwargs(
+            bicycle=bicycle, speed=speed, dt=dt, belt_width=belt_width, max_torque=max_torque,
+            max_roll=max_roll, terminate_off_belt=terminate_off_belt, pulses=pulses,
+            pulse_peak=pulse_peak, pulse_duration=pulse_duration, pulse_interval=pulse_interval,
+            initial_noise=initial_noise, obs_noise=obs_noise, alive_reward=alive_reward,
+            lateral_reward=lateral_reward, heading_reward=heading_reward, effort_reward=effort_reward,
+        )  # fmt: skip
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.bicycle = cfg.bicycle
+        self.dt = cfg.dt
+        self.physics_dt = cfg.physics_dt
+        self.record = bool(record)
+        self.action_space = spaces.Box(-cfg.max_torque, cfg.max_torque, shape=(1,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float32)
+        self._models = ModelCache(cfg.bicycle, cfg.physics_dt, max_size=256)
+        self._k_delta, self._k_psi = front_contact(cfg.bicycle)
+        self._noise_std = cfg.obs_noise if cfg.noisy else None
+        self._weights = cfg.weights
+        self._x: list[float] | None = None
+        self._seed: int | None = None
+        self._episode = 0
+        self._viewer: HumanViewer | None = None
+        self._last_frame_t = -math.inf
+
+    # -- episode ---------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Start an episode; ``options`` may set ``speed`` [m/s] and ``pulses`` for it."""
+        opts = check_options(options)
+        speed = check_speed(opts["speed"], "options['speed']") if "speed" in opts else None
+        pulses = reset_pulses(opts)
+        super().reset(seed=seed)
+        if seed is not None:
+            self._seed, self._episode = int(seed), 0
+        else:
+            self._episode += 1
+        start = draw_episode(self.np_random, self.config, speed, pulses)
+        self.v = start.speed
+        Ad, BT, Bw = self._models.get([self.v])
+        self._A, self._bT, self._bw = Ad[0].tolist(), BT[0].tolist(), Bw[0].tolist()
+        self._x = list(start.x0)
+        self._k = 0
+        self._track = start.track
+        self._load_pulse()
+        if self._noise_std is not None:
+            self._noise_rng = np.random.default_rng(start.noise_seed)
+            self._noise = noise_chunk(self._noise_rng)
+            self._noise_i = 0
+        self._rows: list[tuple] = []
+        self._w_last, self._T_last = 0.0, 0.0
+        self._last_frame_t = -math.inf
+        obs = self._observe()
+        info = self._state_info()
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _load_pulse(self) -> None:
+        track = self._track
+        self._pk0, self._pend, self._pvals = track.k0, track.k_end, track.values.tolist()
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        """Apply the steer torque for ``dt`` seconds; see the class docstring for the returns."""
+        if self._x is None:
+            raise RuntimeError("TreadmillEnv: call reset() before step()")
+        requested = check_action(action)
+        cfg = self.config
+        bound = cfg.max_torque
+        T = bound if requested > bound else (-bound if requested < -bound else requested)
+        A, bT, bw = self._A, self._bT, self._bw
+        x, k = self._x, self._k
+        rows = self._rows if self.record else None
+        w_sum = 0.0
+        for _ in range(cfg.n_sub):
+            if k >= self._pend:
+                self._track.advance(self.np_random)
+                self._load_pulse()
+            i = k - self._pk0
+            w = self._pvals[i] if i >= 0 else 0.0
+            if rows is not None:
+                rows.append((k, *x, w, T))
+            x = transition(A, bT, bw, x, T, w)
+            w_sum = w_sum + w
+            k += 1
+        self._x, self._k = x, k
+        self._w_last, self._T_last = w_sum / cfg.n_sub, T
+        phi, _, _, _, psi, y_P = x
+        y_Q = y_P + self._k_psi * psi + self._k_delta * x[1]
+        terminated, fallen, off_belt = episode_end(
+            phi, y_P, y_Q, cfg.max_roll, cfg.belt_width, cfg.terminate_off_belt
+        )
+        terms = reward_terms(terminated, y_P, y_Q, psi, T, cfg.belt_width, bound)
+        reward = weighted_reward(terms, self._weights, cfg.dt)
+        obs = self._observe(y_Q)
+        info = self._state_info(y_Q)
+        info["w"] = self._w_last
+        info["T_delta"] = T
+        info["action_clipped"] = T - requested
+        info["fallen"] = fallen
+        info["off_belt"] = off_belt
+        info["reward_terms"] = terms
+        if (
+            self.render_mode == "human"
+            and k * self.physics_dt - self._last_frame_t >= 1.0 / self.metadata["render_fps"]
+        ):
+            self.render()
+        return obs, reward, terminated, False, info
+
+    # -- observation and info ---------------------------------------------------------------------
+    def _front(self) -> float:
+        x = self._x
+        return x[5] + self._k_psi * x[4] + self._k_delta * x[1]
+
+    def _observe(self, y_Q: float | None = None) -> NDArray[np.float32]:
+        y_Q = self._front() if y_Q is None else y_Q
+        values = [*self._x, y_Q, self.v]  # type: ignore[misc]
+        if self._noise_std is None:
+            return np.array(values, dtype=np.float32)
+        if self._noise_i == NOISE_CHUNK:
+            self._noise, self._noise_i = noise_chunk(self._noise_rng), 0
+        z = self._noise[self._noise_i]
+        self._noise_i += 1
+        return (np.array(values) + self._noise_std * z).astype(np.float32)
+
+    def _state_info(self, y_Q: float | None = None) -> dict[str, Any]:
+        phi, delta, phi_dot, delta_dot, psi, y_P = self._x  # type: ignore[misc]
+        return {
+            "phi": phi, "delta": delta, "phi_dot": phi_dot, "delta_dot": delta_dot, "psi": psi,
+            "y_P": y_P, "y_Q": self._front() if y_Q is None else y_Q, "v": self.v,
+            "t": self._k * self.physics_dt,
+        }  # fmt: skip
+
+    # -- public state ---------------------------------------------------------------------------
+    @property
+    def state(self) -> NDArray[np.float64]:
+        """The augmented state ``[phi, delta, phi_dot, delta_dot, psi, y_P]``, shape (6,) (a copy)."""
+        if self._x is None:
+            raise RuntimeError("TreadmillEnv: call reset() first")
+        return np.array(self._x)
+
+    @property
+    def t(self) -> float:
+        """Time since the reset [s]."""
+        return self._k * self.physics_dt
+
+    @property
+    def pulses(self) -> NDArray:
+        """The pulses met so far this episode (the current or next one included), shape (P, 3)."""
+        return np.array(self._track.pulses, dtype=float).reshape(-1, 3)
+
+    def model(self) -> tuple[NDArray, NDArray, NDArray]:
+        """This episode's ``(Ad, Bd_T, Bd_w)`` (see :func:`bikegym.envs.discrete_model`)."""
+        return tuple(np.array(m) for m in (self._A, self._bT, self._bw))  # type: ignore[return-value]
+
+    def run_log(self, **metadata: Any) -> RunLog:
+        """The :class:`~bikegym.logs.RunLog` of the current episode (needs ``record=True``).
+
+        Keyword arguments are added to (or override) the metadata, e.g. ``rider="LQR"``.
+        """
+        if not self.record:
+            raise RuntimeError("TreadmillEnv: recording is off; create the env with record=True")
+        if self._x is None:
+            raise RuntimeError("TreadmillEnv: call reset() first")
+        data = np.array(self._rows, dtype=float).reshape(-1, 9)
+        k = data[:, 0].astype(np.int64)
+        phi, delta, phi_dot, delta_dot, psi, y_P = (data[:, j] for j in range(1, 7))
+        cfg = self.config
+        end = self.t
+        meta = {
+            "bicycle": cfg.bicycle.name,
+            "speed": self.v,
+            "seed": self._seed,
+            "episode": self._episode,
+            "rider": None,
+            "env": ENV_ID,
+            "bikegym_version": __version__,
+            "dt": cfg.dt,
+            "physics_dt": cfg.physics_dt,
+            "belt_width": cfg.belt_width,
+            "max_torque": cfg.max_torque,
+            "pulses": [list(p) for p in self._track.pulses if p.start < end],
+        }
+        meta.update(metadata)
+        columns = {
+            "t": k * cfg.physics_dt,
+            "v": np.full(len(k), self.v),
+            "phi": phi,
+            "delta": delta,
+            "phi_dot": phi_dot,
+            "delta_dot": delta_dot,
+            "psi": psi,
+            "y_P": y_P,
+            "y_Q": y_P + self._k_psi * psi + self._k_delta * delta,
+            "w": data[:, 7],
+            "T_delta": data[:, 8],
+        }
+        return RunLog(columns, meta)
+
+    # -- rendering --------------------------------------------------------------------------------
+    def render(self) -> NDArray[np.uint8] | None:
+        """An RGB frame (``"rgb_array"``) or a window update (``"human"``); see :mod:`bikegym.envs.render`."""
+        if self.render_mode is None:
+            gym.logger.warn('TreadmillEnv.render() without a render_mode: pass render_mode="rgb_array"')
+            return None
+        if self._x is None:
+            raise RuntimeError("TreadmillEnv: call reset() before render()")
+        cfg = self.config
+        frame = render_frame(
+            phi=self._x[0], delta=self._x[1], psi=self._x[4], y_P=self._x[5], y_Q=self._front(),
+            v=self.v, t=self.t, w=self._w_last, T_delta=self._T_last, belt_width=cfg.belt_width,
+            wheelbase=cfg.bicycle.w, lam=cfg.bicycle.lam, max_roll=cfg.max_roll, max_torque=cfg.max_torque,
+        )  # fmt: skip
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer()
+        self._viewer.show(frame)
+        self._last_frame_t = self.t
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+        super().close()
