@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
+__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout", "EpisodeStats", "run_episodes"]
 
 #: Length of the treadmill observation ``[phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]``.
 OBS_DIM = 8
@@ -259,6 +260,291 @@ class LinearRider(Rider):
     def _on_episode_start(self, obs: NDArray, mask: NDArray[np.bool_]) -> None:
         """Hook for subclasses (e.g. a speed-scheduled rider) at the start of episodes."""
 
+    @staticmethod
+    def stack(riders: list[LinearRider], name: str = "stacked riders") -> StackedRider:
+        """One rider per batch row: row ``i`` of the batch is stepped by ``riders[i]``.
 
-def rollout(*args: Any, **kwargs: Any):  # replaced below once the environment exists
-    raise NotImplementedError("rollout needs bikegym.envs; see riders.base.rollout")
+        The riders must share ``dt``, inputs, delay and number of states (e.g. the 15 reduced
+        riders of Table 3). The stack only accepts batches of ``len(riders)`` rows.
+        """
+        return StackedRider(riders, name)
+
+
+class StackedRider(LinearRider):
+    """Several :class:`LinearRider` of equal structure, one per batch row (see :meth:`LinearRider.stack`)."""
+
+    def __init__(self, riders: list[LinearRider], name: str = "stacked riders") -> None:
+        riders = list(riders)
+        if not riders or not all(isinstance(r, LinearRider) for r in riders):
+            raise ValueError("stack needs a non-empty list of LinearRider")
+        first = riders[0]
+        for i, r in enumerate(riders):
+            if (r.dt, r.inputs, r.n_delay, r.Ad.shape, r.Bd.shape) != (
+                first.dt,
+                first.inputs,
+                first.n_delay,
+                first.Ad.shape,
+                first.Bd.shape,
+            ):
+                raise ValueError(
+                    f"rider {i} ({r.name!r}) differs in dt, inputs, delay or state size from rider 0 ({first.name!r})"
+                )
+        super().__init__(first.Ad, first.Bd, first.Cd, first.Dd, first.inputs, first.dt, first.n_delay, name)
+        self.riders = riders
+        self._stack = (
+            np.stack([r.Ad for r in riders]),
+            np.stack([r.Bd for r in riders]),
+            np.stack([r.Cd[0] for r in riders]),
+            np.stack([r.Dd[0] for r in riders]),
+        )
+
+    def _system(self, n: int):
+        if n != len(self.riders):
+            raise ValueError(
+                f"this stack of {len(self.riders)} riders needs batches of {len(self.riders)} rows, got {n}"
+            )
+        return self._stack
+
+
+def _check_dt(rider: Rider, dt: float) -> None:
+    if rider.dt is not None and abs(rider.dt - dt) > 1e-12 * dt:
+        raise ValueError(
+            f"the rider was discretised for dt = {rider.dt!r} s but the env's control period is {dt!r} s; "
+            "build the rider with dt=env.unwrapped.dt"
+        )
+
+
+def rollout(
+    env: Any,
+    rider: Rider,
+    seed: int | None = None,
+    duration: float | None = None,
+    pulses: Any = "env",
+    speed: float | None = None,
+) -> Any:
+    """Run one perturbation experiment of ``rider`` in the single treadmill env; return its log.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        a ``bikegym/Treadmill-v0`` env (``gym.make(...)``, wrappers allowed). Recording is
+        switched on for the rollout (and restored afterwards) so that the log can be returned.
+    rider : Rider
+        its ``dt`` must equal the env's control period ``env.unwrapped.dt``
+    seed : int, optional
+        seed of ``env.reset`` (fixes the perturbations and any noise)
+    duration : float, optional
+        stop after this many seconds [s]; default: run until the episode ends (fall, off the
+        belt when the env terminates there, or the env's time limit, 60 s by default). A
+        duration beyond the env's time limit ends at the limit.
+    pulses : "env", None or sequence of (start_s, duration_s, peak_N)
+        ``"env"``: the env's own perturbations; ``None`` or ``[]``: none; a schedule: exactly
+        those pulses (passed as ``reset(options={"pulses": ...})``)
+    speed : float, optional
+        forward speed [m/s] for this episode (``reset(options={"speed": ...})``)
+
+    Returns
+    -------
+    bikegym.logs.RunLog
+        one row per physics sample; metadata adds ``rider`` (its name), ``terminated``,
+        ``truncated``, ``fallen``, ``off_belt`` (how the episode ended) and ``control_steps``.
+    """
+    base = env.unwrapped
+    dt = float(base.dt)
+    _check_dt(rider, dt)
+    if duration is not None:
+        duration = float(duration)
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    options: dict[str, Any] = {}
+    if speed is not None:
+        options["speed"] = speed
+    if pulses is None:
+        options["pulses"] = []
+    elif not (isinstance(pulses, str) and pulses == "env"):
+        if isinstance(pulses, str):
+            raise ValueError(
+                f"pulses must be 'env', None or a list of (start_s, duration_s, peak_N), got {pulses!r}"
+            )
+        options["pulses"] = pulses
+    was_recording = base.record
+    base.record = True
+    try:
+        obs, _ = env.reset(seed=seed, options=options or None)
+        rider.reset()
+        max_steps = None if duration is None else int(round(duration / dt))
+        steps, terminated, truncated, info = 0, False, False, {}
+        start = True
+        while not (terminated or truncated) and (max_steps is None or steps < max_steps):
+            action, _ = rider.predict(obs, episode_start=np.array([start]))
+            start = False
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+        name = getattr(rider, "name", type(rider).__name__)
+        return base.run_log(
+            rider=name,
+            terminated=bool(terminated),
+            truncated=bool(truncated),
+            fallen=bool(info.get("fallen", False)),
+            off_belt=bool(info.get("off_belt", False)),
+            control_steps=steps,
+        )
+    finally:
+        base.record = was_recording
+
+
+@dataclass(frozen=True)
+class EpisodeStats:
+    """Outcome of a batch of episodes (:func:`run_episodes`); every array has shape (n,)."""
+
+    speed: NDArray[np.float64]  # [m/s]
+    seed: NDArray[np.int64]
+    fell: NDArray[np.bool_]  # |phi| exceeded the env's max_roll
+    t_fall: NDArray[np.float64]  # [s], inf where it did not fall
+    left_belt: NDArray[np.bool_]  # a contact point went beyond belt_width / 2
+    t_off_belt: NDArray[np.float64]  # [s], inf where it stayed on
+    max_abs_y: NDArray[np.float64]  # [m], max over the episode of max(|y_P|, |y_Q|)
+    max_abs_y_P: NDArray[np.float64]  # [m], rear contact
+    max_abs_y_Q: NDArray[np.float64]  # [m], front contact
+    max_abs_phi: NDArray[np.float64]  # [rad]
+    max_abs_torque: NDArray[np.float64]  # [N m], applied
+    duration: float  # [s] simulated per episode
+
+    @property
+    def survival_rate(self) -> float:
+        """Fraction of episodes that did not fall."""
+        return float(np.mean(~self.fell))
+
+    @property
+    def on_belt_rate(self) -> float:
+        """Fraction of episodes that neither fell nor had a wheel contact leave the belt."""
+        return float(np.mean(~self.fell & ~self.left_belt))
+
+    def on_belt(self, half_width: float, contact: str = "both") -> NDArray[np.bool_]:
+        """Per episode: upright and within ``half_width`` [m] of the centre throughout, for the
+        ``contact`` ``"rear"`` (``y_P``), ``"front"`` (``y_Q``) or ``"both"``."""
+        y = {"rear": self.max_abs_y_P, "front": self.max_abs_y_Q, "both": self.max_abs_y}
+        if contact not in y:
+            raise ValueError(f"contact must be 'rear', 'front' or 'both', got {contact!r}")
+        return ~self.fell & (y[contact] <= half_width)
+
+
+def run_episodes(
+    rider: Rider,
+    speeds: ArrayLike,
+    seeds: ArrayLike,
+    duration: float = 60.0,
+    progress: bool = False,
+    **env_kwargs: Any,
+) -> EpisodeStats:
+    """Run one episode per (speed, seed) pair at once in the batched treadmill env.
+
+    The env is ``gym.make_vec("bikegym/Treadmill-v0", vectorization_mode="vector_entry_point",
+    terminate_off_belt=False, ...)``: episodes end only when the bicycle falls or after
+    ``duration``, and leaving the belt (``max(|y_P|, |y_Q|) > belt_width / 2``) is recorded,
+    not terminated, so one batch measures both falls and belt departures. Sub-env ``i`` is
+    seeded with ``seeds[i]`` and runs at ``speeds[i]``; the rider sees the whole batch (row ``i``
+    is sub-env ``i``; a :meth:`LinearRider.stack` of riders gives each row its own rider).
+
+    Parameters
+    ----------
+    rider : Rider
+    speeds : array_like, shape (n,)
+        forward speed [m/s] of each episode
+    seeds : array_like of int, shape (n,)
+    duration : float
+        seconds per episode [s]
+    progress : bool
+        show a tqdm bar over the control steps
+    **env_kwargs
+        further env arguments (e.g. ``dt``, ``pulses``, ``obs_noise``, ``belt_width``)
+
+    Returns
+    -------
+    EpisodeStats
+    """
+    import gymnasium as gym
+
+    import bikegym  # noqa: F401  (registers the env)
+
+    speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
+    seeds = np.atleast_1d(np.asarray(seeds)).astype(np.int64)
+    if speeds.shape != seeds.shape or speeds.ndim != 1:
+        raise ValueError(
+            f"speeds and seeds must be 1-D of equal length, got shapes {speeds.shape} and {seeds.shape}"
+        )
+    duration = float(duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    n = len(speeds)
+    env_kwargs.setdefault("terminate_off_belt", False)
+    envs = gym.make_vec(
+        "bikegym/Treadmill-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        speed=float(speeds[0]),
+        max_episode_steps=None,
+        autoreset_mode="Disabled",
+        **env_kwargs,
+    )
+    base = envs.unwrapped if hasattr(envs, "unwrapped") else envs
+    dt = float(base.dt)
+    _check_dt(rider, dt)
+    half = base.config.belt_width / 2
+    try:
+        obs, _ = envs.reset(seed=seeds.tolist(), options={"speed": speeds})
+        rider.reset()
+        steps = int(round(duration / dt))
+        alive = np.ones(n, dtype=bool)
+        t_fall = np.full(n, np.inf)
+        t_off = np.full(n, np.inf)
+        max_yP = np.zeros(n)
+        max_yQ = np.zeros(n)
+        max_phi = np.zeros(n)
+        max_T = np.zeros(n)
+        start = np.ones(n, dtype=bool)
+        iterator = range(steps)
+        if progress:
+            from tqdm import tqdm
+
+            iterator = tqdm(iterator, desc=f"{n} episodes", unit="step")
+        for k in iterator:
+            action, _ = rider.predict(obs, episode_start=start)
+            start = np.zeros(n, dtype=bool)
+            action = np.where(alive[:, None], action, 0.0).astype(np.float32)
+            obs, _, terminated, _, info = envs.step(action)
+            t = (k + 1) * dt
+            yP = np.abs(obs[:, 5]).astype(float)
+            yQ = np.abs(obs[:, 6]).astype(float)
+            y = np.maximum(yP, yQ)
+            max_yP = np.where(alive, np.maximum(max_yP, yP), max_yP)
+            max_yQ = np.where(alive, np.maximum(max_yQ, yQ), max_yQ)
+            max_phi = np.where(alive, np.maximum(max_phi, np.abs(obs[:, 0])), max_phi)
+            max_T = np.where(
+                alive, np.maximum(max_T, np.abs(np.asarray(info["T_delta"], dtype=float))), max_T
+            )
+            t_off = np.where(alive & (y > half) & np.isinf(t_off), t, t_off)
+            newly = alive & np.asarray(terminated, dtype=bool)
+            t_fall = np.where(newly, t, t_fall)
+            alive &= ~newly
+            if not alive.any():
+                break
+            if newly.any():  # keep the others going; park the fallen ones by resetting them
+                obs, _ = envs.reset(options={"reset_mask": newly, "pulses": []})
+                start = newly.copy()
+    finally:
+        envs.close()
+    return EpisodeStats(
+        speed=speeds,
+        seed=seeds,
+        fell=np.isfinite(t_fall),
+        t_fall=t_fall,
+        left_belt=np.isfinite(t_off),
+        t_off_belt=t_off,
+        max_abs_y=np.maximum(max_yP, max_yQ),
+        max_abs_y_P=max_yP,
+        max_abs_y_Q=max_yQ,
+        max_abs_phi=max_phi,
+        max_abs_torque=max_T,
+        duration=duration,
+    )
