@@ -131,7 +131,8 @@ class IdentifiedRider(LinearRider):
     >>> rider = IdentifiedRider.from_paper(252)
     >>> rider.speed, rider.n_states
     (4.25, 3)
-    >>> action, state = rider.predict(np.zeros(8))
+    >>> obs = np.zeros(8); obs[7] = 4.25  # upright at the run's speed
+    >>> action, state = rider.predict(obs)
     >>> action.shape, action.dtype
     ((1,), dtype('float32'))
     """
