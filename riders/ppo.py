@@ -1,0 +1,451 @@
+"""The PPO rider: a policy trained with Stable-Baselines3, ridden in the plain env with NumPy alone.
+
+A trained run (``train/ppo.py``) exports its policy to a small NumPy file, ``rider.npz``, that
+holds everything the rider needs and nothing SB3-specific:
+
+=================  ==============================================================================
+entry              what
+=================  ==============================================================================
+``meta``           JSON: format name and version, the training control period ``dt`` [s],
+                   ``torque_scale`` [N m], the activation, the observation-normalisation settings,
+                   the neuromuscular-lag setting, the training steps, and the training config
+``obs_mean``       (8,) running mean of the observations (SB3 ``VecNormalize.obs_rms``)
+``obs_var``        (8,) running variance of the observations
+``w0, b0, ...``    weights (out, in) and biases of the policy MLP's hidden layers, then its output
+                   layer (SB3 ``mlp_extractor.policy_net`` and ``action_net``)
+``log_std``        (1,) log standard deviation of the Gaussian policy (for stochastic actions)
+=================  ==============================================================================
+
+At each control step the rider (exactly what the training env did around the policy)
+
+1. normalises the observation ``o`` [``bikegym.envs.OBS_UNITS``]:
+   ``clip((o - obs_mean) / sqrt(obs_var + epsilon), -clip_obs, clip_obs)``;
+2. runs the MLP: ``a = W_out act(... act(W_0 o + b_0) ...) + b_out`` (the Gaussian's mean;
+   ``deterministic=False`` adds ``exp(log_std) * N(0, 1)`` from the rider's seeded generator);
+3. clips ``a`` to ``[-1, 1]`` and scales it to the command ``u = torque_scale * a`` [N m];
+4. with the neuromuscular lag (``neuromuscular`` in ``meta``), passes ``u`` through
+   :class:`riders.rl.lag.NeuromuscularLag` (reset at each episode start); the result is the
+   steer torque ``T_delta`` [N m] returned by :meth:`PPORider.predict`.
+
+Control period
+--------------
+The policy acts once per training period ``dt_train`` (default 0.02 s). The rider can ride an env
+whose control period ``dt`` divides ``dt_train`` (e.g. the env's default 0.005 s): it then
+evaluates the policy on every ``n = dt_train / dt``-th observation of an episode (the first one
+included) and holds its command for ``n`` steps; the lag, if any, is discretised at ``dt``. Give
+the env's period as ``dt`` to :meth:`PPORider.load` / :meth:`PPORider.pretrained` (or call
+:meth:`PPORider.with_dt`); a period that does not divide ``dt_train`` is refused.
+
+Neither torch nor Stable-Baselines3 is needed to load or ride (exporting a model is
+:func:`riders.rl.export.export_rider`, which needs them).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .base import OBS_DIM, Rider
+from .rl.lag import NeuromuscularLag
+
+__all__ = [
+    "RIDER_FILE",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "PRETRAINED_DIR",
+    "PPORider",
+    "save_rider_file",
+    "load_rider_file",
+]
+
+#: Name of the rider file in a run folder.
+RIDER_FILE = "rider.npz"
+#: Format name in ``meta["format"]``.
+FORMAT = "bikegym-ppo-rider"
+#: Current format version.
+FORMAT_VERSION = 1
+#: The committed pre-trained rider.
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+
+_ACTIVATIONS = {
+    "tanh": np.tanh,
+    "relu": lambda x: np.maximum(x, 0.0),
+    "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, 0.0))),
+}
+_REQUIRED_META = (
+    "format",
+    "version",
+    "dt",
+    "torque_scale",
+    "activation",
+    "n_layers",
+    "clip_obs",
+    "epsilon",
+    "neuromuscular",
+)
+
+
+def _atomic_save_npz(path: Path, arrays: Mapping[str, NDArray]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_rider_file(
+    path: str | os.PathLike, meta: Mapping[str, Any], arrays: Mapping[str, ArrayLike]
+) -> Path:
+    """Write a rider file (module docstring) atomically; returns its path.
+
+    Parameters
+    ----------
+    path : path-like
+        the ``.npz`` file to write
+    meta : mapping
+        JSON-able metadata with at least the keys the loader requires (``dt``, ``torque_scale``,
+        ``activation``, ``n_layers``, ``clip_obs``, ``epsilon``, ``neuromuscular``)
+    arrays : mapping
+        ``obs_mean``, ``obs_var``, ``w0, b0, ..., w{n-1}, b{n-1}``, ``log_std``
+    """
+    meta = {"format": FORMAT, "version": FORMAT_VERSION, **dict(meta)}
+    out = {k: np.asarray(v) for k, v in arrays.items()}
+    out["meta"] = np.array(json.dumps(meta, sort_keys=True))
+    _validate(meta, out, str(path))
+    path = Path(path)
+    _atomic_save_npz(path, out)
+    return path
+
+
+def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str) -> None:
+    def bad(msg: str) -> ValueError:
+        return ValueError(f"{where} is not a valid PPO rider file: {msg}")
+
+    if meta.get("format") != FORMAT:
+        raise bad(f"meta format is {meta.get('format')!r}, expected {FORMAT!r}")
+    if meta.get("version") != FORMAT_VERSION:
+        raise bad(f"format version {meta.get('version')!r} is not supported (expected {FORMAT_VERSION})")
+    missing = [k for k in _REQUIRED_META if k not in meta]
+    if missing:
+        raise bad(f"meta lacks {missing}")
+    if meta["activation"] not in _ACTIVATIONS:
+        raise bad(f"activation {meta['activation']!r} is not one of {sorted(_ACTIVATIONS)}")
+    n = meta["n_layers"]
+    if not isinstance(n, int) or n < 1:
+        raise bad(f"n_layers must be a positive integer, got {n!r}")
+    names = ["obs_mean", "obs_var", "log_std"] + [f"{p}{i}" for i in range(n) for p in ("w", "b")]
+    missing = [k for k in names if k not in arrays]
+    if missing:
+        raise bad(f"arrays {missing} are missing")
+    if arrays["obs_mean"].shape != (OBS_DIM,) or arrays["obs_var"].shape != (OBS_DIM,):
+        raise bad(
+            f"obs_mean and obs_var must have shape ({OBS_DIM},), got {arrays['obs_mean'].shape}, {arrays['obs_var'].shape}"
+        )
+    width = OBS_DIM
+    for i in range(n):
+        w, b = arrays[f"w{i}"], arrays[f"b{i}"]
+        if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
+            raise bad(f"layer {i}: weight {w.shape} and bias {b.shape} do not take an input of width {width}")
+        width = w.shape[0]
+    if width != 1:
+        raise bad(f"the output layer must have 1 output (the normalised steer torque), got {width}")
+    if arrays["log_std"].shape != (1,):
+        raise bad(f"log_std must have shape (1,), got {arrays['log_std'].shape}")
+    for k in names:
+        if not np.all(np.isfinite(arrays[k])):
+            raise bad(f"array {k} holds non-finite values")
+    if not np.all(arrays["obs_var"] >= 0):
+        raise bad("obs_var holds negative values")
+    dt, scale = meta["dt"], meta["torque_scale"]
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise bad(f"dt must be a positive control period [s], got {dt!r}")
+    if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+        raise bad(f"torque_scale must be a positive torque [N m], got {scale!r}")
+
+
+def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
+    """Read and validate a rider file: ``(meta, arrays)``.
+
+    Raises
+    ------
+    FileNotFoundError
+        if ``path`` does not exist.
+    ValueError
+        if it is not a readable ``.npz`` rider file or its contents are inconsistent (the
+        message names the file and what is wrong).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"PPO rider file {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.array(data[k]) for k in data.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
+        raise ValueError(
+            f"{str(path)!r} is not a valid PPO rider file (corrupt or not an .npz archive): {exc}"
+        ) from None
+    if "meta" not in arrays:
+        raise ValueError(f"{str(path)!r} is not a valid PPO rider file: it has no 'meta' entry")
+    try:
+        meta = json.loads(str(arrays.pop("meta")))
+    except json.JSONDecodeError as exc:
+        raise ValueError(
+            f"{str(path)!r} is not a valid PPO rider file: its meta is not JSON ({exc})"
+        ) from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{str(path)!r} is not a valid PPO rider file: its meta is not a JSON object")
+    _validate(meta, arrays, repr(str(path)))
+    return meta, arrays
+
+
+def _hold_steps(train_dt: float, dt: float) -> int:
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive control period [s], got {dt!r}")
+    n = round(train_dt / dt)
+    if n < 1 or abs(n * dt - train_dt) > 1e-9 * train_dt:
+        choices = ", ".join(f"{train_dt / k:g}" for k in (1, 2, 4))
+        raise ValueError(
+            f"this PPO rider was trained at a control period of {train_dt:g} s and can ride an env whose "
+            f"period divides it (e.g. {choices} s); got dt = {dt!r} s"
+        )
+    return int(n)
+
+
+class PPORider(Rider):
+    """A learned rider (module docstring): an exported PPO policy that answers ``predict``.
+
+    Build one with :meth:`load` (a run folder or a rider file) or :meth:`pretrained`.
+
+    Parameters
+    ----------
+    meta : mapping
+        the rider file's metadata
+    arrays : mapping
+        the rider file's arrays
+    dt : float, optional
+        control period [s] of the env it will ride; must divide the training period ``meta["dt"]``
+        (default: the training period)
+    seed : int, optional
+        seeds the generator of stochastic actions (``deterministic=False``)
+    name : str
+        label for logs and tables
+
+    Attributes
+    ----------
+    dt : float
+        the control period [s] it rides at
+    train_dt : float
+        the control period [s] the policy was trained at
+    hold : int
+        env steps per policy evaluation, ``train_dt / dt``
+    torque_scale : float
+        command [N m] of a policy action of 1
+    neuromuscular : dict or None
+        ``{"wc": ..., "zeta": ...}`` if the command passes through the neuromuscular lag
+
+    Examples
+    --------
+    >>> import gymnasium as gym, bikegym  # doctest: +SKIP
+    >>> rider = PPORider.pretrained(dt=0.005)  # doctest: +SKIP
+    >>> env = gym.make("bikegym/Treadmill-v0", speed=4.3)  # doctest: +SKIP
+    >>> obs, _ = env.reset(seed=0)  # doctest: +SKIP
+    >>> action, _ = rider.predict(obs, episode_start=[True])  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        meta: Mapping[str, Any],
+        arrays: Mapping[str, ArrayLike],
+        dt: float | None = None,
+        seed: int | None = None,
+        name: str = "PPO",
+    ) -> None:
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        meta = {"format": FORMAT, "version": FORMAT_VERSION, **dict(meta)}
+        _validate(meta, arrays, "PPORider(meta, arrays)")
+        self.meta = meta
+        self.name = name
+        self.train_dt = float(meta["dt"])
+        self.dt = self.train_dt if dt is None else float(dt)
+        self.hold = _hold_steps(self.train_dt, self.dt)
+        self.torque_scale = float(meta["torque_scale"])
+        nm = meta["neuromuscular"]
+        self.neuromuscular = None if not nm else {"wc": float(nm["wc"]), "zeta": float(nm["zeta"])}
+        self._act_fn = _ACTIVATIONS[meta["activation"]]
+        n = int(meta["n_layers"])
+        self._layers = [
+            (arrays[f"w{i}"].astype(np.float64), arrays[f"b{i}"].astype(np.float64)) for i in range(n)
+        ]
+        self._mean = arrays["obs_mean"].astype(np.float64)
+        self._inv_std = 1.0 / np.sqrt(arrays["obs_var"].astype(np.float64) + float(meta["epsilon"]))
+        self._clip_obs = float(meta["clip_obs"])
+        self._log_std = arrays["log_std"].astype(np.float64)
+        self._arrays = arrays
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        self._sample = False
+        self._lag: NeuromuscularLag | None = None
+        self._count: NDArray[np.int64] | None = None
+        self._held: NDArray[np.float64] | None = None
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    def load(
+        cls, path: str | os.PathLike, dt: float | None = None, seed: int | None = None, name: str = "PPO"
+    ) -> PPORider:
+        """Load a rider from a run folder (its ``rider.npz``) or from a rider file.
+
+        Parameters
+        ----------
+        path : path-like
+            a run folder written by ``train/ppo.py`` or a ``.npz`` rider file (e.g. a checkpoint's)
+        dt : float, optional
+            control period [s] of the env to ride (see the class docstring)
+
+        Raises
+        ------
+        FileNotFoundError
+            if the folder has no rider file or the file does not exist.
+        ValueError
+            if the file is corrupt or inconsistent, or ``dt`` does not divide the training period.
+        """
+        path = Path(path)
+        if path.is_dir():
+            file = path / RIDER_FILE
+            if not file.is_file():
+                raise FileNotFoundError(
+                    f"run folder {str(path)!r} has no {RIDER_FILE} (a run writes it at each checkpoint and at the end "
+                    f"of training; riders.rl.export.export_run({str(path)!r}) makes one from model.zip)"
+                )
+            path = file
+        meta, arrays = load_rider_file(path)
+        return cls(meta, arrays, dt=dt, seed=seed, name=name)
+
+    @classmethod
+    def pretrained(cls, dt: float | None = None, seed: int | None = None) -> PPORider:
+        """The small pre-trained rider committed under ``riders/pretrained/`` (see ``docs/ppo.md``)."""
+        return cls.load(PRETRAINED_DIR, dt=dt, seed=seed, name="PPO (pretrained)")
+
+    def with_dt(self, dt: float) -> PPORider:
+        """A copy of this rider that rides an env of control period ``dt`` [s]."""
+        return type(self)(self.meta, self._arrays, dt=dt, seed=self._seed, name=self.name)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write this rider's file (atomically) to ``path`` (a folder gets ``rider.npz``)."""
+        path = Path(path)
+        if path.is_dir() or not path.suffix:
+            path = path / RIDER_FILE
+        meta = {k: v for k, v in self.meta.items() if k not in ("format", "version")}
+        return save_rider_file(path, meta, self._arrays)
+
+    # -- the policy ----------------------------------------------------------------------------
+    def normalize(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """Normalised observations (step 1 of the module docstring), shape (n, 8)."""
+        z = (np.asarray(obs, dtype=np.float64) - self._mean) * self._inv_std
+        return np.clip(z, -self._clip_obs, self._clip_obs)
+
+    def policy_mean(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """The policy's mean action (before clipping) for raw observations (n, 8): shape (n,)."""
+        h = self.normalize(obs)
+        for w, b in self._layers[:-1]:
+            h = self._act_fn(h @ w.T + b)
+        w, b = self._layers[-1]
+        return (h @ w.T + b)[:, 0]
+
+    def command(self, obs: ArrayLike, deterministic: bool = True) -> NDArray[np.float64]:
+        """The command ``u`` [N m], shape (n,), before any lag (steps 1-3 of the module docstring)."""
+        a = self.policy_mean(obs)
+        if not deterministic:
+            a = a + np.exp(self._log_std[0]) * self._rng.standard_normal(a.shape)
+        return self.torque_scale * np.clip(a, -1.0, 1.0)
+
+    # -- Rider interface -----------------------------------------------------------------------
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: tuple[NDArray, ...] | None = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], tuple[NDArray, ...] | None]:
+        """Steer torque [N m] for one observation (8,) or a batch (n, 8); see :meth:`riders.base.Rider.predict`.
+
+        ``state`` is ``(count, held, lag)`` with shapes (n,), (n,), (n, 2): env steps since the
+        episode start, the held command [N m] and the lag state. ``deterministic=False`` samples
+        the Gaussian policy from the rider's seeded generator.
+        """
+        self._sample = not deterministic
+        return super().predict(observation, state, episode_start, deterministic)
+
+    def reset(self) -> None:
+        self._lag = None
+        self._count = None
+        self._held = None
+
+    def _fresh(self, n: int) -> None:
+        self._count = np.zeros(n, dtype=np.int64)
+        self._held = np.zeros(n)
+        self._lag = (
+            NeuromuscularLag(n, self.dt, self.neuromuscular["wc"], self.neuromuscular["zeta"])
+            if self.neuromuscular
+            else None
+        )
+
+    def _act(self, obs, state, episode_start):
+        n = obs.shape[0]
+        if state is not None:
+            if len(state) != 3:
+                raise ValueError(
+                    "state must be the (count, held command, lag state) triple returned by predict"
+                )
+            count, held, z = (np.array(s) for s in state)
+            if count.shape != (n,) or held.shape != (n,) or z.shape != (n, 2):
+                raise ValueError(
+                    f"state must have shapes ({n},), ({n},), ({n}, 2); got {count.shape}, {held.shape}, {z.shape}"
+                )
+            self._fresh(n)
+            self._count, self._held = count.astype(np.int64), held.astype(np.float64)
+            if self._lag is not None:
+                self._lag.z = z.astype(np.float64)
+        elif self._count is None:
+            self._fresh(n)
+        elif self._count.shape[0] != n:
+            if episode_start is None or not episode_start.all():
+                raise ValueError(
+                    f"the batch size changed from {self._count.shape[0]} to {n} without a new episode on every "
+                    "row; call reset() or pass episode_start=True for all rows"
+                )
+            self._fresh(n)
+        if episode_start is not None and episode_start.any():
+            self._count[episode_start] = 0
+            self._held[episode_start] = 0.0
+            if self._lag is not None:
+                self._lag.reset(episode_start)
+        due = self._count % self.hold == 0
+        if due.all():
+            self._held = self.command(obs, deterministic=not self._sample)
+        elif due.any():
+            self._held[due] = self.command(obs[due], deterministic=not self._sample)
+        self._count += 1
+        T = self._lag.step(self._held) if self._lag is not None else self._held.copy()
+        z = self._lag.z.copy() if self._lag is not None else np.zeros((n, 2))
+        return T, (self._count.copy(), self._held.copy(), z)
+
+    def __repr__(self) -> str:
+        arch = [w.shape[0] for w, _ in self._layers[:-1]]
+        lag = "with neuromuscular lag" if self.neuromuscular else "no lag"
+        return f"PPORider(name={self.name!r}, hidden={arch}, train_dt={self.train_dt:g} s, dt={self.dt:g} s, {lag})"

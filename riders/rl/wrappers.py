@@ -1,0 +1,305 @@
+"""Batched training wrappers of the treadmill vector env (NumPy; no torch, no SB3).
+
+Each wrapper is a :class:`gymnasium.vector.VectorWrapper` over a
+:class:`bikegym.envs.TreadmillVectorEnv` (or another of these wrappers) in the ``SAME_STEP``
+autoreset mode -- the semantics of Stable-Baselines3, where a sub-env that ends is reset within
+the step, its last observation and info are in ``info["final_obs"]`` and ``info["final_info"]``,
+and the next action already belongs to the new episode. Per-episode wrapper state (the lag) is
+reset at that moment for exactly the sub-envs that ended.
+
+The training stack built by :func:`riders.rl.training.make_training_env`, from the env outwards:
+
+1. :class:`NeuromuscularLagWrapper` (option ``neuromuscular``): the action is the rider's
+   command [N m]; the handlebar gets ``G_nm`` of it (:mod:`riders.rl.lag`).
+2. :class:`LQRCostReward` (option ``lqr_cost``): the reward is minus a quadratic LQR cost of the
+   true state and the applied torque, plus an alive bonus.
+3. :class:`ScaledAction`: the policy acts in ``[-1, 1]``; the command is ``torque_scale`` times it.
+
+Sensor noise is the env's own ``obs_noise`` (every rider sees the same noise model).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
+from gymnasium.vector.utils import batch_space
+from numpy.typing import ArrayLike, NDArray
+
+from riders.controller import WC_DEFAULT, ZETA_DEFAULT
+
+from .lag import NeuromuscularLag
+
+__all__ = [
+    "ScaledAction",
+    "FixedObsNormalization",
+    "NeuromuscularLagWrapper",
+    "LQRCostReward",
+    "LQR_STATE_KEYS",
+    "require_same_step",
+    "ended_values",
+]
+
+#: Info keys of the LQR state ``[phi_dot, delta_dot, phi, delta]`` (``int delta`` is integrated here).
+LQR_STATE_KEYS = ("phi_dot", "delta_dot", "phi", "delta")
+
+
+def require_same_step(env: VectorEnv, who: str) -> None:
+    """Raise ``ValueError`` unless ``env`` autoresets in ``SAME_STEP`` mode."""
+    mode = env.metadata.get("autoreset_mode")
+    if mode != AutoresetMode.SAME_STEP:
+        raise ValueError(
+            f"{who} needs a vector env with autoreset_mode SAME_STEP (SB3's semantics), got {mode!r}; "
+            "create it with TreadmillVectorEnv(..., autoreset_mode='SameStep')"
+        )
+
+
+def ended_values(info: Mapping[str, Any], key: str, done: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """The value of a step-info ``key`` for every sub-env: its own entry, or the ended episode's.
+
+    In ``SAME_STEP`` mode the info of a sub-env that ended holds its *new* episode; the step's
+    values are in ``info["final_info"]``.
+    """
+    value = np.array(info[key], dtype=np.float64)
+    if done.any():
+        final = info["final_info"]
+        value[done] = np.asarray(final[key], dtype=np.float64)[done]
+    return value
+
+
+class ScaledAction(VectorWrapper):
+    """Policy actions in ``[-1, 1]`` scaled to the command ``torque_scale * a`` [N m].
+
+    Actions outside ``[-1, 1]`` are clipped to it (SB3's PPO clips to the action space before
+    stepping, so this is a safeguard, documented rather than silent).
+
+    Parameters
+    ----------
+    env : VectorEnv
+        with actions of shape (N, 1) in N m
+    torque_scale : float
+        command [N m] of an action of 1
+    """
+
+    def __init__(self, env: VectorEnv, torque_scale: float) -> None:
+        super().__init__(env)
+        if not (math.isfinite(torque_scale) and torque_scale > 0):
+            raise ValueError(f"torque_scale must be a positive torque [N m], got {torque_scale!r}")
+        self.torque_scale = float(torque_scale)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def step(self, actions: ArrayLike):
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 1):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, 1) (normalised steer torques in [-1, 1]), got {a.shape}"
+            )
+        return self.env.step(self.torque_scale * np.clip(a, -1.0, 1.0))
+
+
+class FixedObsNormalization(VectorWrapper):
+    """Observations normalised by fixed physical scales: ``(obs - offset) / scale``.
+
+    The alternative to SB3's running ``VecNormalize`` statistics (config ``normalize.obs_scale``):
+    a fixed, documented scale per component keeps the policy's input well conditioned from the
+    first step (the running statistics of ``psi`` and ``y_P`` start near zero and blow those
+    components up). ``info["final_obs"]`` is transformed alike. The rider file stores the
+    scales as ``obs_mean = offset``, ``obs_var = scale^2 - epsilon``.
+
+    Parameters
+    ----------
+    env : VectorEnv
+    offset : array_like, shape (8,)
+        in the units of ``bikegym.envs.OBS_UNITS``
+    scale : array_like, shape (8,)
+        positive, same units
+    """
+
+    def __init__(self, env: VectorEnv, offset: ArrayLike, scale: ArrayLike) -> None:
+        super().__init__(env)
+        offset = np.asarray(offset, dtype=np.float64)
+        scale = np.asarray(scale, dtype=np.float64)
+        dim = env.single_observation_space.shape
+        if offset.shape != dim or scale.shape != dim:
+            raise ValueError(f"offset and scale must have shape {dim}, got {offset.shape} and {scale.shape}")
+        if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
+            raise ValueError(
+                f"offset must be finite and scale positive, got {offset.tolist()} and {scale.tolist()}"
+            )
+        self.offset, self.scale = offset, scale
+
+    def _t(self, obs: ArrayLike) -> NDArray[np.float32]:
+        return ((np.asarray(obs, dtype=np.float64) - self.offset) / self.scale).astype(np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._t(obs), info
+
+    def step(self, actions: ArrayLike):
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        if "final_obs" in info:
+            final = info["final_obs"].copy()
+            for i in np.flatnonzero(info["_final_obs"]):
+                final[i] = self._t(final[i])
+            info["final_obs"] = final
+        return self._t(obs), reward, terminated, truncated, info
+
+
+class NeuromuscularLagWrapper(VectorWrapper):
+    """The action is the rider's command [N m]; the env gets it through ``G_nm`` (batched).
+
+    The lag is discretised at the env's control period (:class:`riders.rl.lag.NeuromuscularLag`)
+    and its state is zeroed for every sub-env at ``reset`` and whenever its episode ends.
+    ``info["command"]`` holds the command of the step (the env's ``T_delta`` is the handlebar torque).
+
+    Parameters
+    ----------
+    env : VectorEnv
+        ``SAME_STEP`` autoreset, with ``env.unwrapped.dt`` the control period [s]
+    wc, zeta : float
+        cut-off [rad/s] and damping ratio of ``G_nm``
+    """
+
+    def __init__(self, env: VectorEnv, wc: float = WC_DEFAULT, zeta: float = ZETA_DEFAULT) -> None:
+        super().__init__(env)
+        require_same_step(env, "NeuromuscularLagWrapper")
+        self.lag = NeuromuscularLag(self.num_envs, float(env.unwrapped.dt), wc, zeta)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        mask = (
+            None
+            if not options or "reset_mask" not in options
+            else np.asarray(options["reset_mask"], dtype=bool)
+        )
+        self.lag.reset(mask)
+        return obs, info
+
+    def step(self, actions: ArrayLike):
+        u = np.asarray(actions, dtype=np.float64)
+        if u.shape != (self.num_envs, 1):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, 1) (steer commands [N m]), got {u.shape}"
+            )
+        if not np.all(np.isfinite(u)):
+            raise ValueError("actions must be finite steer commands [N m]")
+        T = self.lag.step(u[:, 0])
+        obs, reward, terminated, truncated, info = self.env.step(T[:, None])
+        info["command"] = u[:, 0].copy()
+        info["_command"] = np.ones(self.num_envs, dtype=bool)
+        self.lag.reset(terminated | truncated)
+        return obs, reward, terminated, truncated, info
+
+
+class LQRCostReward(VectorWrapper):
+    """Reward = alive bonus minus a quadratic LQR cost of the true state and the applied torque.
+
+    With ``x = [phi_dot, delta_dot, phi, delta, int delta]`` (Table 4's order; the true state from
+    the env's info, never the noisy observation) after the step and ``u`` the handlebar torque
+    ``T_delta`` [N m] applied over it, the step pays::
+
+        r_k = dt * (alive_bonus * (1 - terminated) - (x' Q x + u R u) / scale) - fall_penalty * terminated
+
+    ``int delta`` [rad s] is integrated by the trapezoidal rule on the control-period samples of the
+    true steer angle, from 0 at each episode start. The bonus is a constant per step while riding:
+    among policies that never fall it changes every return by the same amount, so it leaves the
+    LQR optimum unchanged (up to PPO's discount), while it keeps falling from being a way to stop
+    paying the cost. The named terms are ``info["reward_terms"]["lqr_cost"]`` (``x'Qx + uRu``) and
+    ``info["reward_terms"]["alive_bonus"]``.
+
+    Parameters
+    ----------
+    env : VectorEnv
+        ``SAME_STEP`` autoreset treadmill vector env (or a wrapper of it)
+    Q : array_like, shape (5,) or (5, 5)
+        state weights (diagonal or full, symmetric positive semi-definite)
+    R : float
+        torque weight [1/(N m)^2], positive
+    scale : float
+        divides the cost (the reward's unit), positive
+    alive_bonus : float
+        paid per second while riding [1/s]
+    fall_penalty : float
+        paid once on termination, non-negative
+    """
+
+    def __init__(
+        self,
+        env: VectorEnv,
+        Q: ArrayLike,
+        R: float,
+        scale: float = 1.0,
+        alive_bonus: float = 1.0,
+        fall_penalty: float = 0.0,
+    ) -> None:
+        super().__init__(env)
+        require_same_step(env, "LQRCostReward")
+        Q = np.asarray(Q, dtype=np.float64)
+        if Q.shape == (5,):
+            Q = np.diag(Q)
+        if Q.shape != (5, 5) or not np.all(np.isfinite(Q)):
+            raise ValueError(
+                f"Q must be 5 diagonal weights or a 5 x 5 matrix on [phi_dot, delta_dot, phi, delta, int delta], got shape {Q.shape}"
+            )
+        if not np.allclose(Q, Q.T) or np.linalg.eigvalsh(0.5 * (Q + Q.T)).min() < -1e-12 * max(
+            1.0, np.abs(Q).max()
+        ):
+            raise ValueError("Q must be symmetric positive semi-definite")
+        for name, value, positive in (
+            ("R", R, True),
+            ("scale", scale, True),
+            ("fall_penalty", fall_penalty, False),
+        ):
+            if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
+                raise ValueError(
+                    f"{name} must be {'positive' if positive else 'non-negative'} and finite, got {value!r}"
+                )
+        if not math.isfinite(alive_bonus):
+            raise ValueError(f"alive_bonus must be finite [1/s], got {alive_bonus!r}")
+        self.Q, self.R = Q, float(R)
+        self.scale, self.alive_bonus, self.fall_penalty = (
+            float(scale),
+            float(alive_bonus),
+            float(fall_penalty),
+        )
+        self.dt = float(env.unwrapped.dt)
+        self._int_delta = np.zeros(self.num_envs)
+        self._delta = np.zeros(self.num_envs)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        mask = np.ones(self.num_envs, dtype=bool)
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"], dtype=bool)
+        self._int_delta[mask] = 0.0
+        self._delta[mask] = np.asarray(info["delta"], dtype=np.float64)[mask]
+        return obs, info
+
+    def cost(self, x: NDArray, u: NDArray) -> NDArray[np.float64]:
+        """``x' Q x + u R u`` for states (N, 5) and torques (N,)."""
+        return np.einsum("ni,ij,nj->n", x, self.Q, x) + self.R * u * u
+
+    def step(self, actions: ArrayLike):
+        obs, _, terminated, truncated, info = self.env.step(actions)
+        done = terminated | truncated
+        delta = ended_values(info, "delta", done)
+        self._int_delta = self._int_delta + 0.5 * self.dt * (self._delta + delta)
+        x = np.stack([ended_values(info, k, done) for k in LQR_STATE_KEYS] + [self._int_delta], axis=1)
+        u = ended_values(info, "T_delta", done)
+        cost = self.cost(x, u)
+        alive = 1.0 - terminated
+        reward = self.dt * (self.alive_bonus * alive - cost / self.scale) - self.fall_penalty * terminated
+        terms = info.setdefault("reward_terms", {})
+        terms["lqr_cost"], terms["_lqr_cost"] = cost, np.ones(self.num_envs, dtype=bool)
+        terms["alive_bonus"], terms["_alive_bonus"] = alive, np.ones(self.num_envs, dtype=bool)
+        # new episodes start with int delta = 0 and their first steer angle
+        self._delta = delta
+        if done.any():
+            self._int_delta[done] = 0.0
+            self._delta[done] = np.asarray(info["delta"], dtype=np.float64)[done]
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,71 @@
+"""Train a PPO rider on bikegym/Treadmill-v0 (thin CLI over :func:`riders.rl.training.train`).
+
+Examples
+--------
+::
+
+    python train/ppo.py --config train/ppo.yaml --out runs/ppo
+    python train/ppo.py --config train/ppo.yaml --out runs/lag -s options.neuromuscular=true
+    python train/ppo.py --config train/ppo.yaml --out runs/lqr252 -s options.lqr_cost={run_id: 252} -s env.speed=4.25
+    python train/ppo.py --out runs/ppo --resume -s total_timesteps=3000000
+
+See ``docs/ppo.md`` for the configuration keys and the run folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(description="Train a PPO rider on bikegym/Treadmill-v0.")
+    parser.add_argument(
+        "--config", default=None, help="YAML file keyed by env id (default: built-in defaults)"
+    )
+    parser.add_argument("--env-id", default="bikegym/Treadmill-v0", help="section of the config file to read")
+    parser.add_argument("--out", required=True, help="run folder to create (or to continue with --resume)")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue the run in --out from its latest model"
+    )
+    parser.add_argument(
+        "-s",
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. -s ppo.learning_rate=1e-3 -s env.num_envs=32 (value parsed as YAML)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    from riders.rl.config import ConfigError, load_config
+    from riders.rl.training import train
+
+    try:
+        if args.resume:
+            if args.config is not None:
+                parser.error("--resume uses the run's saved config.yaml; do not pass --config")
+            out = train(
+                None,
+                args.out,
+                resume=True,
+                overrides=args.overrides,
+                progress=not args.no_progress,
+                argv=["train/ppo.py", *argv],
+            )
+        else:
+            config = load_config(args.config, args.env_id, args.overrides)
+            out = train(config, args.out, progress=not args.no_progress, argv=["train/ppo.py", *argv])
+    except (ConfigError, FileNotFoundError, FileExistsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"trained rider: {out}/rider.npz (load with riders.PPORider.load({str(out)!r}))")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
