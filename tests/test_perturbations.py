@@ -61,8 +61,8 @@ def test_pulse_shorter_than_a_step_may_have_no_sample():
 def test_pulse_track_walks_a_fixed_schedule_and_skips_empty_pulses():
     rng = np.random.default_rng(0)
     track = PulseTrack(validate_pulses([(0.0101, 0.001, 1.0), (0.1, 0.02, 5.0)]), H)
-    track.advance(rng)
-    assert (track.k0, track.k_end) == (20, 24)
+    assert (track.k0, track.k_end) == (20, 24)  # loaded at once, the empty first pulse skipped
+    assert_array_equal(track.values, sample_pulse(0.1, 0.02, 5.0, H)[1])
     track.advance(rng)
     assert track.k0 == track.k_end == NO_PULSE
     assert len(track.pulses) == 2
@@ -160,12 +160,17 @@ def test_custom_ranges_are_respected():
 
 
 def test_env_first_pulses_follow_the_distribution():
-    """The env draws its pulses from np_random: 3000 resets' first pulses."""
-    env = TreadmillEnv()
+    """The env draws its pulses from np_random, the first one 5 s after the reset."""
+    env = TreadmillEnv(speed=7.0, dt=0.1, terminate_off_belt=False)
     env.reset(seed=7)
     first = []
-    for _ in range(3000):
+    for _ in range(1500):
         env.reset()
+        assert len(env.pulses) == 0
+        for _ in range(50):  # 5 s: the earliest start of a first pulse
+            env.step(np.zeros(1))
+        assert len(env.pulses) == 0
+        env.step(np.zeros(1))
         first.append(env.pulses[0])
     first = np.array(first)
     assert _uniform_p(first[:, 0], 5.0, 10.0) > ALPHA

@@ -221,7 +221,7 @@ class EpisodeStart(NamedTuple):
     speed: float  # [m/s]
     x0: tuple[float, ...]  # initial augmented state
     noise_seed: int  # seeds the episode's sensor-noise generator
-    track: PulseTrack  # its pulses, the first already loaded
+    track: PulseTrack  # its pulses
 
 
 def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -244,11 +244,13 @@ def draw_episode(
 ) -> EpisodeStart:
     """Draw the start of an episode from ``rng`` in a fixed order.
 
-    1. the speed, uniform on ``config.speed_range`` (no draw if fixed or given as ``speed``);
+    1. the speed, uniform on ``config.speed_range``: ``low + (high - low) * rng.random()``
+       (no draw if fixed or given as ``speed``);
     2. if ``config.initial_noise > 0``: ``phi, delta, phi_dot, delta_dot`` uniform on
        ``[-initial_noise, initial_noise]`` (``psi = y_P = 0``);
-    3. one integer seeding the episode's sensor-noise generator (always drawn);
-    4. the first random pulse (if the schedule is random).
+    3. one 64-bit integer (``rng.bit_generator.random_raw()``) seeding the episode's
+       sensor-noise generator (always drawn, so that noise settings do not change the rest);
+    Random pulses are drawn later, as the episode reaches them (:class:`~.perturbations.PulseTrack`).
 
     Parameters
     ----------
@@ -261,19 +263,17 @@ def draw_episode(
     """
     if speed is None:
         lo, hi = config.speed_range
-        speed = lo if lo == hi else float(rng.uniform(lo, hi))
+        speed = lo if lo == hi else lo + (hi - lo) * rng.random()
     if config.initial_noise > 0:
         a = config.initial_noise
         x0 = tuple(float(u) for u in rng.uniform(-a, a, size=4)) + (0.0, 0.0)
     else:
         x0 = (0.0,) * 6
-    noise_seed = int(rng.integers(0, 2**63 - 1))
+    noise_seed = int(rng.bit_generator.random_raw())
     source = config.pulses if isinstance(pulses, str) else pulses
     if source is None:
         source = np.zeros((0, 3))
-    track = PulseTrack(source, config.physics_dt)
-    track.advance(rng)
-    return EpisodeStart(float(speed), x0, noise_seed, track)
+    return EpisodeStart(speed, x0, noise_seed, PulseTrack(source, config.physics_dt))
 
 
 def reset_pulses(options: Mapping[str, Any]) -> NDArray | str:

@@ -21,8 +21,9 @@ interval      uniform on ``interval = (5, 10)``       s
 ============  ======================================  =====
 
 The interval is the time from one pulse's start to the next one's; the first pulse starts one
-interval after the reset. The pulses are drawn one at a time, as the episode reaches them, from
-the env's ``np_random`` (:func:`draw_pulse`), so an episode of any length has them.
+interval after the reset. The pulses are drawn one at a time from the env's ``np_random``
+(:func:`draw_pulse`) as the episode reaches them (:class:`PulseTrack`), so an episode of any
+length has them.
 
 **Sampling.** The env holds the force constant over each physics step ``[k h, (k + 1) h)`` at
 its value at the step's midpoint ``(k + 1/2) h`` (:func:`sample_pulse`); this held value is the
@@ -31,6 +32,7 @@ its value at the step's midpoint ``(k + 1/2) h`` (:func:`sample_pulse`); this he
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -47,6 +49,8 @@ __all__ = [
     "draw_schedule",
     "validate_pulses",
     "sample_pulse",
+    "pulse_steps",
+    "pulse_values",
     "sampled_force",
     "pulse_force",
     "NO_PULSE",
@@ -112,12 +116,11 @@ def draw_pulse(rng: np.random.Generator, previous_start: float, dist: PulseDistr
     Draws four uniforms ``u = rng.random(4)``: the interval, the duration, the peak magnitude,
     and the sign (``+`` if ``u[3] < 0.5``).
     """
-    u = rng.random(4)
-    interval = dist.interval[0] + (dist.interval[1] - dist.interval[0]) * float(u[0])
-    duration = dist.duration[0] + (dist.duration[1] - dist.duration[0]) * float(u[1])
-    magnitude = dist.peak[0] + (dist.peak[1] - dist.peak[0]) * float(u[2])
-    sign = 1.0 if u[3] < 0.5 else -1.0
-    return Pulse(previous_start + interval, duration, sign * magnitude)
+    u0, u1, u2, u3 = rng.random(4).tolist()
+    interval = dist.interval[0] + (dist.interval[1] - dist.interval[0]) * u0
+    duration = dist.duration[0] + (dist.duration[1] - dist.duration[0]) * u1
+    magnitude = dist.peak[0] + (dist.peak[1] - dist.peak[0]) * u2
+    return Pulse(previous_start + interval, duration, magnitude if u3 < 0.5 else -magnitude)
 
 
 def draw_schedule(rng: np.random.Generator, horizon: float, dist: PulseDistribution | None = None) -> NDArray:
@@ -175,6 +178,30 @@ def validate_pulses(pulses: object) -> NDArray:
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
+def _first_midpoint_at_or_after(time: float, h: float) -> int:
+    """Smallest k >= 0 with (k + 1/2) h >= time, in the floating point of :func:`sample_pulse`."""
+    k = max(0, math.ceil(time / h - 0.5))
+    while k > 0 and (k - 1 + 0.5) * h >= time:
+        k -= 1
+    while (k + 0.5) * h < time:
+        k += 1
+    return k
+
+
+def pulse_steps(start: float, duration: float, physics_dt: float) -> tuple[int, int]:
+    """The physics steps ``k0 <= k < k_end`` whose midpoints ``(k + 1/2) h`` lie in the pulse."""
+    k0 = _first_midpoint_at_or_after(start, physics_dt)
+    return k0, max(k0, _first_midpoint_at_or_after(start + duration, physics_dt))
+
+
+def pulse_values(
+    start: float, duration: float, peak: float, k0: int, k_end: int, physics_dt: float
+) -> NDArray:
+    """The half sine at the midpoints of steps ``k0 .. k_end - 1`` [N], shape (k_end - k0,)."""
+    tm = (np.arange(k0, k_end) + 0.5) * physics_dt
+    return peak * np.sin(np.pi * ((tm - start) / duration))
+
+
 def sample_pulse(start: float, duration: float, peak: float, physics_dt: float) -> tuple[int, NDArray]:
     """The held force samples of one pulse: its midpoint values on the physics grid.
 
@@ -191,21 +218,14 @@ def sample_pulse(start: float, duration: float, peak: float, physics_dt: float) 
     -------
     k0 : int
         first physics step ``k`` whose midpoint ``(k + 1/2) h`` lies in ``[start, start + duration)``
+        (:data:`NO_PULSE` if none does: a pulse shorter than ``h`` may fall between midpoints)
     values : ndarray, shape (L,)
-        the force [N] held over steps ``k0 .. k0 + L - 1`` (L may be 0 for a pulse shorter than ``h``)
+        the force [N] held over steps ``k0 .. k0 + L - 1``
     """
-    h = float(physics_dt)
-    end = start + duration
-    first = max(0, math.floor(start / h - 0.5) - 1)
-    last = math.ceil(end / h) + 1
-    k = np.arange(first, last + 1)
-    tm = (k + 0.5) * h
-    inside = (tm >= start) & (tm < end)
-    if not inside.any():
+    k0, k_end = pulse_steps(start, duration, physics_dt)
+    if k_end == k0:
         return NO_PULSE, np.zeros(0)
-    k_in = k[inside]
-    values = peak * np.sin(np.pi * ((tm[inside] - start) / duration))
-    return int(k_in[0]), values
+    return k0, pulse_values(start, duration, peak, k0, k_end, physics_dt)
 
 
 def sampled_force(pulses: ArrayLike, num_samples: int, physics_dt: float) -> NDArray:
@@ -229,12 +249,20 @@ def pulse_force(t: ArrayLike, pulses: ArrayLike) -> NDArray:
     return w
 
 
+@functools.lru_cache(maxsize=64)
+def _first_draw_step(interval_low: float, physics_dt: float) -> int:
+    return _first_midpoint_at_or_after(interval_low, physics_dt)
+
+
 class PulseTrack:
     """The pulses of one episode as the physics meets them, one at a time.
 
-    Both envs keep one per (sub-)env and call :meth:`advance` at reset and whenever the physics
-    step index reaches :attr:`k_end`, so random pulses are drawn from the env's generator at
-    the same moments in both.
+    Both envs keep one per (sub-)env and call :meth:`advance` whenever the physics step index
+    reaches :attr:`k_end`, so random pulses are drawn from the env's generator at the same
+    moments in both: the first when the episode reaches the earliest time it may start
+    (``interval[0]`` after the reset), each next one when the previous one ends. A fixed
+    schedule's first pulse is loaded at once (it draws nothing). The force samples
+    (:attr:`values`) are computed when first asked for, which the envs do when the pulse begins.
 
     Parameters
     ----------
@@ -247,36 +275,51 @@ class PulseTrack:
     ----------
     k0 : int
         first physics step of the current (or next) pulse, :data:`NO_PULSE` when none is left
-    values : ndarray, shape (L,)
-        its held force samples [N]
     k_end : int
-        ``k0 + L``
+        one past its last step (``k0 == k_end`` while the next random pulse is not drawn yet)
     pulses : list of Pulse
-        the pulses met so far, the current one included
+        the pulses drawn or loaded so far, the current one included
     """
 
     def __init__(self, source: PulseDistribution | NDArray, physics_dt: float) -> None:
-        self._dist = source if isinstance(source, PulseDistribution) else None
-        self._fixed = None if self._dist is not None else [Pulse(*map(float, p)) for p in source]
-        self._next = 0
-        self.physics_dt = float(physics_dt)
+        self.physics_dt = h = float(physics_dt)
         self.pulses: list[Pulse] = []
-        self.k0, self.values, self.k_end = NO_PULSE, np.zeros(0), NO_PULSE
+        self._values: NDArray | None = None
+        self._next = 0
+        if isinstance(source, PulseDistribution):
+            self._dist, self._fixed = source, None
+            self.k0 = self.k_end = _first_draw_step(source.interval[0], h)
+        else:
+            self._dist, self._fixed = None, [Pulse(*p) for p in np.asarray(source).tolist()]
+            self.k0 = self.k_end = NO_PULSE
+            self.advance(None)
 
-    def advance(self, rng: np.random.Generator) -> None:
-        """Move to the next pulse with at least one sample (drawing it if random)."""
+    def advance(self, rng: np.random.Generator | None) -> None:
+        """Move to the next pulse with at least one sample (drawing it from ``rng`` if random)."""
+        h = self.physics_dt
+        self._values = None
         while True:
             if self._dist is not None:
                 previous = self.pulses[-1].start if self.pulses else 0.0
-                pulse = draw_pulse(rng, previous, self._dist)
+                pulse = draw_pulse(rng, previous, self._dist)  # type: ignore[arg-type]
             elif self._next < len(self._fixed):  # type: ignore[arg-type]
                 pulse = self._fixed[self._next]  # type: ignore[index]
                 self._next += 1
             else:
-                self.k0, self.values, self.k_end = NO_PULSE, np.zeros(0), NO_PULSE
+                self.k0 = self.k_end = NO_PULSE
                 return
             self.pulses.append(pulse)
-            k0, values = sample_pulse(*pulse, self.physics_dt)
-            if len(values):
-                self.k0, self.values, self.k_end = k0, values, k0 + len(values)
+            k0, k_end = pulse_steps(pulse.start, pulse.duration, h)
+            if k_end > k0:
+                self.k0, self.k_end = k0, k_end
                 return
+
+    @property
+    def values(self) -> NDArray:
+        """The current pulse's held force samples [N], shape (k_end - k0,) (empty if none)."""
+        if self.k0 == self.k_end:
+            return np.zeros(0)
+        if self._values is None:
+            p = self.pulses[-1]
+            self._values = pulse_values(p.start, p.duration, p.peak, self.k0, self.k_end, self.physics_dt)
+        return self._values

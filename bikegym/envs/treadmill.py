@@ -281,7 +281,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _load_pulse(self) -> None:
         track = self._track
-        self._pk0, self._pend, self._pvals = track.k0, track.k_end, track.values.tolist()
+        self._pk0, self._pend, self._pvals = track.k0, track.k_end, None  # values when it begins
 
     def step(
         self, action: NDArray[np.float32]
@@ -302,7 +302,13 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 self._track.advance(self.np_random)
                 self._load_pulse()
             i = k - self._pk0
-            w = self._pvals[i] if i >= 0 else 0.0
+            if i >= 0:
+                values = self._pvals
+                if values is None:
+                    values = self._pvals = self._track.values.tolist()
+                w = values[i]
+            else:
+                w = 0.0
             if rows is not None:
                 rows.append((k, *x, w, T))
             x = transition(A, bT, bw, x, T, w)
