@@ -64,7 +64,10 @@ def ended_values(info: Mapping[str, Any], key: str, done: NDArray[np.bool_]) -> 
     In ``SAME_STEP`` mode the info of a sub-env that ended holds its *new* episode; the step's
     values are in ``info["final_info"]``.
     """
-    value = np.array(info[key], dtype=np.float64)
+    if key in info:
+        value = np.array(info[key], dtype=np.float64)
+    else:  # every sub-env ended: the step's values are all in final_info
+        value = np.zeros(done.shape)
     if done.any():
         final = info["final_info"]
         value[done] = np.asarray(final[key], dtype=np.float64)[done]
