@@ -111,7 +111,7 @@ def test_lqr_cost_of_a_table4_run_gives_that_runs_table5_gains():
     from riders.lqr import LQR_GAIN_ORDER, lqr_gains, lqr_plant
     from riders.paper import RUN_SPEEDS, TABLE4, TABLE5
     from riders.rl.config import LQRCostSection
-    from riders.rl.training import lqr_weights
+    from riders.rl.wrappers import lqr_weights
 
     for run in (252, 190, 256):
         Q, R = lqr_weights(LQRCostSection(run_id=run))

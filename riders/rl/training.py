@@ -57,7 +57,6 @@ from riders.ppo import RIDER_FILE, PPORider
 from .adapter import SB3VecEnvAdapter
 from .config import (
     ConfigError,
-    LQRCostSection,
     TrainConfig,
     config_from_dict,
     config_to_dict,
@@ -67,12 +66,11 @@ from .config import (
 )
 from .evaluation import evaluate_rider
 from .export import MODEL_FILE, VECNORM_FILE, export_rider, policy_arrays, rider_meta
-from .wrappers import FixedObsNormalization, LQRCostReward, NeuromuscularLagWrapper, ScaledAction
+from .wrappers import FixedObsNormalization, LQRCostReward, NeuromuscularLagWrapper, ScaledAction, lqr_weights
 
 __all__ = [
     "CONFIG_FILE",
     "RESUME_OVERRIDABLE",
-    "lqr_weights",
     "make_vector_env",
     "make_training_env",
     "make_model",
@@ -83,32 +81,6 @@ __all__ = [
 CONFIG_FILE = "config.yaml"
 #: Config keys (dotted prefixes) that ``resume`` may change.
 RESUME_OVERRIDABLE = ("total_timesteps", "eval.", "checkpoint.", "torch_threads")
-
-
-def lqr_weights(cost: LQRCostSection) -> tuple[np.ndarray, float]:
-    """The weights ``(Q (5, 5), R)`` of an LQR-cost reward on ``[phi_dot, delta_dot, phi, delta, int delta]``.
-
-    With ``run_id``: Bryson weights ``Q = diag(1 / xhat^2)``, ``R = 1`` from that run's row of
-    Table 4 (``tauhat = 1``), the heading column converted to ``int delta`` in the paper code's
-    convention (:func:`riders.lqr.heading_to_intdelta` with ``heading="paper"``, at the run's
-    speed), i.e. the cost whose LQR gains are that run's Table 5 gains.
-    """
-    if cost.run_id is not None:
-        from riders.lqr import heading_to_intdelta
-        from riders.paper import RUN_SPEEDS, TABLE4, check_run_id
-
-        rid = check_run_id(cost.run_id)
-        xhat = 10.0 ** np.array(TABLE4[rid].log10_xhat, dtype=float)
-        xhat[4] = float(heading_to_intdelta(xhat[4], None, RUN_SPEEDS[rid], heading="paper"))
-        return np.diag(1.0 / xhat**2), 1.0
-    Q = np.asarray(cost.Q, dtype=float)
-    if Q.shape == (5,):
-        Q = np.diag(Q)
-    if Q.shape != (5, 5):
-        raise ConfigError(
-            f"config key options.lqr_cost.Q has shape {Q.shape}: expected 5 diagonal weights or a 5 x 5 matrix"
-        )
-    return Q, float(cost.R)
 
 
 def make_vector_env(config: TrainConfig, num_envs: int | None = None):

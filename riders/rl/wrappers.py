@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium import spaces
@@ -34,6 +34,9 @@ from riders.controller import WC_DEFAULT, ZETA_DEFAULT
 
 from .lag import NeuromuscularLag
 
+if TYPE_CHECKING:
+    from .config import LQRCostSection
+
 __all__ = [
     "ScaledAction",
     "FixedObsNormalization",
@@ -41,6 +44,7 @@ __all__ = [
     "LQRCostReward",
     "LQR_STATE_KEYS",
     "require_same_step",
+    "lqr_weights",
     "ended_values",
 ]
 
@@ -72,6 +76,32 @@ def ended_values(info: Mapping[str, Any], key: str, done: NDArray[np.bool_]) -> 
         final = info["final_info"]
         value[done] = np.asarray(final[key], dtype=np.float64)[done]
     return value
+
+
+def lqr_weights(cost: LQRCostSection) -> tuple[np.ndarray, float]:
+    """The weights ``(Q (5, 5), R)`` of an LQR-cost reward on ``[phi_dot, delta_dot, phi, delta, int delta]``.
+
+    With ``run_id``: Bryson weights ``Q = diag(1 / xhat^2)``, ``R = 1`` from that run's row of
+    Table 4 (``tauhat = 1``), the heading column converted to ``int delta`` in the paper code's
+    convention (:func:`riders.lqr.heading_to_intdelta` with ``heading="paper"``, at the run's
+    speed), i.e. the cost whose LQR gains are that run's Table 5 gains.
+    """
+    if cost.run_id is not None:
+        from riders.lqr import heading_to_intdelta
+        from riders.paper import RUN_SPEEDS, TABLE4, check_run_id
+
+        rid = check_run_id(cost.run_id)
+        xhat = 10.0 ** np.array(TABLE4[rid].log10_xhat, dtype=float)
+        xhat[4] = float(heading_to_intdelta(xhat[4], None, RUN_SPEEDS[rid], heading="paper"))
+        return np.diag(1.0 / xhat**2), 1.0
+    Q = np.asarray(cost.Q, dtype=float)
+    if Q.shape == (5,):
+        Q = np.diag(Q)
+    if Q.shape != (5, 5):
+        raise ValueError(
+            f"config key options.lqr_cost.Q has shape {Q.shape}: expected 5 diagonal weights or a 5 x 5 matrix"
+        )
+    return Q, float(cost.R)
 
 
 class ScaledAction(VectorWrapper):
