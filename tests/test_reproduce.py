@@ -49,6 +49,14 @@ def test_bicycle_section_numbers(quick_report):
     assert "4.29238253634111" in text  # the Meijaard benchmark weave speed, to 15 digits
 
 
+def test_riders_section_numbers(quick_report):
+    out, _ = quick_report
+    text = (out / "index.md").read_text()
+    m = re.search(r"Largest difference over all 15 runs: \*\*([0-9.]+) 1/s\*\*", text)
+    assert m and float(m.group(1)) <= 0.02  # Table 3 eigenvalues to 0.02
+    assert "With `zeta = 1/sqrt(2)` **15 of 15** riders are stable" in text
+
+
 def test_bad_arguments():
     proc = subprocess.run(
         [sys.executable, str(ROOT / "eval" / "reproduce.py"), "--workers", "0"],
