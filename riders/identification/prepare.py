@@ -1,0 +1,335 @@
+"""Step 1 of the identification: read a run and prepare its signals (Schwab et al. 2013, eq. 15 ff.).
+
+A *run* is one perturbation experiment: uniformly sampled roll angle ``phi`` [rad], steer angle
+``delta`` [rad] and lateral seat-post force ``w`` [N] at times ``t`` [s], with the forward speed
+``v`` [m/s] optionally logged per sample. :func:`load_run` reads the environment's
+:class:`bikegym.logs.RunLog` files (CSV or ``.npz``, one row per 5 ms physics sample, see
+``docs/conventions.md``) or any file with the columns ``t, phi, delta, w`` (and optionally ``v``);
+other columns are ignored. :func:`run_from_arrays` validates arrays directly.
+
+:func:`prepare` is the paper's data preparation: "The mean was subtracted from the roll and steer
+angles and the linear drift was subtracted from the lateral force." Each part can be switched off.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "REQUIRED_COLUMNS",
+    "OPTIONAL_COLUMNS",
+    "Run",
+    "PreparedRun",
+    "run_from_arrays",
+    "load_run",
+    "as_run",
+    "prepare",
+    "check_perturbed",
+]
+
+#: Columns every run must have: time [s], roll [rad], steer [rad], seat-post force [N].
+REQUIRED_COLUMNS = ("t", "phi", "delta", "w")
+#: Columns used when present: forward speed [m/s] (NaN entries are ignored).
+OPTIONAL_COLUMNS = ("v",)
+
+#: Largest allowed deviation of a time step from the median step, as a fraction of the step.
+SAMPLING_RTOL = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """A validated, uniformly sampled perturbation run.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        sample times [s], strictly increasing with a constant step
+    phi, delta : ndarray, shape (n,)
+        roll and steer angle [rad]
+    w : ndarray, shape (n,)
+        lateral seat-post force [N]; ``w[k]`` acts over ``[t[k], t[k] + dt)``
+    v : ndarray or None, shape (n,)
+        logged forward speed [m/s] (may hold NaN), if the source had it
+    source : str
+        where the data came from (a path or ``"arrays"``), used in error messages
+    """
+
+    t: NDArray[np.float64]
+    phi: NDArray[np.float64]
+    delta: NDArray[np.float64]
+    w: NDArray[np.float64]
+    v: NDArray[np.float64] | None = None
+    source: str = "arrays"
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.size)
+
+    @property
+    def dt(self) -> float:
+        """Sample period [s] (the mean step, exact for a uniform grid)."""
+        return float((self.t[-1] - self.t[0]) / (self.t.size - 1))
+
+    @property
+    def duration(self) -> float:
+        """Record length ``n dt`` [s]."""
+        return self.n * self.dt
+
+    @property
+    def logged_speed(self) -> float | None:
+        """Mean of the finite entries of ``v`` [m/s], or None if there are none."""
+        if self.v is None:
+            return None
+        finite = self.v[np.isfinite(self.v)]
+        return float(finite.mean()) if finite.size else None
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedRun:
+    """The signals after :func:`prepare`, and what was removed from them.
+
+    Attributes
+    ----------
+    t, phi, delta, w : ndarray, shape (n,)
+        time [s], roll [rad] and steer [rad] less their means, force [N] less its linear drift
+    dt : float
+        sample period [s]
+    phi_mean, delta_mean : float
+        the means removed [rad] (0 if not removed)
+    force_drift : tuple of float
+        ``(offset [N], slope [N/s])`` of the line removed from ``w``: ``offset + slope (t - t[0])``
+        ((0, 0) if not removed)
+    """
+
+    t: NDArray[np.float64]
+    phi: NDArray[np.float64]
+    delta: NDArray[np.float64]
+    w: NDArray[np.float64]
+    dt: float
+    phi_mean: float = 0.0
+    delta_mean: float = 0.0
+    force_drift: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.size)
+
+
+def _column(name: str, value: ArrayLike, source: str) -> NDArray[np.float64]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{source}: column {name!r} must be numeric, got {value!r:.80}") from None
+    if arr.ndim != 1:
+        raise ValueError(f"{source}: column {name!r} must be one-dimensional, got shape {arr.shape}")
+    return arr
+
+
+def run_from_arrays(
+    t: ArrayLike,
+    phi: ArrayLike,
+    delta: ArrayLike,
+    w: ArrayLike,
+    v: ArrayLike | None = None,
+    source: str = "arrays",
+) -> Run:
+    """Validate the signals of one run.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        sample times [s]
+    phi, delta : array_like, shape (n,)
+        roll and steer angle [rad]
+    w : array_like, shape (n,)
+        lateral seat-post force [N]
+    v : array_like, shape (n,), optional
+        forward speed [m/s]; NaN entries are ignored
+    source : str
+        name of the data source for error messages
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    ValueError
+        if the columns differ in length, there are fewer than 3 samples, a required column holds
+        a NaN or infinite value (naming the column and the 0-based row), or the samples are not
+        uniformly spaced in strictly increasing time (naming the first bad row).
+    """
+    cols = {name: _column(name, val, source) for name, val in zip(REQUIRED_COLUMNS, (t, phi, delta, w))}
+    vv = None if v is None else _column("v", v, source)
+    n = cols["t"].size
+    for name, arr in list(cols.items()) + ([("v", vv)] if vv is not None else []):
+        if arr.size != n:
+            raise ValueError(f"{source}: column {name!r} has {arr.size} samples but 't' has {n}")
+    if n < 3:
+        raise ValueError(f"{source}: a run needs at least 3 samples, got {n}")
+    for name, arr in cols.items():
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(
+                f"{source}: required column {name!r} has the non-finite value {arr[bad[0]]!r} at row "
+                f"{bad[0]} (0-based sample index; {bad.size} such rows)"
+            )
+    steps = np.diff(cols["t"])
+    dt = float(np.median(steps))
+    if not dt > 0:
+        raise ValueError(f"{source}: time 't' must increase; the median step is {dt!r} s")
+    off = np.flatnonzero(np.abs(steps - dt) > SAMPLING_RTOL * dt)
+    if off.size:
+        k = int(off[0])
+        raise ValueError(
+            f"{source}: the run is not uniformly sampled: t[{k + 1}] - t[{k}] = {steps[k]!r} s but the "
+            f"median step is {dt!r} s (allowed deviation {SAMPLING_RTOL:g} of a step; {off.size} bad steps)"
+        )
+    return Run(cols["t"], cols["phi"], cols["delta"], cols["w"], vv, source)
+
+
+def _read_csv(path: str) -> dict[str, NDArray[np.float64]]:
+    with open(path, newline="") as fh:
+        lines = [
+            (i + 1, line) for i, line in enumerate(fh) if line.strip() and not line.lstrip().startswith("#")
+        ]
+    if not lines:
+        raise ValueError(
+            f"{path}: empty file, expected a header line with the columns {list(REQUIRED_COLUMNS)}"
+        )
+    reader = csv.reader([line for _, line in lines])
+    header = [h.strip() for h in next(reader)]
+    if len(set(header)) != len(header):
+        raise ValueError(f"{path}: duplicate column names in the header {header}")
+    wanted = [h for h in header if h in REQUIRED_COLUMNS + OPTIONAL_COLUMNS]
+    index = {h: header.index(h) for h in wanted}
+    data: dict[str, list[float]] = {h: [] for h in wanted}
+    for (lineno, _), fields in zip(lines[1:], reader, strict=True):
+        if len(fields) != len(header):
+            raise ValueError(f"{path}, line {lineno}: expected {len(header)} fields, got {len(fields)}")
+        for h, j in index.items():
+            text = fields[j].strip()
+            try:
+                data[h].append(float(text) if text else math.nan)
+            except ValueError:
+                raise ValueError(
+                    f"{path}, line {lineno}: column {h!r} holds {text!r}, not a number"
+                ) from None
+    return {h: np.asarray(vals, dtype=float) for h, vals in data.items()}
+
+
+def _read_npz(path: str) -> dict[str, NDArray[np.float64]]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k]) for k in z.files if k in REQUIRED_COLUMNS + OPTIONAL_COLUMNS}
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable .npz archive ({exc})") from None
+
+
+def load_run(path: str | os.PathLike[str]) -> Run:
+    """Read a run from a CSV file (header line of column names, ``#`` comments) or an ``.npz``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        a :class:`bikegym.logs.RunLog` file or any file with the columns ``t, phi, delta, w``
+        (s, rad, rad, N) and optionally ``v`` (m/s); other columns are ignored.
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    FileNotFoundError
+        if ``path`` does not exist.
+    ValueError
+        if the file is malformed (naming the line), a required column is missing, or the data
+        fail :func:`run_from_arrays`.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"no such run file: {path!r}")
+    cols = _read_npz(path) if path.endswith(".npz") else _read_csv(path)
+    missing = [c for c in REQUIRED_COLUMNS if c not in cols]
+    if missing:
+        raise ValueError(
+            f"{path}: missing required column(s) {missing}; found {sorted(cols)} "
+            f"(a run needs {list(REQUIRED_COLUMNS)}, optionally 'v')"
+        )
+    return run_from_arrays(*(cols[c] for c in REQUIRED_COLUMNS), v=cols.get("v"), source=path)
+
+
+def as_run(data: Any) -> Run:
+    """Turn any supported run description into a :class:`Run`.
+
+    Parameters
+    ----------
+    data : Run, str, path-like, mapping or object
+        a :class:`Run`; a path for :func:`load_run`; a mapping with the keys ``t, phi, delta, w``
+        (and optionally ``v``); or an object with those attributes (e.g. a
+        :class:`bikegym.logs.RunLog`).
+    """
+    if isinstance(data, Run):
+        return data
+    if isinstance(data, (str, os.PathLike)):
+        return load_run(data)
+    if isinstance(data, Mapping):
+        get = data.get
+        missing = [c for c in REQUIRED_COLUMNS if c not in data]
+    else:
+        get = lambda k, default=None: getattr(data, k, default)  # noqa: E731
+        missing = [c for c in REQUIRED_COLUMNS if not hasattr(data, c)]
+    if missing:
+        raise ValueError(
+            f"run data of type {type(data).__name__} lacks the column(s) {missing}; "
+            f"expected {list(REQUIRED_COLUMNS)} (and optionally 'v')"
+        )
+    return run_from_arrays(*(get(c) for c in REQUIRED_COLUMNS), v=get("v", None), source=type(data).__name__)
+
+
+def check_perturbed(w: ArrayLike, min_force: float = 1.0, source: str = "run") -> None:
+    """Raise ``ValueError`` unless the peak ``|w|`` reaches ``min_force`` [N]: an unperturbed run."""
+    peak = float(np.max(np.abs(np.asarray(w, dtype=float)))) if np.size(w) else 0.0
+    if not peak >= min_force:
+        raise ValueError(
+            f"{source}: the run is unperturbed: the peak lateral force |w| is {peak:.3g} N, below the "
+            f"{min_force:g} N needed to identify anything (is the perturbation switched on?)"
+        )
+
+
+def prepare(run: Run, subtract_mean: bool = True, detrend_force: bool = True) -> PreparedRun:
+    """The paper's data preparation (identification step 1).
+
+    Parameters
+    ----------
+    run : Run
+    subtract_mean : bool
+        subtract the means of ``phi`` and ``delta``
+    detrend_force : bool
+        subtract the least-squares line ``offset + slope (t - t[0])`` from ``w``
+
+    Returns
+    -------
+    PreparedRun
+    """
+    t = run.t
+    phi_mean = float(run.phi.mean()) if subtract_mean else 0.0
+    delta_mean = float(run.delta.mean()) if subtract_mean else 0.0
+    drift = (0.0, 0.0)
+    w = run.w
+    if detrend_force:
+        slope, offset = np.polyfit(t - t[0], run.w, 1)
+        drift = (float(offset), float(slope))
+        w = run.w - (offset + slope * (t - t[0]))
+    return PreparedRun(t, run.phi - phi_mean, run.delta - delta_mean, w, run.dt, phi_mean, delta_mean, drift)
