@@ -1,0 +1,505 @@
+"""The whole identification of one run: prepare, FIR, smooth, gray box, reduction (, delay).
+
+:func:`identify` runs the six steps of Schwab et al. 2013 ("System identification") on one run
+and returns an :class:`IdentificationResult`; :class:`IdentificationSettings` holds every
+setting, with the paper's text as the default (see ``docs/identification.md``). Each step is its
+own function in its own module (:mod:`.prepare`, :mod:`.fir`, :mod:`.filtering`,
+:mod:`.graybox`, :mod:`.reduction`, :mod:`.delay`), so other callers can use them directly.
+
+Example
+-------
+>>> from riders.identification import identify                     # doctest: +SKIP
+>>> result = identify("run.csv", speed=4.25, progress=True)         # doctest: +SKIP
+>>> result.reduced.gains, result.reduced.vaf                        # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bikegym.bicycle import Bicycle
+from riders.controller import GAIN_NAMES, WC_DEFAULT, ZETA_DEFAULT, delay_steps
+
+from .delay import DelayProfile, delay_grid, profile_delay
+from .filtering import PAPER_CUTOFF, PAPER_ORDER, lowpass_zero_phase
+from .fir import FIRMethod, FIRModel, FIRProjector, estimate_fir, fir_remnant, fir_simulate
+from .graybox import GrayBoxFit, GrayBoxProblem, SampledLoop, fit_graybox
+from .metrics import vaf
+from .prepare import PreparedRun, Run, as_run, check_perturbed, prepare
+from .reduction import ReductionPath, backward_reduction
+
+__all__ = ["IdentificationSettings", "FIRResult", "IdentificationResult", "identify", "write_json"]
+
+Smoothing = Literal["output", "coefficients", "none"]
+Criterion = Literal["paper", "fir"]
+
+
+@dataclass(frozen=True)
+class IdentificationSettings:
+    """Every setting of :func:`identify`; defaults follow the paper's text.
+
+    Attributes
+    ----------
+    subtract_mean, detrend_force : bool
+        step 1 (:func:`.prepare.prepare`)
+    min_force : float
+        a run whose peak ``|w|`` is below this [N] is rejected as unperturbed
+    taps : int
+        FIR length (768 at 200 Hz: 3.84 s)
+    first_lag : int
+        lag of the first FIR coefficient [samples] (1 as eq. 16; the original code -256 with
+        ``taps=1025``)
+    fir_method : {"exact", "toeplitz", "lstsq"}
+        see :mod:`.fir`
+    smoothing : {"output", "coefficients", "none"}
+        filter the FIR outputs (the paper) or the coefficients (the original code)
+    filter_order : int
+        Butterworth order (8 in the paper; 4 in the code)
+    filter_cutoff : float
+        cut-off [Hz] (10 in the paper; 5 in the code)
+    criterion : {"paper", "fir"}
+        "paper": eq. 19 as printed, the smoothed FIR output less the model's response; "fir"
+        (FIR-consistent): the model's response is passed through the same FIR fit and smoothing
+        as the data before the comparison, so that the FIR's truncation and smoothing do not bias
+        the gains (a noise-free run is then reproduced exactly by the true gains)
+    free : tuple of str
+        gains of the full model (default all eight)
+    delay : float
+        fixed rider delay [s] for the full fit and reduction, a multiple of ``dt`` (paper: 0)
+    estimate_delay : bool
+        profile the reduced model over delays ``0 .. max_delay`` (beyond the paper)
+    max_delay : float
+        largest delay of the profile [s]
+    vaf_threshold : float
+        reduction threshold [%]
+    continue_below : bool
+        continue the reduction below the threshold (the paper's Table 2 goes to one gain)
+    n_walk, n_score, n_polish, max_nfev : int
+        search settings of :func:`.graybox.fit_graybox` for the full fit
+    refit_walk, refit_polish : int
+        the same for the refits of the reduction and the delay profile (warm-started)
+    seed : int
+        fixes the random search
+    wc, zeta : float
+        the rider model's neuromuscular lag [rad/s], [-]
+    """
+
+    subtract_mean: bool = True
+    detrend_force: bool = True
+    min_force: float = 1.0
+    taps: int = 768
+    first_lag: int = 1
+    fir_method: FIRMethod = "exact"
+    smoothing: Smoothing = "output"
+    filter_order: int = PAPER_ORDER
+    filter_cutoff: float = PAPER_CUTOFF
+    criterion: Criterion = "paper"
+    free: tuple[str, ...] = GAIN_NAMES
+    delay: float = 0.0
+    estimate_delay: bool = False
+    max_delay: float = 0.150
+    vaf_threshold: float = 90.0
+    continue_below: bool = False
+    n_walk: int = 200
+    n_score: int = 40
+    n_polish: int = 2
+    max_nfev: int = 60
+    refit_walk: int = 100
+    refit_polish: int = 2
+    seed: int = 0
+    wc: float = WC_DEFAULT
+    zeta: float = ZETA_DEFAULT
+
+    def __post_init__(self) -> None:
+        if self.smoothing not in ("output", "coefficients", "none"):
+            raise ValueError(f"smoothing must be 'output', 'coefficients' or 'none', got {self.smoothing!r}")
+        if self.criterion not in ("paper", "fir"):
+            raise ValueError(f"criterion must be 'paper' or 'fir', got {self.criterion!r}")
+        if self.fir_method not in ("exact", "toeplitz", "lstsq"):
+            raise ValueError(f"fir_method must be 'exact', 'toeplitz' or 'lstsq', got {self.fir_method!r}")
+        unknown = [g for g in self.free if g not in GAIN_NAMES]
+        if unknown or not self.free:
+            raise ValueError(f"free must be gain names from {list(GAIN_NAMES)}, got {list(self.free)}")
+        object.__setattr__(self, "free", tuple(self.free))
+        for name in ("n_walk", "n_score", "n_polish", "max_nfev", "refit_walk", "refit_polish", "taps"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or int(value) != value
+                or value < (1 if name in ("taps", "n_polish", "refit_polish", "max_nfev") else 0)
+            ):
+                raise ValueError(
+                    f"{name} must be a non-negative integer (positive for counts of fits), got {value!r}"
+                )
+        if not (math.isfinite(self.vaf_threshold) and self.vaf_threshold <= 100):
+            raise ValueError(f"vaf_threshold must be a VAF of at most 100 %, got {self.vaf_threshold!r}")
+        if not (math.isfinite(self.delay) and self.delay >= 0):
+            raise ValueError(f"delay must be a non-negative time [s], got {self.delay!r}")
+        if not (math.isfinite(self.max_delay) and self.max_delay >= 0):
+            raise ValueError(f"max_delay must be a non-negative time [s], got {self.max_delay!r}")
+
+    def replace(self, **changes: Any) -> IdentificationSettings:
+        """A copy with the given settings changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        """The settings as a JSON-ready dict."""
+        d = dataclasses.asdict(self)
+        d["free"] = list(self.free)
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class FIRResult:
+    """Steps 2-3: the FIR model from ``w`` to ``[phi, delta]`` and its outputs.
+
+    Attributes
+    ----------
+    model : FIRModel
+        coefficients of shape (taps, 2): columns ``phi``, ``delta`` [rad/N]
+    output : ndarray, shape (n, 2)
+        the raw FIR output ``G_hat(q) w`` [rad]
+    smoothed : ndarray, shape (n, 2)
+        after smoothing (the gray box's target is column 1)
+    remnant : ndarray, shape (n, 2)
+        eq. 17: the prepared measurement less the raw FIR output [rad]
+    vaf : dict
+        VAF [%] of the raw FIR output against the prepared measurement, by ``"phi"``, ``"delta"``
+    vaf_smoothed : dict
+        the same for the smoothed output
+    """
+
+    model: FIRModel
+    output: NDArray[np.float64]
+    smoothed: NDArray[np.float64]
+    remnant: NDArray[np.float64]
+    vaf: dict[str, float]
+    vaf_smoothed: dict[str, float]
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"taps", "first_lag", "vaf": {"phi", "delta"}, "vaf_smoothed": {...}}``."""
+        return {
+            "taps": self.model.taps,
+            "first_lag": self.model.first_lag,
+            "method": self.model.method,
+            "vaf": dict(self.vaf),
+            "vaf_smoothed": dict(self.vaf_smoothed),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationResult:
+    """Everything :func:`identify` found for one run.
+
+    Attributes
+    ----------
+    speed : float
+        forward speed used [m/s]
+    bicycle : str
+        the bicycle's name
+    source : str
+        where the run came from
+    settings : IdentificationSettings
+    prepared : PreparedRun
+        the prepared signals (step 1)
+    fir : FIRResult
+        steps 2-3
+    full : GrayBoxFit
+        step 4, the full model
+    reduction : ReductionPath
+        step 5 (``reduction.steps[0]`` is the full model)
+    delay : DelayProfile or None
+        step 6, when ``settings.estimate_delay``
+    """
+
+    speed: float
+    bicycle: str
+    source: str
+    settings: IdentificationSettings
+    prepared: PreparedRun
+    fir: FIRResult
+    full: GrayBoxFit
+    reduction: ReductionPath
+    delay: DelayProfile | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def reduced(self) -> GrayBoxFit:
+        """The reduced model's fit (the full model if even that is below the threshold)."""
+        fit = self.reduction.reduced.fit
+        assert fit is not None
+        return fit
+
+    def to_json(self) -> dict[str, Any]:
+        """The result as a JSON-ready dict (see ``docs/identification.md`` for the fields)."""
+        full = self.full.to_json()
+        reduced = self.reduced.to_json()
+        out: dict[str, Any] = {
+            "source": self.source,
+            "speed": self.speed,
+            "bicycle": self.bicycle,
+            "n_samples": self.prepared.n,
+            "dt": self.prepared.dt,
+            "fir": self.fir.to_json(),
+            "full": full,
+            "reduction": self.reduction.to_json(),
+            "reduced": {**reduced, "below_threshold": self.reduction.full_below_threshold},
+            "settings": self.settings.to_json(),
+        }
+        if self.delay is not None:
+            out["delay"] = self.delay.to_json()
+        return out
+
+    def summary(self) -> str:
+        """A readable table of the FIR VAFs, the reduction path and the reduced model."""
+        names = list(GAIN_NAMES)
+        width = 10
+        lines = [
+            f"Run {self.source}: {self.prepared.n} samples ({self.prepared.n * self.prepared.dt:.1f} s at "
+            f"{1 / self.prepared.dt:.0f} Hz), speed {self.speed:.3f} m/s, bicycle {self.bicycle}",
+            f"FIR: {self.fir.model.taps} taps (lags {self.fir.model.lags[0]}..{self.fir.model.lags[-1]}), "
+            f"VAF phi {self.fir.vaf['phi']:.1f} %, delta {self.fir.vaf['delta']:.1f} %",
+            "",
+            f"{'model':<14}" + "".join(f"{n:>{width}}" for n in names) + f"{'VAF %':>{width}}",
+        ]
+        for i, step in enumerate(self.reduction.steps):
+            label = "full" if step.removed is None else f"-{step.removed}"
+            mark = " *" if i == self.reduction.reduced_index else ""
+            if step.fit is None:
+                lines.append(f"{label:<14}" + f"  (no stable fit: {step.error})")
+                continue
+            cells = "".join(
+                f"{step.fit.gains[n]:>{width}.3f}" if n in step.free else f"{'':>{width}}" for n in names
+            )
+            lines.append(f"{label:<14}" + cells + f"{step.vaf:>{width}.2f}" + mark)
+        red = self.reduced
+        lines += [
+            "",
+            f"reduced model (*): {', '.join(red.free)}; VAF {red.vaf:.2f} % "
+            f"(threshold {self.reduction.threshold:g} %)"
+            + (
+                "; the full model is already below the threshold"
+                if self.reduction.full_below_threshold
+                else ""
+            ),
+        ]
+        if self.delay is not None:
+            d = self.delay.best
+            lines.append(
+                f"delay profile 0-{1e3 * self.delay.delays[-1]:.0f} ms: best {1e3 * self.delay.delay:.0f} ms, "
+                f"VAF {d.vaf:.2f} %; gains " + ", ".join(f"{k} {d.gains[k]:.3f}" for k in d.free)
+            )
+        return "\n".join(lines)
+
+
+def _resolve_speed(run: Run, speed: float | None) -> float:
+    if speed is None:
+        speed = run.logged_speed
+        if speed is None:
+            raise ValueError(
+                f"{run.source}: no speed: the run has no finite 'v' column; pass speed= (--speed) in m/s"
+            )
+    speed = float(speed)
+    if not (math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be a positive forward speed [m/s], got {speed!r}")
+    return speed
+
+
+def identify(
+    data: Any,
+    speed: float | None = None,
+    bicycle: Bicycle | str = "schwab2013",
+    settings: IdentificationSettings | None = None,
+    progress: bool = False,
+    **overrides: Any,
+) -> IdentificationResult:
+    """Identify the rider of one perturbation run (the paper's six steps, plus the delay).
+
+    Parameters
+    ----------
+    data : path, Run, RunLog, mapping or object
+        the run: a CSV/``.npz`` path or anything :func:`.prepare.as_run` accepts (columns
+        ``t, phi, delta, w`` in s, rad, rad, N; optionally ``v`` in m/s)
+    speed : float, optional
+        forward speed [m/s]; default the mean of the run's ``v`` column
+    bicycle : Bicycle or str
+        the known bicycle model (default the paper's, ``"schwab2013"``)
+    settings : IdentificationSettings, optional
+        default :class:`IdentificationSettings` ()
+    progress : bool
+        show a tqdm progress bar (on stderr)
+    **overrides
+        settings to change, e.g. ``taps=1024`` or ``estimate_delay=True``
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    ValueError
+        on a malformed run (see :func:`.prepare.run_from_arrays`), one not longer than the FIR,
+        an unperturbed one, no speed, or bad settings.
+    """
+    settings = settings or IdentificationSettings()
+    if overrides:
+        settings = settings.replace(**overrides)
+    run = as_run(data)
+    v = _resolve_speed(run, speed)
+    bike = Bicycle.from_name(bicycle) if isinstance(bicycle, str) else bicycle
+    if run.n <= settings.taps:
+        raise ValueError(
+            f"{run.source}: the run has {run.n} samples ({run.duration:.2f} s), not more than the FIR length of "
+            f"{settings.taps} taps ({settings.taps * run.dt:.2f} s); record a longer run or use fewer taps"
+        )
+    check_perturbed(run.w, settings.min_force, run.source)
+    nd0 = delay_steps(settings.delay, run.dt)
+    n_delays = delay_grid(settings.max_delay, run.dt).size if settings.estimate_delay else 0
+    n_reduce = len(settings.free) - 1  # at most this many reduction steps
+    total = 2 + n_reduce + n_delays
+
+    from tqdm.auto import tqdm
+
+    with tqdm(total=total, disable=not progress, desc="identify", unit="step", leave=False) as bar:
+        # 1. preparation
+        prep = prepare(run, settings.subtract_mean, settings.detrend_force)
+        bar.set_postfix_str("FIR")
+        # 2-3. FIR, simulation, smoothing, remnant
+        fir = _fir_step(prep, settings)
+        bar.update(1)
+        # 4. gray box, full model
+        loop = SampledLoop(bike, v, prep.dt, settings.wc, settings.zeta)
+        target = fir.smoothed[:, 1]
+        transform = _fir_transform(prep, settings) if settings.criterion == "fir" else None
+
+        def fit(
+            free: tuple[str, ...], starts: list[Mapping[str, float]], nd: int, full: bool, seed: int
+        ) -> GrayBoxFit:
+            problem = GrayBoxProblem(loop, prep.w, target, free, {}, nd, transform)
+            return fit_graybox(
+                problem,
+                starts,
+                n_walk=settings.n_walk if full else settings.refit_walk,
+                n_score=settings.n_score,
+                n_polish=settings.n_polish if full else settings.refit_polish,
+                max_nfev=settings.max_nfev,
+                seed=seed,
+            )
+
+        bar.set_postfix_str("full gray-box fit")
+        full = fit(settings.free, [], nd0, True, settings.seed)
+        bar.update(1)
+
+        # 5. reduction
+        def refit(free: tuple[str, ...], start: Mapping[str, float]) -> GrayBoxFit:
+            bar.set_postfix_str(f"reduction: {len(free)} gains")
+            return fit(free, [start], nd0, False, settings.seed + len(free))
+
+        path = backward_reduction(
+            full,
+            refit,
+            settings.vaf_threshold,
+            continue_below=settings.continue_below,
+            callback=lambda step: bar.update(1),
+        )
+        bar.update(max(0, 2 + n_reduce - bar.n))
+        # 6. delay
+        profile = None
+        if settings.estimate_delay:
+            reduced = path.reduced.fit
+            assert reduced is not None
+
+            def fit_at(nd: int, starts: list[Mapping[str, float]]) -> GrayBoxFit:
+                bar.set_postfix_str(f"delay {1e3 * nd * prep.dt:.0f} ms")
+                return fit(reduced.free, list(starts), nd, False, settings.seed + 100 + nd)
+
+            profile = profile_delay(
+                fit_at,
+                delay_grid(settings.max_delay, prep.dt),
+                prep.dt,
+                start=reduced.gains,
+                callback=lambda nd, f: bar.update(1),
+            )
+        bar.update(max(0, total - bar.n))
+    return IdentificationResult(
+        speed=v,
+        bicycle=bike.name,
+        source=run.source,
+        settings=settings,
+        prepared=prep,
+        fir=fir,
+        full=full,
+        reduction=path,
+        delay=profile,
+    )
+
+
+def _fir_step(prep: PreparedRun, settings: IdentificationSettings) -> FIRResult:
+    y = np.column_stack([prep.phi, prep.delta])
+    model = estimate_fir(prep.w, y, settings.taps, settings.first_lag, prep.dt, settings.fir_method)
+    raw = model.simulate(prep.w)
+    if settings.smoothing == "output":
+        smoothed = lowpass_zero_phase(raw, prep.dt, settings.filter_cutoff, settings.filter_order)
+    elif settings.smoothing == "coefficients":
+        g = lowpass_zero_phase(model.coefficients, prep.dt, settings.filter_cutoff, settings.filter_order)
+        smoothed = FIRModel(g, model.first_lag, model.dt, model.method).simulate(prep.w)
+    else:
+        smoothed = raw
+    names = ("phi", "delta")
+    return FIRResult(
+        model=model,
+        output=raw,
+        smoothed=smoothed,
+        remnant=fir_remnant(y, raw),
+        vaf={k: vaf(y[:, i], raw[:, i]) for i, k in enumerate(names)},
+        vaf_smoothed={k: vaf(y[:, i], smoothed[:, i]) for i, k in enumerate(names)},
+    )
+
+
+def _fir_transform(prep: PreparedRun, settings: IdentificationSettings):
+    """``x -> smooth(FIR fit of x from w)``: the data's FIR treatment applied to a model output."""
+    if settings.fir_method != "exact":
+        raise ValueError(
+            "criterion='fir' needs fir_method='exact' (the projection is the exact least squares)"
+        )
+    projector = FIRProjector(prep.w, settings.taps, settings.first_lag)
+
+    def transform(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        if settings.smoothing == "output":
+            return lowpass_zero_phase(projector(x), prep.dt, settings.filter_cutoff, settings.filter_order)
+        if settings.smoothing == "coefficients":
+            g = lowpass_zero_phase(
+                projector.coefficients(x), prep.dt, settings.filter_cutoff, settings.filter_order
+            )
+            return fir_simulate(g, prep.w, settings.first_lag)
+        return projector(x)
+
+    return transform
+
+
+def write_json(data: Any, path: str | os.PathLike[str]) -> Path:
+    """Write ``data`` as indented JSON to ``path`` atomically (temporary file, then ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(data, f, indent=2, allow_nan=False)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
