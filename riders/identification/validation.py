@@ -1,0 +1,587 @@
+"""Validation of the identification on simulated experiments where the true rider is known.
+
+For each case (a rider and a speed) and seed, :func:`run_case`
+
+1. runs the perturbation experiment in the treadmill env (``bikegym/Treadmill-v0``, the env's own
+   random pulses, ``terminate_off_belt=False`` so that the paper's riders, which drift on the
+   belt, complete the run) for ``duration`` seconds at 200 Hz, with the rider's torque plus a
+   remnant (:mod:`.remnant`);
+2. sets the remnant's level so that the FIR VAF on steer is about ``target_fir_vaf`` (like the
+   paper's data, 60-80 %), by superposition (:func:`calibrate_remnant`): one run without and one
+   with a unit remnant on the same pulses give the steer variance per unit remnant;
+3. identifies the final run with :func:`riders.identification.identify` and compares the
+   identified gains with the true ones.
+
+:func:`validate_runs` does this for many cases and seeds in parallel worker processes with a
+progress bar, and returns a :class:`ValidationReport` (a table, JSON, summary statistics).
+:func:`paper_cases` lists the standard cases: the 15 Table 3 riders at their exact speeds, the
+three Table 2 full models, the speed-scheduled rider between the paper's speeds, the LQR riders
+of Table 5 (not of the gray box's form: their identified gains are "equivalent gains"), a
+Table 3 rider with a 30 ms delay (for the delay estimate), and optionally a PPO rider file.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from riders.controller import GAIN_NAMES, as_gains
+
+from .metrics import vaf
+from .pipeline import IdentificationSettings, identify
+from .remnant import REMNANT_CUTOFF, REMNANT_ORDER, RemnantRider, remnant_torque
+
+__all__ = [
+    "ValidationCase",
+    "ValidationReport",
+    "paper_cases",
+    "make_rider",
+    "make_env",
+    "calibrate_remnant",
+    "simulate_experiment",
+    "run_case",
+    "validate_runs",
+    "TRUE_GAIN_TOLERANCE",
+]
+
+#: Relative tolerance of the identified gains of the Table 3 riders (issue "Must be true").
+TRUE_GAIN_TOLERANCE = {"kdelta_d": 0.20, "default": 0.10}
+
+KINDS = ("table3", "table2", "scheduled", "lqr", "ppo", "gains")
+
+
+@dataclass(frozen=True)
+class ValidationCase:
+    """One simulated rider.
+
+    Attributes
+    ----------
+    name : str
+        label, e.g. ``"table3-252"``
+    kind : str
+        ``"table3"`` / ``"table2"`` (paper rider ``run_id``, reduced / full model),
+        ``"scheduled"`` (:class:`riders.schedule.ScheduledRider` at ``speed``), ``"lqr"``
+        (:meth:`riders.lqr.LQRRider.from_paper` of ``run_id``), ``"ppo"`` (a
+        :class:`riders.ppo.PPORider` file or run folder ``path``, or ``"pretrained"``), ``"gains"``
+        (an identified rider with ``gains``)
+    speed : float
+        forward speed [m/s]
+    run_id : int, optional
+        the paper's run number
+    gains : mapping, optional
+        for ``kind="gains"``
+    delay : float
+        rider delay [s] (identified riders)
+    path : str, optional
+        for ``kind="ppo"``
+    """
+
+    name: str
+    kind: str
+    speed: float
+    run_id: int | None = None
+    gains: Mapping[str, float] | None = None
+    delay: float = 0.0
+    path: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"case kind must be one of {KINDS}, got {self.kind!r}")
+        if not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"case speed must be positive [m/s], got {self.speed!r}")
+        if self.kind in ("table3", "table2", "lqr") and self.run_id is None:
+            raise ValueError(f"a {self.kind!r} case needs run_id")
+        if self.kind == "gains" and self.gains is None:
+            raise ValueError("a 'gains' case needs gains")
+        if self.kind == "ppo" and not self.path:
+            raise ValueError("a 'ppo' case needs the rider file path")
+
+
+def paper_cases(
+    table3: bool = True,
+    table2: bool = True,
+    scheduled_speeds: Sequence[float] = (2.7, 3.7, 5.1, 6.7),
+    lqr_runs: Sequence[int] = (249, 252, 256),
+    delay_case: bool = True,
+    ppo_path: str | os.PathLike[str] | None = None,
+) -> list[ValidationCase]:
+    """The standard validation cases (module docstring).
+
+    Parameters
+    ----------
+    table3, table2 : bool
+        include the 15 Table 3 riders / the 3 Table 2 full models
+    scheduled_speeds : sequence of float
+        speeds [m/s] for the speed-scheduled rider (between the paper's 2.2, 3.2, 4.3, 6.1, 7.3)
+    lqr_runs : sequence of int
+        runs whose Table 5 LQR rider is included
+    delay_case : bool
+        include Table 3 run 256 with a 30 ms delay
+    ppo_path : path, optional
+        a PPO rider file (:class:`riders.ppo.PPORider`) to include at 4.25 m/s
+    """
+    from riders import paper
+
+    cases: list[ValidationCase] = []
+    if table3:
+        cases += [ValidationCase(f"table3-{r}", "table3", paper.RUN_SPEEDS[r], r) for r in paper.RUN_IDS]
+    if table2:
+        cases += [
+            ValidationCase(f"table2-{r}", "table2", paper.RUN_SPEEDS[r], r) for r in sorted(paper.TABLE2)
+        ]
+    cases += [ValidationCase(f"scheduled-{v:.2f}", "scheduled", float(v)) for v in scheduled_speeds]
+    cases += [ValidationCase(f"lqr-{r}", "lqr", paper.RUN_SPEEDS[r], r) for r in lqr_runs]
+    if delay_case:
+        cases.append(
+            ValidationCase("table3-256-delay30ms", "table3", paper.RUN_SPEEDS[256], 256, delay=0.030)
+        )
+    if ppo_path is not None:
+        cases.append(ValidationCase("ppo", "ppo", 4.25, path=os.fspath(ppo_path)))
+    return cases
+
+
+def make_rider(case: ValidationCase, dt: float = 0.005) -> tuple[Any, dict[str, float] | None]:
+    """The rider of ``case`` and its true gains (None where it is not of the gray box's form).
+
+    The LQR rider's "true" gains are returned too (its Table 5 gains), but it has no ``G_nm``,
+    so the gray box can only find equivalent gains.
+    """
+    from riders import paper
+    from riders.identified import IdentifiedRider
+
+    if case.kind == "table3":
+        g = as_gains(dict(paper.TABLE3[case.run_id].gains))
+        return IdentifiedRider(g, speed=case.speed, dt=dt, delay=case.delay, name=case.name), g
+    if case.kind == "table2":
+        g = as_gains(dict(paper.paper_gains(case.run_id, "full")))
+        return IdentifiedRider(g, speed=case.speed, dt=dt, delay=case.delay, name=case.name), g
+    if case.kind == "gains":
+        g = as_gains(dict(case.gains or {}))
+        return IdentifiedRider(g, speed=case.speed, dt=dt, delay=case.delay, name=case.name), g
+    if case.kind == "scheduled":
+        from riders.schedule import ScheduledRider
+
+        rider = ScheduledRider(speed=case.speed, dt=dt, delay=case.delay, name=case.name)
+        return rider, as_gains(rider.gains_at(case.speed))
+    if case.kind == "lqr":
+        from riders.lqr import LQRRider
+
+        rider = LQRRider.from_paper(case.run_id, dt=dt, name=case.name)
+        return rider, as_gains(dict(rider.gains))
+    from riders.ppo import PPORider
+
+    if case.path == "pretrained":
+        return PPORider.pretrained(dt=dt), None
+    return PPORider.load(case.path, dt=dt, name=case.name), None
+
+
+def make_env(speed: float, duration: float, dt: float = 0.005) -> Any:
+    """The treadmill env for a validation run: ``terminate_off_belt=False``, ``duration`` long."""
+    import gymnasium as gym
+
+    import bikegym  # noqa: F401  (registers the env)
+
+    return gym.make(
+        "bikegym/Treadmill-v0",
+        speed=speed,
+        dt=dt,
+        terminate_off_belt=False,
+        max_episode_steps=int(round(duration / dt)),
+    )
+
+
+def _steer(log: Any) -> np.ndarray:
+    d = np.asarray(log.delta, dtype=float)
+    return d - d.mean()
+
+
+def calibrate_remnant(
+    env: Any,
+    rider: Any,
+    seed: int,
+    duration: float,
+    target_fir_vaf: float,
+    unit: np.ndarray,
+) -> tuple[float, Any]:
+    """The remnant RMS [N m] that makes the steer FIR VAF about ``target_fir_vaf`` (a fraction).
+
+    By superposition in the linear loop: with ``delta_0`` the steer angle without remnant and
+    ``delta_u`` the change a unit-RMS remnant ``unit`` makes on the same pulses, a remnant of RMS
+    ``s`` leaves a steer variance ``s^2 var(delta_u)`` unexplained by ``w``, so the VAF of the
+    deterministic part is ``var(delta_0) / (var(delta_0) + s^2 var(delta_u))``.
+
+    Returns
+    -------
+    rms : float
+        the remnant RMS [N m]
+    log0 : RunLog
+        the run without remnant
+    """
+    from riders.base import rollout
+
+    if not 0 < target_fir_vaf <= 1:
+        raise ValueError(f"target_fir_vaf must be a fraction in (0, 1], got {target_fir_vaf!r}")
+    log0 = rollout(env, rider, seed=seed, duration=duration)
+    if target_fir_vaf == 1:
+        return 0.0, log0
+    log1 = rollout(env, RemnantRider(rider, unit), seed=seed, duration=duration)
+    d0 = _steer(log0)
+    du = _steer(log1) - d0
+    var0, varu = float(np.var(d0)), float(np.var(du))
+    if varu == 0:
+        raise RuntimeError("the remnant has no effect on the steer angle: cannot calibrate it")
+    return math.sqrt((1 - target_fir_vaf) / target_fir_vaf * var0 / varu), log0
+
+
+def simulate_experiment(
+    case: ValidationCase,
+    seed: int,
+    duration: float = 90.0,
+    target_fir_vaf: float | None = 0.70,
+    remnant_rms: float | None = None,
+    remnant_cutoff: float = REMNANT_CUTOFF,
+    remnant_order: int = REMNANT_ORDER,
+    dt: float = 0.005,
+) -> tuple[Any, dict[str, Any]]:
+    """Run the experiment of ``case`` once: the env's pulses, the rider plus a remnant.
+
+    Parameters
+    ----------
+    case : ValidationCase
+    seed : int
+        fixes the pulses (``env.reset(seed=seed)``) and the remnant noise
+    duration : float
+        run length [s] (90 s at 200 Hz: 18000 samples)
+    target_fir_vaf : float or None
+        calibrate the remnant to this steer FIR VAF (fraction); ignored if ``remnant_rms`` is given
+    remnant_rms : float, optional
+        a fixed remnant RMS [N m] (0: noise-free)
+    remnant_cutoff, remnant_order :
+        colouring of the remnant (:func:`.remnant.remnant_torque`)
+    dt : float
+        control period [s]
+
+    Returns
+    -------
+    log : bikegym.logs.RunLog
+        the run, with metadata ``remnant_rms`` [N m]
+    info : dict
+        ``{"remnant_rms", "true_gains", "rider"}``
+    """
+    from riders.base import rollout
+
+    env = make_env(case.speed, duration, dt)
+    rider, true_gains = make_rider(case, dt)
+    steps = int(round(duration / dt))
+    unit = remnant_torque(steps, dt, 1.0, np.random.default_rng([seed, 7919]), remnant_cutoff, remnant_order)
+    try:
+        if remnant_rms is None:
+            if target_fir_vaf is None:
+                raise ValueError("give target_fir_vaf or remnant_rms")
+            rms, log0 = calibrate_remnant(env, rider, seed, duration, target_fir_vaf, unit)
+        else:
+            rms, log0 = float(remnant_rms), None
+        if rms == 0.0 and log0 is not None:
+            log = log0
+        else:
+            log = rollout(
+                env, RemnantRider(rider, rms * unit) if rms > 0 else rider, seed=seed, duration=duration
+            )
+    finally:
+        env.close()
+    if log.metadata.get("fallen"):
+        raise RuntimeError(f"case {case.name}, seed {seed}: the bicycle fell during the run")
+    return log, {"remnant_rms": rms, "true_gains": true_gains, "rider": getattr(rider, "name", case.name)}
+
+
+def _relative_errors(true: Mapping[str, float], found: Mapping[str, float]) -> dict[str, float]:
+    return {k: (found[k] - true[k]) / true[k] for k in GAIN_NAMES if true[k] != 0.0}
+
+
+def run_case(
+    case: ValidationCase,
+    seed: int,
+    settings: IdentificationSettings | None = None,
+    duration: float = 90.0,
+    target_fir_vaf: float | None = 0.70,
+    remnant_rms: float | None = None,
+) -> dict[str, Any]:
+    """Simulate and identify one case and seed; return a JSON-ready record.
+
+    The record has ``case``, ``kind``, ``seed``, ``speed``, ``true_gains``, ``true_kept``,
+    ``remnant_rms``, ``fir_vaf`` (phi, delta), ``full`` / ``reduced`` gains and VAFs, the
+    reduction path, ``structure_correct`` (the reduced model keeps exactly the true non-zero
+    gains), ``relative_errors`` of the reduced and full models, ``within_tolerance`` (every true
+    gain within :data:`TRUE_GAIN_TOLERANCE`), ``true_vaf`` (the VAF of the true gains against the
+    FIR output, the best a perfect identification could score), the delay estimate when
+    ``settings.estimate_delay``, and timings [s].
+    """
+    settings = settings or IdentificationSettings()
+    if case.delay and not settings.estimate_delay:
+        settings = settings.replace(estimate_delay=True)
+    t0 = time.perf_counter()
+    log, info = simulate_experiment(case, seed, duration, target_fir_vaf, remnant_rms)
+    t1 = time.perf_counter()
+    result = identify(log, speed=case.speed, settings=settings)
+    t2 = time.perf_counter()
+    true = info["true_gains"]
+    red, full = result.reduced, result.full
+    rec: dict[str, Any] = {
+        "case": case.name,
+        "kind": case.kind,
+        "seed": int(seed),
+        "speed": case.speed,
+        "true_delay": case.delay,
+        "remnant_rms": info["remnant_rms"],
+        "fir_vaf": dict(result.fir.vaf),
+        "full": {"gains": dict(full.gains), "vaf": full.vaf},
+        "reduced": {"gains": dict(red.gains), "kept": list(red.free), "vaf": red.vaf},
+        "reduction": result.reduction.to_json(),
+        "time_simulate": t1 - t0,
+        "time_identify": t2 - t1,
+    }
+    if true is not None:
+        true_kept = [k for k in GAIN_NAMES if true[k] != 0.0]
+        rel = _relative_errors(true, red.gains)
+        rec.update(
+            true_gains=dict(true),
+            true_kept=true_kept,
+            structure_correct=sorted(red.free) == sorted(true_kept),
+            relative_errors=rel,
+            relative_errors_full=_relative_errors(true, full.gains),
+            within_tolerance=all(
+                abs(e) <= TRUE_GAIN_TOLERANCE.get(k, TRUE_GAIN_TOLERANCE["default"]) for k, e in rel.items()
+            ),
+        )
+        if case.kind != "lqr":
+            from .graybox import SampledLoop
+
+            loop = SampledLoop(result.bicycle, case.speed, result.prepared.dt, settings.wc, settings.zeta)
+            nd = int(round(case.delay / result.prepared.dt))
+            y_true = loop.simulate(true, result.prepared.w, nd)[:, 1]
+            rec["true_vaf"] = vaf(result.fir.smoothed[:, 1], y_true)
+    if result.delay is not None:
+        rec["delay"] = {
+            "estimate": result.delay.delay,
+            "gains": dict(result.delay.best.gains),
+            "vaf": result.delay.best.vaf,
+        }
+    return rec
+
+
+def _worker(
+    args: tuple[ValidationCase, int, dict[str, Any], float, float | None, float | None],
+) -> dict[str, Any]:
+    case, seed, settings, duration, target, rms = args
+    try:
+        return run_case(case, seed, IdentificationSettings(**settings), duration, target, rms)
+    except Exception as exc:  # reported per case, the others go on
+        return {
+            "case": case.name,
+            "kind": case.kind,
+            "seed": int(seed),
+            "speed": case.speed,
+            "error": repr(exc),
+        }
+
+
+@dataclass
+class ValidationReport:
+    """Records of :func:`validate_runs`, one per case and seed, and how they were made.
+
+    Attributes
+    ----------
+    records : list of dict
+        :func:`run_case` records (or ``{"case", "seed", "error"}`` where a case failed)
+    config : dict
+        the harness settings (seeds, duration, remnant target, identification settings)
+    wall_time : float
+        [s]
+    """
+
+    records: list[dict[str, Any]]
+    config: dict[str, Any] = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"config", "wall_time", "summary", "records"}``."""
+        return {
+            "config": self.config,
+            "wall_time": self.wall_time,
+            "summary": self.summary(),
+            "records": self.records,
+        }
+
+    def errors(self) -> list[dict[str, Any]]:
+        """Records of the cases that failed."""
+        return [r for r in self.records if "error" in r]
+
+    def summary(self) -> dict[str, Any]:
+        """Counts over the records with true gains of the model's form (not LQR/PPO):
+        structure correct, within tolerance, reduced VAF >= 90 %, and the largest relative error
+        of each gain, per kind."""
+        out: dict[str, Any] = {}
+        for kind in sorted({r["kind"] for r in self.records}):
+            recs = [r for r in self.records if r["kind"] == kind and "error" not in r]
+            s: dict[str, Any] = {
+                "runs": len(recs),
+                "failed": sum(1 for r in self.records if r["kind"] == kind and "error" in r),
+            }
+            if recs and "structure_correct" in recs[0] and kind not in ("lqr", "ppo"):
+                s["structure_correct"] = sum(bool(r["structure_correct"]) for r in recs)
+                s["within_tolerance"] = sum(bool(r["within_tolerance"]) for r in recs)
+                s["vaf_at_least_90"] = sum(r["reduced"]["vaf"] >= 90.0 for r in recs)
+                s["all_three"] = sum(
+                    bool(r["structure_correct"] and r["within_tolerance"] and r["reduced"]["vaf"] >= 90.0)
+                    for r in recs
+                )
+                worst: dict[str, float] = {}
+                for r in recs:
+                    for k, e in r["relative_errors"].items():
+                        worst[k] = max(worst.get(k, 0.0), abs(e))
+                s["max_abs_relative_error"] = worst
+            s["fir_vaf_delta"] = (
+                [min(r["fir_vaf"]["delta"] for r in recs), max(r["fir_vaf"]["delta"] for r in recs)]
+                if recs
+                else None
+            )
+            out[kind] = s
+        return out
+
+    def table(self, gains: Sequence[str] | None = None) -> str:
+        """A readable table: per record, true vs identified (reduced) gains, errors, VAFs."""
+        names = list(gains or GAIN_NAMES)
+        lines = []
+        head = f"{'case':<22}{'seed':>5}{'v':>6}{'FIR%':>6}{'VAF%':>7}  {'structure':<10}" + "".join(
+            f"{n:>20}" for n in names
+        )
+        lines.append(head)
+        for r in self.records:
+            if "error" in r:
+                lines.append(f"{r['case']:<22}{r['seed']:>5}  ERROR {r['error']}")
+                continue
+            true = r.get("true_gains")
+            red = r["reduced"]["gains"]
+            kept = set(r["reduced"]["kept"])
+            st = (
+                "-"
+                if "structure_correct" not in r or r["kind"] in ("lqr", "ppo")
+                else ("ok" if r["structure_correct"] else "WRONG")
+            )
+            cells = []
+            for n in names:
+                if n not in kept and (true is None or true[n] == 0):
+                    cells.append(f"{'':>20}")
+                    continue
+                idv = f"{red[n]:.3g}" if n in kept else "(removed)"
+                if true is not None and true[n] != 0 and n in kept and r["kind"] not in ("lqr", "ppo"):
+                    err = 100 * r["relative_errors"][n]
+                    cell = f"{true[n]:.3g}/{idv} {err:+.1f}%"
+                elif true is not None and true[n] != 0:
+                    cell = f"{true[n]:.3g}/{idv}"
+                else:
+                    cell = f"0/{idv}"
+                cells.append(f"{cell:>20}")
+            delay = ""
+            if "delay" in r:
+                delay = f"  delay {1e3 * r['delay']['estimate']:.0f} ms (true {1e3 * r['true_delay']:.0f} ms)"
+            lines.append(
+                f"{r['case']:<22}{r['seed']:>5}{r['speed']:>6.2f}{r['fir_vaf']['delta']:>6.1f}"
+                f"{r['reduced']['vaf']:>7.2f}  {st:<10}" + "".join(cells) + delay
+            )
+        return "\n".join(lines)
+
+
+def validate_runs(
+    cases: Iterable[ValidationCase] | None = None,
+    seeds: Sequence[int] = (0, 1, 2),
+    settings: IdentificationSettings | None = None,
+    duration: float = 90.0,
+    target_fir_vaf: float | None = 0.70,
+    remnant_rms: float | None = None,
+    processes: int | None = None,
+    progress: bool = True,
+) -> ValidationReport:
+    """Simulate and identify every case for every seed (in parallel) and collect the records.
+
+    Parameters
+    ----------
+    cases : iterable of ValidationCase, optional
+        default :func:`paper_cases` ()
+    seeds : sequence of int
+        one run per case and seed
+    settings : IdentificationSettings, optional
+        identification settings (default: the paper's)
+    duration : float
+        run length [s]
+    target_fir_vaf : float or None
+        remnant calibrated to this steer FIR VAF (fraction; default 0.70, the middle of the
+        paper-like 60-80 %)
+    remnant_rms : float, optional
+        a fixed remnant RMS [N m] instead (0: noise-free)
+    processes : int, optional
+        worker processes (default ``os.cpu_count()``; 1 runs in this process). Workers are
+        spawned with ``OPENBLAS_NUM_THREADS=1`` etc.: the work is many small matrix operations,
+        for which BLAS threads only cost time.
+    progress : bool
+        show a tqdm progress bar
+
+    Returns
+    -------
+    ValidationReport
+    """
+    from tqdm.auto import tqdm
+
+    cases = list(paper_cases() if cases is None else cases)
+    settings = settings or IdentificationSettings()
+    tasks = [
+        (c, int(s), asdict(settings), float(duration), target_fir_vaf, remnant_rms)
+        for c in cases
+        for s in seeds
+    ]
+    processes = (os.cpu_count() or 1) if processes is None else int(processes)
+    t0 = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    with tqdm(total=len(tasks), disable=not progress, desc="validate", unit="run") as bar:
+        if processes <= 1:
+            for task in tasks:
+                records.append(_worker(task))
+                bar.update(1)
+        else:
+            saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+            os.environ.update({k: "1" for k in _THREAD_VARS})
+            try:
+                ctx = multiprocessing.get_context("spawn")
+                with ctx.Pool(processes) as pool:
+                    for rec in pool.imap_unordered(_worker, tasks):
+                        records.append(rec)
+                        bar.set_postfix_str(rec["case"])
+                        bar.update(1)
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+    order = {(c.name, int(s)): i for i, (c, s, *_rest) in enumerate(tasks)}
+    records.sort(key=lambda r: order.get((r["case"], r["seed"]), 0))
+    config = {
+        "cases": [asdict(c) for c in cases],
+        "seeds": list(seeds),
+        "duration": duration,
+        "target_fir_vaf": target_fir_vaf,
+        "remnant_rms": remnant_rms,
+        "processes": processes,
+        "settings": settings.to_json(),
+    }
+    return ValidationReport(records, config, time.perf_counter() - t0)
+
+
+_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
