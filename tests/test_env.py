@@ -25,6 +25,7 @@ from bikegym.envs import (
     pulse_force,
     sampled_force,
 )
+from bikegym.envs.config import draw_episode
 
 ENV_ID = "bikegym/Treadmill-v0"
 STATE = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P")
@@ -102,11 +103,14 @@ def test_seeded_reset_then_unseeded_resets_are_reproducible():
 
 
 def test_speed_range_is_uniform_and_options_override():
-    env = TreadmillEnv(speed=(2.0, 7.0))
-    env.reset(seed=0)
-    speeds = [env.reset()[1]["v"] for _ in range(2000)]
+    config = TreadmillEnv(speed=(2.0, 7.0)).config
+    rng = np.random.default_rng(0)
+    speeds = [draw_episode(rng, config).speed for _ in range(3000)]  # what each reset draws
     assert min(speeds) >= 2.0 and max(speeds) <= 7.0
     assert stats.kstest(speeds, stats.uniform(loc=2.0, scale=5.0).cdf).pvalue > 1e-3
+    env = TreadmillEnv(speed=(2.0, 7.0))
+    env.reset(seed=0)
+    assert env.v == draw_episode(np.random.default_rng(np.random.SeedSequence(0)), config).speed
     obs, info = env.reset(options={"speed": 5.5})
     assert info["v"] == 5.5 and obs[7] == np.float32(5.5)
     assert env.reset()[1]["v"] != 5.5  # options hold for one episode only
@@ -152,23 +156,13 @@ def _reference(bicycle, v, w, T, x0, h):
 
     The inputs ``w[k]``, ``T[k]`` are held over ``[k h, (k+1) h)``; returns the state at ``k h``.
     """
-    Minv = np.linalg.inv(bicycle.M)
-    stiffness = bicycle.g * bicycle.K0 + v * v * bicycle.K2
-    damping = v * bicycle.C1
-    heading = math.cos(bicycle.lam) / bicycle.w
-
-    def rhs(t, s, force, torque):
-        q, qd = s[:2], s[2:4]
-        qdd = Minv @ (bicycle.Hfw * force + np.array([0.0, torque]) - damping @ qd - stiffness @ q)
-        return [qd[0], qd[1], qdd[0], qdd[1], (v * s[1] + bicycle.c * s[3]) * heading, v * s[4]]
-
     n = len(w)
     changes = [0] + [k for k in range(1, n) if w[k] != w[k - 1] or T[k] != T[k - 1]] + [n]
     states, s = [np.asarray(x0, dtype=float)], np.asarray(x0, dtype=float)
     for a, b in zip(changes[:-1], changes[1:], strict=True):
         times = np.arange(a, b + 1) * h
-        sol = solve_ivp(rhs, (times[0], times[-1]), s, t_eval=times, args=(w[a], T[a]),
-                        method="DOP853", rtol=1e-12, atol=1e-14)  # fmt: skip
+        sol = solve_ivp(lambda t, y, force, torque: _rhs(bicycle, v, y, force, torque), (times[0], times[-1]), s,
+                        t_eval=times, args=(w[a], T[a]), method="DOP853", rtol=1e-12, atol=1e-14)  # fmt: skip
         states.extend(sol.y.T[1:])
         s = sol.y[:, -1]
     return np.array(states[:n])
@@ -198,20 +192,30 @@ def test_zero_torque_response_matches_solve_ivp_to_1e6_rad(speed, pulses, stable
     assert_allclose(simulated, reference, rtol=0, atol=1e-9)  # in fact to round-off
     # Against the continuous half sine, the midpoint hold is a second-order approximation.
     times = np.arange(len(log)) * PHYSICS_DT
+    schedule = np.array(pulses)
+
+    def continuous_rhs(t, s):
+        on = (t >= schedule[:, 0]) & (t < schedule[:, 0] + schedule[:, 1])
+        force = float(
+            np.sum(np.where(on, schedule[:, 2] * np.sin(np.pi * (t - schedule[:, 0]) / schedule[:, 1]), 0))
+        )
+        return _rhs(bicycle, speed, s, force, 0.0)
+
     continuous = solve_ivp(
-        lambda t, s: _continuous_rhs(bicycle, speed, s, float(pulse_force(t, pulses))),
-        (0.0, times[-1]), np.zeros(6), t_eval=times, method="DOP853", rtol=1e-10, atol=1e-12, max_step=0.002,
+        continuous_rhs, (0.0, times[-1]), np.zeros(6), t_eval=times, method="DOP853", rtol=1e-10, atol=1e-12,
+        max_step=0.01,
     ).y.T  # fmt: skip
+    assert_array_equal(pulse_force((np.arange(len(log)) + 0.5) * PHYSICS_DT, pulses), log["w"])
     scale = np.abs(simulated[:, 0]).max()
     assert np.abs(continuous[:, 0] - simulated[:, 0]).max() < 1e-3 * scale
 
 
-def _continuous_rhs(bicycle, v, s, force):
+def _rhs(bicycle, v, s, force, torque):
+    """Eqs. (1)-(3): M q'' + v C1 q' + (g K0 + v^2 K2) q = Hfw w + [0, T]; psi', y_P'."""
     Minv = np.linalg.inv(bicycle.M)
     q, qd = s[:2], s[2:4]
-    qdd = Minv @ (
-        bicycle.Hfw * force - v * bicycle.C1 @ qd - (bicycle.g * bicycle.K0 + v * v * bicycle.K2) @ q
-    )
+    stiffness = bicycle.g * bicycle.K0 + v * v * bicycle.K2
+    qdd = Minv @ (bicycle.Hfw * force + np.array([0.0, torque]) - v * bicycle.C1 @ qd - stiffness @ q)
     heading = math.cos(bicycle.lam) / bicycle.w
     return [qd[0], qd[1], qdd[0], qdd[1], (v * s[1] + bicycle.c * s[3]) * heading, v * s[4]]
 

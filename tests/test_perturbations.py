@@ -9,7 +9,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy import stats
 
-from bikegym.envs import TreadmillEnv
+from bikegym.envs import TreadmillEnv, TreadmillVectorEnv
 from bikegym.envs.dynamics import PHYSICS_DT
 from bikegym.envs.perturbations import (
     NO_PULSE,
@@ -160,23 +160,28 @@ def test_custom_ranges_are_respected():
 
 
 def test_env_first_pulses_follow_the_distribution():
-    """The env draws its pulses from np_random, the first one 5 s after the reset."""
-    env = TreadmillEnv(speed=7.0, dt=0.1, terminate_off_belt=False)
-    env.reset(seed=7)
-    first = []
-    for _ in range(1500):
-        env.reset()
-        assert len(env.pulses) == 0
-        for _ in range(50):  # 5 s: the earliest start of a first pulse
-            env.step(np.zeros(1))
-        assert len(env.pulses) == 0
-        env.step(np.zeros(1))
-        first.append(env.pulses[0])
-    first = np.array(first)
+    """The env draws its pulses from np_random, the first one 5 s after the reset.
+
+    Sampled with the batched env, whose sub-env i is the single env seeded 100 + i
+    (tests/test_vector_env.py).
+    """
+    n = 2000
+    envs = TreadmillVectorEnv(n, speed=7.0, dt=0.25, terminate_off_belt=False)
+    envs.reset(seed=100)
+    for _ in range(20):  # 5 s: the earliest start of a first pulse
+        envs.step(np.zeros((n, 1)))
+    assert all(len(envs.pulses(i)) == 0 for i in range(n))
+    envs.step(np.zeros((n, 1)))
+    first = np.array([envs.pulses(i)[0] for i in range(n)])
     assert _uniform_p(first[:, 0], 5.0, 10.0) > ALPHA
     assert _uniform_p(first[:, 1], 0.15, 0.25) > ALPHA
     assert _uniform_p(np.abs(first[:, 2]), 150.0, 280.0) > ALPHA
     assert stats.binomtest(int((first[:, 2] > 0).sum()), len(first), 0.5).pvalue > ALPHA
+    single = TreadmillEnv(speed=7.0, dt=0.25, terminate_off_belt=False)
+    single.reset(seed=100 + 17)
+    for _ in range(21):
+        single.step(np.zeros(1))
+    assert_array_equal(single.pulses, envs.pulses(17))
 
 
 def test_env_applies_its_drawn_pulses_over_a_long_run():

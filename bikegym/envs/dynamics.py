@@ -87,14 +87,19 @@ def discrete_model(
     A, B = augmented_state_space(bicycle, v)
     inputs = np.stack([B[..., :, 1], B @ bicycle.Hfw], axis=-1)
     Ad, Bd = zoh(A, inputs, physics_dt)
-    # The structure that transition() relies on; expm gives it exactly (checked, not assumed).
+    # The structure that transition() relies on, exact in theory (heading and lateral position
+    # are pure integrators that do not act back); expm gives it to round-off, here it is exact.
     if not (
-        np.all(Ad[..., :4, 4:] == 0)
-        and np.all(Ad[..., 4, 5] == 0)
-        and np.all(Ad[..., 4, 4] == 1)
-        and np.all(Ad[..., 5, 5] == 1)
+        np.allclose(Ad[..., :4, 4:], 0.0, rtol=0, atol=1e-12)
+        and np.allclose(Ad[..., 4, 5], 0.0, rtol=0, atol=1e-12)
+        and np.allclose(Ad[..., 4, 4], 1.0, rtol=0, atol=1e-12)
+        and np.allclose(Ad[..., 5, 5], 1.0, rtol=0, atol=1e-12)
     ):
-        raise ArithmeticError("discrete_model: the kinematic rows of Ad lost their exact structure")
+        raise ArithmeticError("discrete_model: the heading and lateral-position rows lost their structure")
+    Ad[..., :4, 4:] = 0.0
+    Ad[..., 4, 5] = 0.0
+    Ad[..., 4, 4] = 1.0
+    Ad[..., 5, 5] = 1.0
     return Ad, Bd[..., 0], Bd[..., 1]
 
 
