@@ -243,7 +243,7 @@ def inverse_lqr(
     n_polish: int = 6,
     seed: int = 0,
     bounds: tuple[float, float] = (-4.0, 8.0),
-    profile_step: float = 0.25,
+    profile_step: float = 0.5,
 ) -> InverseLQRResult:
     """Bryson weights whose LQR gains best match ``gains`` (the inverse problem of Tables 4 and 5).
 
