@@ -280,3 +280,23 @@ def test_paper_riders_sweep_and_belt():
     assert np.all(rear >= 0.95), dict(zip(ids, rear, strict=True))
     # without the outer loop the riders drift off (the paper's riders have no position feedback)
     assert plain.on_belt(0.5, "rear").mean() < 0.9
+
+
+@pytest.mark.rl
+def test_sb3_evaluate_policy_accepts_the_riders():
+    """The riders are SB3 PolicyPredictors: evaluate_policy threads state and episode_start through."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def make():
+        return Monitor(
+            gym.make("bikegym/Treadmill-v0", speed=4.25, terminate_off_belt=False, max_episode_steps=400)
+        )
+
+    venv = DummyVecEnv([make, make])
+    for rider in (IdentifiedRider.from_paper(252), LQRRider.from_paper(252)):
+        rewards, lengths = evaluate_policy(rider, venv, n_eval_episodes=4, return_episode_rewards=True)
+        assert lengths == [400] * 4  # 2 s each, nobody fell
+        assert all(r > 1.9 for r in rewards)  # alive reward 1 per second, small penalties
