@@ -237,3 +237,25 @@ def test_render_gives_one_frame_per_sub_env():
     envs.reset(seed=0)
     frames = envs.render()
     assert len(frames) == 2 and frames[0].shape == (400, 600, 3) and frames[0].dtype == np.uint8
+
+
+def test_transition_rounds_floats_and_arrays_identically():
+    """The one physics step: on floats (single env) and on arrays (batched env) the same bits."""
+    from bikegym.envs.dynamics import discrete_model, transition
+
+    rng = np.random.default_rng(5)
+    speeds = rng.uniform(1.0, 9.0, 64)
+    Ad, BT, Bw = discrete_model(TreadmillEnv().bicycle, speeds)
+    x, T, w = rng.standard_normal((6, 64)), rng.uniform(-50, 50, 64), rng.uniform(-280, 280, 64)
+    rows = [[Ad[:, i, j] for j in range(6)] for i in range(6)]
+    batched = np.array(transition(rows, list(BT.T), list(Bw.T), list(x), T, w))
+    for n in range(64):
+        single = transition(
+            Ad[n].tolist(), BT[n].tolist(), Bw[n].tolist(), x[:, n].tolist(), float(T[n]), float(w[n])
+        )
+        assert np.array(single).tobytes() == batched[:, n].tobytes()
+    # and it is the sampled-data model x' = Ad x + Bd_T T + Bd_w w
+    expected = np.einsum("nij,jn->in", Ad, x) + BT.T * T + Bw.T * w
+    np.testing.assert_allclose(batched, expected, rtol=1e-13, atol=1e-13)
+    no_force = np.array(transition(rows, list(BT.T), list(Bw.T), list(x), T))
+    assert_array_equal(no_force, np.array(transition(rows, list(BT.T), list(Bw.T), list(x), T, np.zeros(64))))

@@ -79,7 +79,7 @@ def _positive(name: str, value: object, unit: str, allow_zero: bool = False) -> 
 
 
 def _speed_range(speed: object) -> tuple[float, float]:
-    if isinstance(speed, Sequence) and not isinstance(speed, str):
+    if isinstance(speed, Sequence | np.ndarray) and not isinstance(speed, str) and np.ndim(speed) > 0:
         if len(speed) != 2:
             raise ValueError(f"speed must be a number or a range (low, high) [m/s], got {speed!r}")
         lo, hi = check_speed(speed[0], "speed low"), check_speed(speed[1], "speed high")

@@ -31,6 +31,8 @@ from .rewards import episode_end, reward_terms, weighted_reward
 __all__ = ["TreadmillEnv", "check_action"]
 
 ENV_ID = "bikegym/Treadmill-v0"
+#: Most window updates per simulated second in ``render_mode="human"``.
+HUMAN_FPS = 30
 
 
 def check_action(action: object) -> float:
@@ -136,7 +138,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     Half-sine pulses of the seat-post force (:mod:`bikegym.envs.perturbations`), by default
     drawn from ``np_random``: peak 150-280 N of random sign, 0.15-0.25 s long, one every
-    5-10 s (``pulse_peak``, ``pulse_duration``, ``pulse_interval``). ``pulses=None`` switches
+    5-10 s (``pulse_peak``, ``pulse_duration``, ``pulse_interval``), each drawn when the
+    episode reaches it. ``pulses=None`` switches
     them off and a list of ``(start_s, duration_s, peak_N)`` fixes them for every episode;
     ``reset(options={"pulses": [...]})`` fixes them for one episode (``[]``: none).
 
@@ -175,6 +178,13 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``reset(options=...)`` accepts ``speed`` [m/s] and ``pulses`` for that episode only.
     ``env.unwrapped.dt`` is the control period; ``env.unwrapped.physics_dt`` the physics step.
 
+    ## Attributes (of ``env.unwrapped``)
+
+    ``dt`` (control period [s]), ``physics_dt`` (0.005 s), ``bicycle``, ``config`` (the
+    validated settings), ``v`` (this episode's speed [m/s]), ``state`` (the six states, a copy),
+    ``t`` (time since reset [s]), ``pulses`` (the episode's pulses drawn so far, shape (P, 3)),
+    ``model()`` (this episode's ``(Ad, Bd_T, Bd_w)``), ``record`` (may be switched before a reset).
+
     ## Logging
 
     With ``record=True`` the env keeps one row per physics sample, and
@@ -193,7 +203,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 200}  # set to 1 / dt per instance
 
     def __init__(
         self,
@@ -231,6 +241,10 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.render_mode = render_mode
         self.bicycle = cfg.bicycle
         self.dt = cfg.dt
+        self.metadata = {
+            **self.metadata,
+            "render_fps": int(round(1.0 / cfg.dt)),
+        }  # frames at the control rate
         self.physics_dt = cfg.physics_dt
         self.record = bool(record)
         self.action_space = spaces.Box(-cfg.max_torque, cfg.max_torque, shape=(1,), dtype=np.float32)
@@ -331,10 +345,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info["fallen"] = fallen
         info["off_belt"] = off_belt
         info["reward_terms"] = terms
-        if (
-            self.render_mode == "human"
-            and k * self.physics_dt - self._last_frame_t >= 1.0 / self.metadata["render_fps"]
-        ):
+        if self.render_mode == "human" and k * self.physics_dt - self._last_frame_t >= 1.0 / HUMAN_FPS:
             self.render()
         return obs, reward, terminated, False, info
 
@@ -377,7 +388,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     @property
     def pulses(self) -> NDArray:
-        """The pulses met so far this episode (the current or next one included), shape (P, 3)."""
+        """The pulses drawn (or loaded) so far this episode, the next one included, shape (P, 3)."""
         return np.array(self._track.pulses, dtype=float).reshape(-1, 3)
 
     def model(self) -> tuple[NDArray, NDArray, NDArray]:

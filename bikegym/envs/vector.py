@@ -90,7 +90,7 @@ class TreadmillVectorEnv(VectorEnv):
     >>> obs, reward, terminated, truncated, info = envs.step(np.zeros((4, 1), np.float32))
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 200, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
         self,
@@ -132,7 +132,11 @@ class TreadmillVectorEnv(VectorEnv):
         self.num_envs = n = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.autoreset_mode = autoreset_mode
-        self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode}
+        self.metadata = {
+            **self.metadata,
+            "autoreset_mode": autoreset_mode,
+            "render_fps": int(round(1.0 / cfg.dt)),
+        }
         self.render_mode = render_mode
         self.bicycle = cfg.bicycle
         self.dt = cfg.dt
