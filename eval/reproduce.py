@@ -39,7 +39,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
 
+    from bikegym.threads import single_threaded_blas
     from riders.report import build_report
+
+    single_threaded_blas()
 
     start = time.perf_counter()
 

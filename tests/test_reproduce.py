@@ -57,6 +57,17 @@ def test_riders_section_numbers(quick_report):
     assert "With `zeta = 1/sqrt(2)` **15 of 15** riders are stable" in text
 
 
+def test_lqr_section_numbers(quick_report):
+    out, _ = quick_report
+    text = (out / "index.md").read_text()
+    m = re.search(
+        r"J no larger than the paper's \(rounded as Table 4 prints it\) on (\d+) of (\d+) runs", text
+    )
+    assert m and m.group(1) == m.group(2)
+    m = re.search(r"Largest relative difference: \*\*([0-9.]+) %\*\*", text)
+    assert m and float(m.group(1)) <= 12.0  # Table 5 from Table 4 within 12 % per gain
+
+
 def test_bad_arguments():
     proc = subprocess.run(
         [sys.executable, str(ROOT / "eval" / "reproduce.py"), "--workers", "0"],

@@ -25,9 +25,10 @@ control identification in bicycling using lateral force perturbation tests", Pro
 
 def _sections() -> list[Callable[[Context], Section]]:
     from .bicycle_section import bicycle_section
+    from .lqr_section import lqr_section
     from .riders_section import riders_section
 
-    return [bicycle_section, riders_section]
+    return [bicycle_section, riders_section, lqr_section]
 
 
 SECTIONS = _sections

@@ -86,6 +86,37 @@ class Context:
     progress: bool = True
     cache: dict[str, Any] = field(default_factory=dict)  # results shared between sections
 
+    def map(self, func: Callable[[Any], Any], items: Sequence[Any], desc: str) -> list[Any]:
+        """``[func(x) for x in items]`` over :attr:`workers` processes, with a progress bar.
+
+        ``func`` must be a picklable module-level function; results keep the order of ``items``.
+        """
+        from tqdm.auto import tqdm
+
+        items = list(items)
+        bar = tqdm(total=len(items), desc=desc, disable=not self.progress, leave=False)
+        try:
+            if self.workers <= 1 or len(items) <= 1:
+                out = []
+                for x in items:
+                    out.append(func(x))
+                    bar.update()
+                return out
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            from bikegym.threads import single_threaded_blas
+
+            with ProcessPoolExecutor(
+                self.workers, mp_context=mp.get_context("spawn"), initializer=single_threaded_blas
+            ) as pool:
+                futures = [pool.submit(func, x) for x in items]
+                for f in futures:
+                    f.add_done_callback(lambda _: bar.update())
+                return [f.result() for f in futures]
+        finally:
+            bar.close()
+
     def save_figure(self, fig, name: str) -> str:
         """Save a matplotlib figure as PNG under the report; returns its relative path."""
         import matplotlib.pyplot as plt

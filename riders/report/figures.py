@@ -47,7 +47,14 @@ def gain_schedule_figure(lqr_gains: Mapping[int, Mapping[str, float]] | None = N
     for ax, name in zip(axes.ravel(), _REDUCED):
         ax.plot(v, [TABLE3[r].gains[name] for r in RUN_IDS], "o", color="C0", label="Table 3 (identified)")
         ax.plot(grid, P.polyval(grid, s.coefficients[name]), "-", color="C0", label="speed schedule")
-        ax.plot(v, [lqr[r].get(name, 0.0) for r in RUN_IDS], "*", color="C3", ms=9, label="LQR")
+        ax.plot(
+            [RUN_SPEEDS[r] for r in lqr],
+            [lqr[r].get(name, 0.0) for r in lqr],
+            "*",
+            color="C3",
+            ms=9,
+            label="LQR",
+        )
         ax.set_title(f"{name} [{_UNITS[name]}]")
         ax.grid(alpha=0.3)
     for ax in axes[1]:
