@@ -9,13 +9,17 @@ Prints steps per second of
   env-steps per second at N = 1, 64, 1024, 8192, autoresets included; goal: at N = 1024 at least
   50 times the single env.
 
-Each figure is the best of ``--repeats`` timed runs of about ``--seconds`` each (the best is the
-least disturbed by other load). Timings vary between machines; the ratios are the point.
+Each env is stepped for about ``--seconds`` in chunks of about 20 ms (after a warm-up), the
+envs taking turns so that they see the same load. A figure is the best chunk's rate (the least
+disturbed by other processes on a shared machine), with the median in brackets. The ratios are
+the point; absolute rates depend on the machine.
+
+By default the random steer torques span the whole action space (+-50 N m), so bicycles fall
+within about a second and autoresets are frequent; ``--torque 2`` bounds them to +-2 N m.
 
 Usage::
 
-    python benchmarks/bench_env.py [--seconds 1.0] [--repeats 3] [--sizes 1 64 1024 8192]
-        [--torque 5.0]
+    python benchmarks/bench_env.py [--seconds 3] [--sizes 1 64 1024 8192] [--torque 2]
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -31,90 +36,105 @@ from tqdm import tqdm
 import bikegym  # noqa: F401  (registers bikegym/Treadmill-v0)
 
 ENV_ID = "bikegym/Treadmill-v0"
+CHUNK_S = 0.02  # target length of one timed chunk [s]
 
 
-def _actions(space: gym.spaces.Box, n: int, scale: float | None, seed: int = 0) -> np.ndarray:
+def _actions(space: gym.spaces.Box, n: int, bound: float | None, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    high = space.high if scale is None else np.minimum(space.high, scale)
+    high = space.high if bound is None else np.minimum(space.high, bound)
     return rng.uniform(-high, high, size=(n, *space.shape)).astype(space.dtype)
 
 
-def single_steps_per_second(env: gym.Env, seconds: float, scale: float | None) -> float:
-    """Steps/s of ``env`` stepped with random actions, reset at each episode end."""
-    env.reset(seed=0)
-    n = 2000
-    while True:  # calibrate the number of steps to about `seconds`
-        actions = _actions(env.action_space, n, scale)
+class Stepper:
+    """Steps one env (single or batched) in timed chunks; ``rates`` holds steps/s per chunk."""
+
+    def __init__(self, name: str, make: Callable[[], object], vector: bool, bound: float | None) -> None:
+        self.name, self.vector = name, vector
+        self.env = make()
+        self.env.reset(seed=0)
+        space = self.env.single_action_space if vector else self.env.action_space
+        self.num_envs = self.env.num_envs if vector else 1
+        self.actions = _actions(space, 4096 * self.num_envs if not vector else 64 * self.num_envs, bound)
+        if vector:
+            self.actions = self.actions.reshape(-1, self.num_envs, *space.shape)
+        self.i = 0
+        self.chunk = 1
+        self.rates: list[float] = []
+        self._run(self.chunk)  # warm-up, and calibrate the chunk to about CHUNK_S
+        while True:
+            start = time.perf_counter()
+            self._run(self.chunk)
+            if time.perf_counter() - start >= CHUNK_S or self.chunk >= 2**20:
+                break
+            self.chunk *= 2
+
+    def _run(self, steps: int) -> None:
+        env, actions, n = self.env, self.actions, len(self.actions)
+        i = self.i
+        if self.vector:
+            for _ in range(steps):
+                env.step(actions[i])
+                i = (i + 1) % n
+        else:
+            for _ in range(steps):
+                _, _, terminated, truncated, _ = env.step(actions[i])
+                if terminated or truncated:
+                    env.reset()
+                i = (i + 1) % n
+        self.i = i
+
+    def timed_chunk(self) -> None:
         start = time.perf_counter()
-        for a in actions:
-            _, _, terminated, truncated, _ = env.step(a)
-            if terminated or truncated:
-                env.reset()
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds or n >= 10_000_000:
-            return n / elapsed
-        n = int(n * max(2.0, 1.2 * seconds / max(elapsed, 1e-6)))
+        self._run(self.chunk)
+        self.rates.append(self.chunk * self.num_envs / (time.perf_counter() - start))
+
+    @property
+    def best(self) -> float:
+        return max(self.rates)
+
+    @property
+    def median(self) -> float:
+        return float(np.median(self.rates))
 
 
-def vector_steps_per_second(num_envs: int, seconds: float, scale: float | None) -> float:
-    """Total env-steps/s of the batched env with ``num_envs`` sub-envs (autoresets included)."""
-    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point")
-    envs.reset(seed=0)
-    n = 20
-    while True:
-        actions = _actions(envs.single_action_space, n * num_envs, scale).reshape(n, num_envs, 1)
-        start = time.perf_counter()
-        for a in actions:
-            envs.step(a)
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds or n >= 1_000_000:
-            envs.close()
-            return n * num_envs / elapsed
-        n = int(n * max(2.0, 1.2 * seconds / max(elapsed, 1e-6)))
-
-
-def main(argv: list[str] | None = None) -> dict[str, float]:
+def main(argv: list[str] | None = None) -> dict[str, tuple[float, float]]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, default=1.0, help="length of each timed run [s]")
-    parser.add_argument("--repeats", type=int, default=3, help="timed runs per figure (best is kept)")
+    parser.add_argument("--seconds", type=float, default=3.0, help="stepping time per env [s]")
     parser.add_argument(
         "--sizes", type=int, nargs="+", default=[1, 64, 1024, 8192], help="vector env sizes N"
     )
     parser.add_argument(
-        "--torque",
-        type=float,
-        default=None,
-        help="bound of the random steer torques [N m] (default: the whole action space, +-50 N m)",
+        "--torque", type=float, default=None, help="bound of the random steer torques [N m] (default: +-50)"
     )
     args = parser.parse_args(argv)
 
-    results: dict[str, float] = {}
-    best = {"Pendulum-v1": 0.0, ENV_ID: 0.0}
-    for _ in tqdm(range(args.repeats), desc="single envs"):
-        for env_id in best:  # interleaved, so that both see the same load
-            env = gym.make(env_id)
-            scale = args.torque if env_id == ENV_ID else None
-            best[env_id] = max(best[env_id], single_steps_per_second(env, args.seconds, scale))
-            env.close()
-    results.update(best)
-    for size in tqdm(args.sizes, desc="vector env"):
-        results[f"N={size}"] = max(
-            vector_steps_per_second(size, args.seconds, args.torque) for _ in range(args.repeats)
-        )
-
-    single = results[ENV_ID]
-    print(
-        f"\nmachine: {platform.processor() or platform.machine()}, numpy {np.__version__}, gymnasium {gym.__version__}"
-    )
-    print(f"{'env':<34} {'steps/s':>14} {'ratio':>10}")
-    print(f"{'Pendulum-v1 (gym.make)':<34} {results['Pendulum-v1']:>14,.0f} {'1.00 (ref)':>10}")
-    ratio = single / results["Pendulum-v1"]
-    print(f"{ENV_ID + ' (gym.make)':<34} {single:>14,.0f} {ratio:>9.2f}x  goal >= 1x Pendulum")
+    steppers = [
+        Stepper("Pendulum-v1 (gym.make)", lambda: gym.make("Pendulum-v1"), False, None),
+        Stepper(f"{ENV_ID} (gym.make)", lambda: gym.make(ENV_ID), False, args.torque),
+    ]
     for size in args.sizes:
-        value = results[f"N={size}"]
-        goal = "  goal >= 50x single" if size == 1024 else ""
-        print(f"{f'TreadmillVectorEnv N={size}':<34} {value:>14,.0f} {value / single:>9.1f}x{goal}")
-    return results
+        make = lambda size=size: gym.make_vec(ENV_ID, num_envs=size, vectorization_mode="vector_entry_point")  # noqa: E731
+        steppers.append(Stepper(f"TreadmillVectorEnv N={size}", make, True, args.torque))
+    rounds = max(1, int(args.seconds / CHUNK_S))
+    for _ in tqdm(range(rounds), desc="timing (envs take turns)"):
+        for stepper in steppers:
+            stepper.timed_chunk()
+
+    pendulum, single = steppers[0], steppers[1]
+    torque = "+-50 N m (the action space)" if args.torque is None else f"+-{args.torque:g} N m"
+    print(f"\nmachine: {platform.machine()}, numpy {np.__version__}, gymnasium {gym.__version__}")
+    print(f"random steer torques: {torque}; best chunk of {rounds} (median in brackets)")
+    print(f"{'env':<36} {'steps/s':>12} {'(median)':>12} {'ratio':>8}")
+    for stepper in steppers:
+        if stepper is pendulum:
+            ratio, goal = "1.00", "  reference"
+        elif stepper is single:
+            ratio, goal = f"{stepper.best / pendulum.best:.2f}", "  vs Pendulum-v1, goal >= 1"
+        else:
+            ratio = f"{stepper.best / single.best:.1f}"
+            goal = "  vs single env, goal >= 50" if stepper.name.endswith("N=1024") else "  vs single env"
+        print(f"{stepper.name:<36} {stepper.best:>12,.0f} {f'({stepper.median:,.0f})':>12} {ratio:>8}{goal}")
+    return {s.name: (s.best, s.median) for s in steppers}
 
 
 if __name__ == "__main__":

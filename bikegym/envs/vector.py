@@ -301,7 +301,10 @@ class TreadmillVectorEnv(VectorEnv):
             self._bw[:, where] = Bw.T
             self._v = self._v.copy()
             self._v[where] = new_speeds[changed]
-        x0 = np.array([start.x0 for start in starts], dtype=float).reshape(len(index), 6)
+        if cfg.initial_noise > 0:
+            x0 = np.array([start.x0 for start in starts], dtype=float).reshape(len(index), 6)
+        else:
+            x0 = np.zeros((len(index), 6))
         self._k[idx] = 0
         self._steps[idx] = 0
         if write_state:
