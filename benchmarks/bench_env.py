@@ -34,6 +34,7 @@ import numpy as np
 from tqdm import tqdm
 
 import bikegym  # noqa: F401  (registers bikegym/Treadmill-v0)
+from bikegym.threads import single_threaded_blas
 
 ENV_ID = "bikegym/Treadmill-v0"
 CHUNK_S = 0.02  # target length of one timed chunk [s]
@@ -107,6 +108,7 @@ def main(argv: list[str] | None = None) -> dict[str, tuple[float, float]]:
         "--torque", type=float, default=None, help="bound of the random steer torques [N m] (default: +-50)"
     )
     args = parser.parse_args(argv)
+    single_threaded_blas()  # small matrices only (the discretisation at resets)
 
     steppers = [
         Stepper("Pendulum-v1 (gym.make)", lambda: gym.make("Pendulum-v1"), False, None),
