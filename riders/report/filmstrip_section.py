@@ -1,0 +1,70 @@
+"""Report section 6: a filmstrip of one perturbed episode, rendered by the environment itself."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+import bikegym  # noqa: F401  (registers the env)
+
+from ..identified import IdentifiedRider
+from ..paper import TABLE3
+from .core import Context, Section, markdown_table
+
+#: The run whose rider is filmed, and the pulse that knocks the bicycle.
+FILM_RUN = 252
+FILM_PULSE = (1.0, 0.2, 250.0)  # start [s], duration [s], peak [N]
+
+
+def filmstrip(run_id: int = FILM_RUN, times=(0.9, 1.2, 1.5, 1.9, 2.4, 3.0, 3.8, 5.0), seed: int = 0):
+    """Frames (rgb arrays, shape (400, 600, 3)) at ``times`` [s] of run ``run_id``'s rider after one pulse."""
+    env = gym.make("bikegym/Treadmill-v0", speed=TABLE3[run_id].speed, render_mode="rgb_array",
+                   terminate_off_belt=False)  # fmt: skip
+    rider = IdentifiedRider.from_paper(run_id, dt=env.unwrapped.dt)
+    obs, _ = env.reset(seed=seed, options={"pulses": [FILM_PULSE]})
+    rider.reset()
+    wanted = set(np.round(np.asarray(times) / env.unwrapped.dt).astype(int).tolist())
+    frames: list[np.ndarray] = []
+    start = True
+    for k in range(max(wanted) + 1):
+        if k in wanted:
+            frames.append(env.render())
+        action, _ = rider.predict(obs, episode_start=np.array([start]))
+        start = False
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    env.close()
+    return frames, list(times[: len(frames)])
+
+
+def filmstrip_section(ctx: Context) -> Section:
+    """Section 6: eight frames of run 252's identified rider recovering from one seat-post pull."""
+    import matplotlib.pyplot as plt
+
+    frames, times = filmstrip()
+    cols = 4
+    rows = int(np.ceil(len(frames) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.9 * rows))
+    for ax in np.ravel(axes):
+        ax.axis("off")
+    for ax, frame, t in zip(np.ravel(axes), frames, times):
+        ax.imshow(frame)
+        ax.set_title(f"t = {t:.1f} s", fontsize=10)
+    fig.tight_layout()
+    path = ctx.save_figure(fig, "filmstrip_run252")
+    start, dur, peak = FILM_PULSE
+    body = f"""
+**What was computed.** One episode of `bikegym/Treadmill-v0` at run {FILM_RUN}'s speed
+({TABLE3[FILM_RUN].speed} m/s) ridden by that run's identified rider
+(`IdentifiedRider.from_paper({FILM_RUN})`, with `G_nm`), knocked by a single half-sine pull at the
+seat post: {peak:.0f} N peak, {dur} s long, starting at {start} s. Each frame is the env's own
+`render()` (`render_mode="rgb_array"`): the belt from above (left) with the bicycle's position
+and heading, and a rear view (right) of its roll and steer with the force and torque bars.
+
+{markdown_table(["frame", "t [s]"], [(i + 1, t) for i, t in enumerate(times)])}
+
+![Filmstrip]({path})
+"""
+    return Section(title="One perturbed episode", body=body, figures=[path],
+                   summary=[f"filmstrip of run {FILM_RUN}: {len(frames)} frames rendered by the env"])  # fmt: skip
