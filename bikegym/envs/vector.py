@@ -30,7 +30,7 @@ from .rewards import episode_end, reward_terms, weighted_reward
 
 __all__ = ["TreadmillVectorEnv"]
 
-_STATE_KEYS = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v", "t")
+_MASK_KEYS: dict[str, str] = {}  # info key -> the key of its mask, "_" + key
 # "NextStep", "next_step", "NEXT_STEP", ... -> AutoresetMode
 _MODES = {m.value.lower(): m for m in AutoresetMode}
 
@@ -494,18 +494,18 @@ class TreadmillVectorEnv(VectorEnv):
             return {}
         full = bool(mask.all())
         if full:
-            masks = iter(np.ones((len(values), self.num_envs), dtype=bool))  # one mask array per key
+            masks = np.ones((len(values), self.num_envs), dtype=bool)  # one mask array per key
         else:
-            masks = iter(np.repeat(mask[None, :], len(values), axis=0))
+            masks = np.repeat(mask[None, :], len(values), axis=0)
         out: dict[str, Any] = {}
-        for key, value in values.items():
-            if isinstance(value, dict):
+        for (key, value), key_mask in zip(values.items(), masks, strict=True):
+            if type(value) is dict:
                 out[key] = self._batch(value, mask)
             elif full:
                 out[key] = value
             else:
                 out[key] = np.where(mask, value, np.zeros((), value.dtype))
-            out["_" + key] = next(masks)
+            out[_MASK_KEYS.get(key) or _MASK_KEYS.setdefault(key, "_" + key)] = key_mask
         return out
 
     # -- public state -----------------------------------------------------------------------------
