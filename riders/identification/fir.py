@@ -43,6 +43,11 @@ __all__ = [
 
 FIRMethod = Literal["exact", "toeplitz", "lstsq"]
 
+#: Cholesky pivots below this fraction of the largest mean the normal equations are singular
+#: to rounding (an input with too little bandwidth for the number of taps, or taps that reach
+#: beyond the input); the solution is then the minimum-norm least-squares one.
+SINGULAR_RTOL = 1e-13
+
 
 def fir_lags(taps: int, first_lag: int = 1) -> NDArray[np.int64]:
     """The lags ``first_lag .. first_lag + taps - 1`` [samples] of an FIR model."""
@@ -275,7 +280,11 @@ def estimate_fir(
         c = _correlation(y, w, fir_lags(taps, first_lag))
         R = _normal_matrix_upper(w, fir_lags(taps, first_lag))  # the upper triangle is all potrf reads
         try:
-            g = scipy.linalg.cho_solve(scipy.linalg.cho_factor(R, lower=False, check_finite=False), c)
+            factor = scipy.linalg.cho_factor(R, lower=False, check_finite=False)
+            pivots = np.diag(factor[0]) ** 2
+            if not pivots.min() > SINGULAR_RTOL * pivots.max():  # rounding, not information
+                raise np.linalg.LinAlgError("tiny Cholesky pivot")
+            g = scipy.linalg.cho_solve(factor, c, check_finite=False)
         except np.linalg.LinAlgError:
             warnings.warn(
                 "FIR normal equations are numerically singular (the force has too little bandwidth "
@@ -283,7 +292,7 @@ def estimate_fir(
                 RuntimeWarning,
                 stacklevel=2,
             )
-            g = scipy.linalg.lstsq(R + np.triu(R, 1).T, c)[0]
+            g = scipy.linalg.lstsq(R + np.triu(R, 1).T, c, cond=SINGULAR_RTOL)[0]
     return FIRModel(np.asarray(g, dtype=float), int(first_lag), float(dt), method)
 
 

@@ -431,10 +431,14 @@ class GrayBoxProblem:
         cols = np.empty((self.n, theta.size))  # finite differences of the impulse responses
         for i in range(theta.size):
             step = (1e-4 if central else 1e-6) * s[i]
-            e = np.zeros_like(theta)
-            e[i] = step
-            hp = self._impulse(theta + e)
-            hm = self._impulse(theta - e) if (central or hp is None) else None
+            for _ in range(8):  # near the stability boundary: shrink the step until a side is stable
+                e = np.zeros_like(theta)
+                e[i] = step
+                hp = self._impulse(theta + e)
+                hm = self._impulse(theta - e) if (central or hp is None) else None
+                if hp is not None or hm is not None:
+                    break
+                step /= 10.0
             if hp is not None and hm is not None:
                 cols[:, i] = (hp - hm) / (2 * step)
                 continue
@@ -445,7 +449,7 @@ class GrayBoxProblem:
             elif hm is not None:
                 cols[:, i] = (h0 - hm) / step
             else:
-                raise ValueError(f"both finite-difference steps of {self.free[i]} leave the stable region")
+                raise ValueError(f"every finite-difference step of {self.free[i]} leaves the stable region")
         J = self._conv.apply(cols)
         return J if self.transform is None else self.transform(J)
 

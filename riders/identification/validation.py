@@ -26,6 +26,7 @@ import math
 import multiprocessing
 import os
 import time
+import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -47,6 +48,7 @@ __all__ = [
     "calibrate_remnant",
     "simulate_experiment",
     "run_case",
+    "case_seeds",
     "validate_runs",
     "TRUE_GAIN_TOLERANCE",
 ]
@@ -256,7 +258,7 @@ def simulate_experiment(
     ----------
     case : ValidationCase
     seed : int
-        fixes the pulses (``env.reset(seed=seed)``) and the remnant noise
+        with the case's name, fixes the pulses and the remnant noise (:func:`case_seeds`)
     duration : float
         run length [s] (90 s at 200 Hz: 18000 samples)
     target_fir_vaf : float or None
@@ -280,12 +282,13 @@ def simulate_experiment(
     env = make_env(case.speed, duration, dt)
     rider, true_gains = make_rider(case, dt)
     steps = int(round(duration / dt))
-    unit = remnant_torque(steps, dt, 1.0, np.random.default_rng([seed, 7919]), remnant_cutoff, remnant_order)
+    env_seed, noise_seed = case_seeds(case, seed)
+    unit = remnant_torque(steps, dt, 1.0, noise_seed, remnant_cutoff, remnant_order)
     try:
         if remnant_rms is None:
             if target_fir_vaf is None:
                 raise ValueError("give target_fir_vaf or remnant_rms")
-            rms, log0 = calibrate_remnant(env, rider, seed, duration, target_fir_vaf, unit)
+            rms, log0 = calibrate_remnant(env, rider, env_seed, duration, target_fir_vaf, unit)
         else:
             rms, log0 = float(remnant_rms), None
         if rms == 0.0 and log0 is not None:
@@ -298,7 +301,25 @@ def simulate_experiment(
         env.close()
     if log.metadata.get("fallen"):
         raise RuntimeError(f"case {case.name}, seed {seed}: the bicycle fell during the run")
-    return log, {"remnant_rms": rms, "true_gains": true_gains, "rider": getattr(rider, "name", case.name)}
+    info = {
+        "remnant_rms": rms,
+        "true_gains": true_gains,
+        "rider": getattr(rider, "name", case.name),
+        "env_seed": env_seed,
+    }
+    return log, info
+
+
+def case_seeds(case: ValidationCase, seed: int) -> tuple[int, np.random.Generator]:
+    """The env seed (pulses) and the remnant generator of ``case`` and ``seed``.
+
+    Both derive from ``(seed, crc32(case.name))`` through :class:`numpy.random.SeedSequence`, so
+    different cases get independent pulses and remnants (their errors are independent) and a
+    case and seed always get the same ones.
+    """
+    ss = np.random.SeedSequence([int(seed), zlib.crc32(case.name.encode())])
+    env_ss, noise_ss = ss.spawn(2)
+    return int(env_ss.generate_state(1)[0]), np.random.default_rng(noise_ss)
 
 
 def _relative_errors(true: Mapping[str, float], found: Mapping[str, float]) -> dict[str, float]:
@@ -340,6 +361,7 @@ def run_case(
         "speed": case.speed,
         "true_delay": case.delay,
         "remnant_rms": info["remnant_rms"],
+        "env_seed": info["env_seed"],
         "fir_vaf": dict(result.fir.vaf),
         "full": {"gains": dict(full.gains), "vaf": full.vaf},
         "reduced": {"gains": dict(red.gains), "kept": list(red.free), "vaf": red.vaf},
