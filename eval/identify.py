@@ -1,0 +1,114 @@
+#!/usr/bin/env python
+"""Identify the rider of one perturbation run (Schwab et al. 2013): FIR, gray box, reduction.
+
+LOG is a bikegym RunLog (CSV or .npz) or any CSV/.npz with the columns t, phi, delta, w
+(s, rad, rad, N) and optionally v (m/s, used as the speed unless --speed is given). Prints the
+FIR VAFs, the reduction path and the reduced model; --json writes all of it (see
+docs/identification.md). Examples::
+
+    python eval/identify.py run.csv --speed 4.25
+    python eval/identify.py run.npz --json result.json --estimate-delay
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # many tiny matrix operations: BLAS threads only cost time
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "log", metavar="LOG", help="the run: RunLog CSV or .npz (columns t, phi, delta, w; optional v)"
+    )
+    parser.add_argument(
+        "--speed", type=float, default=None, help="forward speed [m/s] (default: mean of the log's v)"
+    )
+    parser.add_argument(
+        "--bicycle",
+        default="schwab2013",
+        choices=("schwab2013", "benchmark"),
+        help="known bicycle model (default: schwab2013)",
+    )
+    parser.add_argument(
+        "--json", metavar="OUT", default=None, help="write the result as JSON to OUT (atomically)"
+    )
+    parser.add_argument("--taps", type=int, default=768, help="FIR length in samples (default: 768)")
+    parser.add_argument(
+        "--first-lag",
+        type=int,
+        default=1,
+        help="lag of the first FIR tap (default: 1; the original code: -256)",
+    )
+    parser.add_argument(
+        "--smoothing",
+        default="output",
+        choices=("output", "coefficients", "none"),
+        help="zero-phase smoothing of the FIR outputs (paper) or coefficients (original code)",
+    )
+    parser.add_argument("--filter-order", type=int, default=8, help="Butterworth order (default: 8)")
+    parser.add_argument(
+        "--filter-cutoff", type=float, default=10.0, help="Butterworth cut-off [Hz] (default: 10)"
+    )
+    parser.add_argument(
+        "--criterion",
+        default=None,
+        choices=("paper", "fir"),
+        help="gray-box criterion: eq. 19 as printed, or FIR-consistent (default: the library default)",
+    )
+    parser.add_argument(
+        "--threshold", type=float, default=90.0, help="VAF threshold of the reduction [%%] (default: 90)"
+    )
+    parser.add_argument(
+        "--full-path", action="store_true", help="continue the reduction below the threshold to one gain"
+    )
+    parser.add_argument(
+        "--delay", type=float, default=0.0, help="fixed rider delay [s], a multiple of the sample period"
+    )
+    parser.add_argument(
+        "--estimate-delay", action="store_true", help="profile the reduced model over delays 0-150 ms"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random search (default: 0)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    from riders.identification import IdentificationSettings, identify, write_json
+
+    overrides = dict(
+        taps=args.taps,
+        first_lag=args.first_lag,
+        smoothing=args.smoothing,
+        filter_order=args.filter_order,
+        filter_cutoff=args.filter_cutoff,
+        vaf_threshold=args.threshold,
+        continue_below=args.full_path,
+        delay=args.delay,
+        estimate_delay=args.estimate_delay,
+        seed=args.seed,
+    )
+    if args.criterion is not None:
+        overrides["criterion"] = args.criterion
+    try:
+        settings = IdentificationSettings(**overrides)
+        result = identify(
+            args.log, speed=args.speed, bicycle=args.bicycle, settings=settings, progress=not args.no_progress
+        )
+    except (ValueError, TypeError, FileNotFoundError, RuntimeError) as exc:
+        print(f"identify.py: error: {exc}", file=sys.stderr)
+        return 2
+    print(result.summary())
+    if args.json:
+        path = write_json(result.to_json(), args.json)
+        print(f"\nwrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
