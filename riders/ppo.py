@@ -325,6 +325,10 @@ class PPORider(Rider):
             if the file is corrupt or inconsistent, or ``dt`` does not divide the training period.
         """
         path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(
+                f"{str(path)!r} does not exist (expected a run folder or a {RIDER_FILE} rider file)"
+            )
         if path.is_dir():
             file = path / RIDER_FILE
             if not file.is_file():

@@ -177,8 +177,9 @@ def evaluate_rider(
         control period [s] (default ``rider.dt``)
     env_kwargs : mapping, optional
         further :class:`~bikegym.envs.TreadmillEnv` arguments (e.g. ``obs_noise``, ``pulses``)
-    Q : array_like, shape (5,) or (5, 5), optional
-        LQR state weights for the cost statistic; ``R`` [1/(N m)^2] the torque weight
+    Q : array_like, shape (5,), (5, 5) or (S, 5, 5), optional
+        LQR state weights for the cost statistic (one matrix, or one per speed);
+        ``R`` [1/(N m)^2] the torque weight
     speed_seeds : bool
         if true, every speed uses the same seeds ``seed + j`` (the same perturbation schedules at
         each speed); by default the seeds are all different
@@ -222,8 +223,14 @@ def evaluate_rider(
     if Q is not None:
         Qm = np.asarray(Q, dtype=float)
         Qm = np.diag(Qm) if Qm.shape == (5,) else Qm
-        if Qm.shape != (5, 5):
-            raise ValueError(f"Q must have shape (5,) or (5, 5), got {np.shape(Q)}")
+        if Qm.shape == (5, 5):
+            Qm = np.broadcast_to(Qm, (n, 5, 5))
+        elif Qm.shape == (len(speeds), 5, 5):
+            Qm = np.repeat(Qm, ep, axis=0)
+        else:
+            raise ValueError(
+                f"Q must have shape (5,), (5, 5) or ({len(speeds)}, 5, 5) (one per speed), got {np.shape(Q)}"
+            )
     obs, info = env.reset(seed=seeds.tolist(), options={"speed": speed})
     if hasattr(rider, "reset"):
         rider.reset()
@@ -260,7 +267,7 @@ def evaluate_rider(
                 int_delta = int_delta + 0.5 * dt * (prev_delta + delta)
                 prev_delta = delta
                 x = np.stack([info["phi_dot"], info["delta_dot"], phi, delta, int_delta], axis=1)
-                c = np.einsum("ni,ij,nj->n", x, Qm, x) + R * T * T
+                c = np.einsum("ni,nij,nj->n", x, Qm, x) + R * T * T
                 s_cost += np.where(a, c, 0.0)
             fallen |= a & np.asarray(info["fallen"], dtype=bool)
             off |= a & np.asarray(info["off_belt"], dtype=bool)

@@ -1,0 +1,75 @@
+"""Compare every rider on the same seeded perturbation schedules (thin CLI over :mod:`riders.compare`).
+
+Examples
+--------
+::
+
+    python eval/compare.py                     # all 15 runs, 20 episodes each, report/compare/
+    python eval/compare.py --quick             # a small run for a first look (about a minute)
+    python eval/compare.py --ppo runs/ppo --runs 252 191 --episodes 50 --out report/compare-252
+
+Writes ``compare.md`` (the table), ``compare.csv``, ``compare.json`` and ``compare.png`` to
+``--out``. See ``docs/ppo.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from riders.compare import RIDER_KINDS, CompareSettings, format_table, run_comparison, write_outputs
+
+    parser = argparse.ArgumentParser(
+        description="Compare the identified, scheduled, LQR, inverse-LQR and PPO riders."
+    )
+    parser.add_argument("--out", default="report/compare", help="output folder (default report/compare)")
+    parser.add_argument(
+        "--quick", action="store_true", help="two runs, 2 short episodes, light identification"
+    )
+    parser.add_argument("--runs", type=int, nargs="+", default=None, help="paper run ids (default all 15)")
+    parser.add_argument(
+        "--riders", nargs="+", default=None, choices=RIDER_KINDS, help="riders to compare (default all)"
+    )
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per run and rider (default 20)")
+    parser.add_argument("--duration", type=float, default=None, help="episode length [s] (default 60)")
+    parser.add_argument("--seed", type=int, default=None, help="first episode seed")
+    parser.add_argument(
+        "--dt", type=float, default=None, help="control period [s] of every rider (default 0.005)"
+    )
+    parser.add_argument("--ppo", default=None, help="'pretrained' (default), a run folder or a rider .npz")
+    parser.add_argument(
+        "--terminate-off-belt", action="store_true", help="end an episode when a wheel leaves the belt"
+    )
+    parser.add_argument("--no-identify", action="store_true", help="skip the identification of the PPO rider")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+
+    changes = {
+        "runs": tuple(args.runs) if args.runs else None,
+        "riders": tuple(args.riders) if args.riders else None,
+        "episodes": args.episodes,
+        "duration": args.duration,
+        "seed": args.seed,
+        "dt": args.dt,
+        "ppo": args.ppo,
+        "terminate_off_belt": True if args.terminate_off_belt else None,
+        "identify": False if args.no_identify else None,
+    }
+    changes = {k: v for k, v in changes.items() if v is not None}
+    try:
+        settings = CompareSettings.quick(**changes) if args.quick else CompareSettings(**changes)
+        result = run_comparison(settings, progress=not args.no_progress)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(result))
+    files = write_outputs(result, args.out)
+    print("\nwrote " + ", ".join(str(p) for p in files.values()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,492 @@
+"""Every rider on the same seeded perturbation schedules: the comparison of ``eval/compare.py``.
+
+Riders (:data:`RIDER_KINDS`), each at the exact speed of each run of the paper:
+
+=================  =============================================================================
+``identified``     the reduced identified rider of Table 3 (:meth:`riders.IdentifiedRider.from_paper`)
+``scheduled``      the speed-scheduled identified rider (:class:`riders.ScheduledRider`), reading
+                   its speed from the observation
+``lqr``            the LQR rider with Table 5's gains (:class:`riders.LQRRider`)
+``inverse_lqr``    the LQR rider of our own inverse LQR of the Table 3 gains
+                   (:func:`riders.lqr.inverse_lqr`, then :func:`riders.lqr.lqr_gains`)
+``ppo``            the learned rider (:meth:`riders.PPORider.pretrained` by default)
+=================  =============================================================================
+
+For each rider all runs are ridden in one batched env (:func:`riders.rl.evaluation.evaluate_rider`;
+the linear riders of the runs are stacked, one per batch row) with the same seeds, hence the same
+perturbation pulses, for every rider. By default the env does not terminate when a wheel leaves
+the belt (``terminate_off_belt=False``), so a rider that drifts off, as the paper's riders without
+a lateral-position loop do, is still measured; the table reports both the *upright* rate (no
+fall) and the *on-belt* rate (no fall and both contacts within the belt throughout).
+
+Statistics per run (true state, over the time ridden): RMS roll, steer and lateral offset
+``y_P``, RMS and peak steer torque, and the quadratic cost ``x'Qx + u'Ru`` per second with
+the run's own Table 4 weights (``Q = diag(1/xhat^2)``, ``R = 1``, the heading weight on ``int
+delta`` in the code's convention), i.e. the cost the human rider at that speed appears to
+minimise (:func:`riders.rl.wrappers.lqr_weights`).
+
+Identification of the learned rider: at one run per speed group (:data:`IDENTIFY_RUNS`) the PPO
+rider rides a 200 Hz perturbation run in the single env (:func:`riders.base.rollout`), and the
+paper's identification (:func:`riders.identification.pipeline.identify`) fits the PID rider
+with neuromuscular lag to it; its gains are reported beside the human ones of Table 3 (which
+feedback does the learned rider use?).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import paper
+from .controller import GAIN_NAMES
+
+__all__ = [
+    "RIDER_KINDS",
+    "RIDER_LABELS",
+    "IDENTIFY_RUNS",
+    "COLUMNS",
+    "CompareSettings",
+    "CompareResult",
+    "make_rider",
+    "run_comparison",
+    "format_table",
+    "write_outputs",
+]
+
+#: The riders compared, in table order.
+RIDER_KINDS = ("identified", "scheduled", "lqr", "inverse_lqr", "ppo")
+#: Their labels in tables and figures.
+RIDER_LABELS = {
+    "identified": "identified (Table 3)",
+    "scheduled": "speed-scheduled",
+    "lqr": "LQR (Table 5)",
+    "inverse_lqr": "inverse LQR",
+    "ppo": "PPO",
+}
+#: One run per speed group for the identification of the learned rider (2.2, 3.2, 4.3, 6.1, 7.3 m/s).
+IDENTIFY_RUNS = (250, 184, 252, 191, 255)
+#: Table columns: (key, header, unit, format).
+COLUMNS = (
+    ("run", "run", "", "d"),
+    ("speed", "speed", "m/s", ".2f"),
+    ("rider", "rider", "", "s"),
+    ("upright", "upright", "%", ".0f"),
+    ("on_belt", "on belt", "%", ".0f"),
+    ("rms_phi", "RMS roll", "deg", ".3f"),
+    ("rms_delta", "RMS steer", "deg", ".3f"),
+    ("rms_y", "RMS y_P", "m", ".3f"),
+    ("rms_torque", "RMS T", "N m", ".3f"),
+    ("peak_torque", "peak T", "N m", ".2f"),
+    ("cost", "cost", "1/s", ".3g"),
+)
+
+
+@dataclass(frozen=True)
+class CompareSettings:
+    """What :func:`run_comparison` does (defaults: the full comparison)."""
+
+    runs: tuple[int, ...] = paper.RUN_IDS  # the paper's runs (their exact speeds)
+    riders: tuple[str, ...] = RIDER_KINDS
+    episodes: int = 20  # per run and rider
+    duration: float = 60.0  # [s]
+    seed: int = 3_000_000  # episode seeds seed + i (the same for every rider)
+    dt: float = 0.005  # control period [s] of every rider (the paper's 200 Hz)
+    terminate_off_belt: bool = False
+    ppo: str = "pretrained"  # "pretrained", a run folder or a rider file
+    identify: bool = True
+    identify_runs: tuple[int, ...] = IDENTIFY_RUNS
+    identify_duration: float = 90.0  # [s], like the paper's longest runs
+    identify_seed: int = 4_000_000
+    identify_settings: Mapping[str, Any] = field(default_factory=dict)  # IdentificationSettings overrides
+    inverse_lqr_starts: int = 256
+
+    def __post_init__(self) -> None:
+        for r in self.runs + self.identify_runs:
+            paper.check_run_id(r)
+        unknown = [k for k in self.riders if k not in RIDER_KINDS]
+        if unknown or not self.riders:
+            raise ValueError(f"riders must be some of {list(RIDER_KINDS)}, got {list(self.riders)}")
+        if isinstance(self.episodes, bool) or int(self.episodes) != self.episodes or self.episodes < 1:
+            raise ValueError(f"episodes must be a positive integer, got {self.episodes!r}")
+        for name in ("duration", "dt", "identify_duration"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive [s], got {value!r}")
+
+    @classmethod
+    def quick(cls, **changes: Any) -> CompareSettings:
+        """A small comparison for tests and a first look (two runs, short episodes, light identification)."""
+        base = cls(
+            runs=(250, 255),
+            episodes=2,
+            duration=10.0,
+            identify_runs=(252,),
+            identify_duration=30.0,
+            identify_settings={
+                "n_walk": 20,
+                "n_score": 6,
+                "n_polish": 1,
+                "max_nfev": 20,
+                "refit_walk": 10,
+                "refit_polish": 1,
+            },
+            inverse_lqr_starts=16,
+        )
+        return replace(base, **changes)
+
+
+@dataclass
+class CompareResult:
+    """The comparison: one table row per (run, rider), and the learned rider's identified gains."""
+
+    settings: CompareSettings
+    rows: list[dict[str, Any]]
+    identification: list[dict[str, Any]]
+    inverse_lqr: dict[int, dict[str, Any]]
+
+    def row(self, run: int, rider: str) -> dict[str, Any]:
+        """The table row of ``rider`` at ``run``."""
+        for r in self.rows:
+            if r["run"] == run and r["rider"] == rider:
+                return r
+        raise KeyError(f"no row for run {run} and rider {rider!r}")
+
+    def to_json(self) -> dict[str, Any]:
+        s = asdict(self.settings)
+        s["identify_settings"] = dict(self.settings.identify_settings)
+        return {
+            "settings": s,
+            "rows": self.rows,
+            "identification": self.identification,
+            "inverse_lqr": {str(k): v for k, v in self.inverse_lqr.items()},
+        }
+
+
+def _ppo_rider(source: str, dt: float):
+    from .ppo import PPORider
+
+    rider = PPORider.pretrained(dt=dt) if source == "pretrained" else PPORider.load(source, dt=dt)
+    rider.name = "PPO"
+    return rider
+
+
+def _inverse_lqr_gains(run: int, starts: int) -> dict[str, Any]:
+    from .lqr import inverse_lqr
+
+    v = paper.RUN_SPEEDS[run]
+    res = inverse_lqr(None, v, paper.table3_gains(run), n_starts=starts)
+    return {
+        "gains": dict(res.gains),
+        "J": float(res.J),
+        "log10_xhat_paper": [float(x) for x in res.log10_xhat_paper],
+    }
+
+
+def make_rider(
+    kind: str,
+    runs: Sequence[int],
+    episodes: int,
+    dt: float,
+    ppo: str = "pretrained",
+    inverse: Mapping[int, Mapping[str, Any]] | None = None,
+):
+    """The rider of ``kind`` for a batch of ``len(runs) * episodes`` rows (run-major order)."""
+    from .base import LinearRider
+    from .identified import IdentifiedRider
+    from .lqr import LQRRider
+    from .schedule import ScheduledRider
+
+    def per_row(make) -> Any:
+        riders = [make(r) for r in runs]
+        return LinearRider.stack(
+            [rider for rider in riders for _ in range(episodes)], name=RIDER_LABELS[kind]
+        )
+
+    if kind == "identified":
+        return per_row(lambda r: IdentifiedRider.from_paper(r, dt=dt))
+    if kind == "scheduled":
+        return ScheduledRider(dt=dt, name=RIDER_LABELS[kind])
+    if kind == "lqr":
+        return per_row(lambda r: LQRRider(paper.table5_gains(r), dt=dt, speed=paper.RUN_SPEEDS[r]))
+    if kind == "inverse_lqr":
+        if inverse is None:
+            raise ValueError("the inverse-LQR rider needs the inverse-LQR gains of each run")
+        return per_row(lambda r: LQRRider(inverse[r]["gains"], dt=dt, speed=paper.RUN_SPEEDS[r]))
+    if kind == "ppo":
+        return _ppo_rider(ppo, dt)
+    raise ValueError(f"unknown rider kind {kind!r}: expected one of {list(RIDER_KINDS)}")
+
+
+def _identify_ppo(settings: CompareSettings, progress: bool) -> list[dict[str, Any]]:
+    import gymnasium as gym
+
+    import bikegym  # noqa: F401  (registers the env)
+    from bikegym.envs import PHYSICS_DT, max_episode_steps
+
+    from .base import rollout
+    from .identification.pipeline import identify
+
+    rider = _ppo_rider(settings.ppo, PHYSICS_DT)
+    out = []
+    for i, run in enumerate(settings.identify_runs):
+        v = paper.RUN_SPEEDS[run]
+        env = gym.make(
+            "bikegym/Treadmill-v0",
+            speed=v,
+            dt=PHYSICS_DT,
+            terminate_off_belt=False,
+            max_episode_steps=max_episode_steps(PHYSICS_DT, settings.identify_duration),
+        )
+        log = rollout(env, rider, seed=settings.identify_seed + i)
+        env.close()
+        result = identify(log, speed=v, progress=progress, **dict(settings.identify_settings))
+        reduced, full = result.reduced, result.full
+        out.append(
+            {
+                "run": run,
+                "speed": v,
+                "samples": int(result.prepared.n),
+                "fell": bool(log.metadata.get("fallen", False)),
+                "ppo_reduced": {k: float(reduced.gains[k]) for k in reduced.free},
+                "ppo_reduced_vaf": float(reduced.vaf),
+                "ppo_full": {k: float(full.gains[k]) for k in full.free},
+                "ppo_full_vaf": float(full.vaf),
+                "human": dict(paper.table3_gains(run)),
+                "human_vaf": float(paper.TABLE3[run].vaf),
+            }
+        )
+    return out
+
+
+def run_comparison(settings: CompareSettings | None = None, progress: bool = True) -> CompareResult:
+    """Ride every rider of ``settings`` on the same seeded episodes; identify the learned rider.
+
+    Returns
+    -------
+    CompareResult
+    """
+    from .rl.config import LQRCostSection
+    from .rl.evaluation import evaluate_rider
+    from .rl.wrappers import lqr_weights
+
+    settings = settings or CompareSettings()
+    runs = tuple(settings.runs)
+    speeds = [paper.RUN_SPEEDS[r] for r in runs]
+    Q = np.stack([lqr_weights(LQRCostSection(run_id=r))[0] for r in runs])
+    inverse: dict[int, dict[str, Any]] = {}
+    if "inverse_lqr" in settings.riders:
+        from tqdm.auto import tqdm
+
+        for r in tqdm(runs, desc="inverse LQR", disable=not progress, leave=False):
+            inverse[r] = _inverse_lqr_gains(r, settings.inverse_lqr_starts)
+    rows: list[dict[str, Any]] = []
+    for kind in settings.riders:
+        rider = make_rider(kind, runs, settings.episodes, settings.dt, settings.ppo, inverse)
+        result = evaluate_rider(
+            rider,
+            speeds,
+            settings.episodes,
+            settings.duration,
+            settings.seed,
+            dt=settings.dt,
+            env_kwargs={"terminate_off_belt": settings.terminate_off_belt},
+            Q=Q,
+            R=1.0,
+            progress=progress,
+        )
+        for s, (run, row) in enumerate(zip(runs, result.summary(), strict=True)):
+            m = slice(s * settings.episodes, (s + 1) * settings.episodes)
+            on_belt = ~result.fallen[m] & ~result.off_belt[m]
+            rows.append(
+                {
+                    "run": run,
+                    "speed": row["speed"],
+                    "rider": kind,
+                    "episodes": row["episodes"],
+                    "upright": 100.0 * float(np.mean(~result.fallen[m])),
+                    "on_belt": 100.0 * float(np.mean(on_belt)),
+                    "rms_phi": math.degrees(row["rms_phi"]),
+                    "rms_delta": math.degrees(row["rms_delta"]),
+                    "rms_y": row["rms_y"],
+                    "rms_torque": row["rms_torque"],
+                    "peak_torque": row["peak_torque"],
+                    "cost": row["cost"],
+                    "mean_time": row["mean_time"],
+                }
+            )
+    identification = (
+        _identify_ppo(settings, progress) if settings.identify and "ppo" in settings.riders else []
+    )
+    return CompareResult(settings, rows, identification, inverse)
+
+
+# ----------------------------------------------------------------------------------- output
+def format_table(result: CompareResult) -> str:
+    """The comparison table (Markdown) and the learned rider's identified gains beside the human ones."""
+    head = "| " + " | ".join(f"{h} [{u}]" if u else h for _, h, u, _ in COLUMNS) + " |"
+    lines = [head, "|" + "|".join("---" for _ in COLUMNS) + "|"]
+    for row in result.rows:
+        cells = []
+        for key, _, _, fmt in COLUMNS:
+            value = RIDER_LABELS[row[key]] if key == "rider" else row[key]
+            cells.append(
+                format(value, fmt) if not (isinstance(value, float) and math.isnan(value)) else "n/a"
+            )
+        lines.append("| " + " | ".join(cells) + " |")
+    if result.identification:
+        names = [
+            n
+            for n in GAIN_NAMES
+            if any(n in e["ppo_reduced"] or e["human"].get(n, 0.0) for e in result.identification)
+        ]
+        lines += [
+            "",
+            "Identified gains of the learned rider (reduced model) beside the human rider's (Table 3):",
+            "",
+        ]
+        lines.append("| run | speed [m/s] | rider | " + " | ".join(names) + " | VAF [%] |")
+        lines.append("|" + "|".join("---" for _ in range(len(names) + 4)) + "|")
+        for e in result.identification:
+            ppo = [f"{e['ppo_reduced'][n]:.2f}" if n in e["ppo_reduced"] else "" for n in names]
+            hum = [f"{e['human'].get(n, 0.0):.2f}" if e["human"].get(n, 0.0) else "" for n in names]
+            lines.append(
+                f"| {e['run']} | {e['speed']:.2f} | PPO | "
+                + " | ".join(ppo)
+                + f" | {e['ppo_reduced_vaf']:.1f} |"
+            )
+            lines.append(
+                f"| {e['run']} | {e['speed']:.2f} | human | " + " | ".join(hum) + f" | {e['human_vaf']:.1f} |"
+            )
+    return "\n".join(lines)
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    import tempfile
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # the [plot] extra is optional
+        return None
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    _write_atomic(path, buf.getvalue())
+    return path
+
+
+def _figure(result: CompareResult, path: Path) -> Path | None:
+    """Survival and ride statistics against speed, one line per rider."""
+    plt = _pyplot()
+    if plt is None:
+        return None
+    panels = [("on_belt", "on belt [%]"), ("rms_phi", "RMS roll [deg]"), ("rms_delta", "RMS steer [deg]"),
+              ("rms_y", "RMS lateral offset y_P [m]"), ("rms_torque", "RMS steer torque [N m]"), ("cost", "Table 4 cost [1/s]")]  # fmt: skip
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5), constrained_layout=True)
+    for ax, (key, label) in zip(axes.flat, panels, strict=True):
+        for kind in result.settings.riders:
+            rows = sorted((r for r in result.rows if r["rider"] == kind), key=lambda r: r["speed"])
+            ax.plot([r["speed"] for r in rows], [r[key] for r in rows], "o-", ms=4, label=RIDER_LABELS[kind])
+        ax.set_xlabel("speed [m/s]")
+        ax.set_ylabel(label)
+        if key == "cost":
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    fig.suptitle(
+        f"riders on the same perturbations ({result.settings.episodes} episodes of {result.settings.duration:g} s per run)"
+    )
+    return _save(fig, path)
+
+
+def _gains_figure(result: CompareResult, path: Path) -> Path | None:
+    """The learned rider's identified gains against speed, beside Table 3's (0 = removed by the reduction)."""
+    plt = _pyplot()
+    if plt is None or not result.identification:
+        return None
+    gains = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
+    fig, axes = plt.subplots(1, len(gains), figsize=(4.0 * len(gains), 3.8), constrained_layout=True)
+    ident = result.identification
+    for ax, gain in zip(axes, gains, strict=True):
+        runs = paper.RUN_IDS
+        ax.plot(
+            [paper.RUN_SPEEDS[r] for r in runs],
+            [paper.table3_gains(r).get(gain, 0.0) for r in runs],
+            "ks",
+            ms=4,
+            label="human (Table 3)",
+        )
+        ax.plot(
+            [e["speed"] for e in ident],
+            [e["ppo_reduced"].get(gain, 0.0) for e in ident],
+            "r^",
+            ms=7,
+            label="PPO (identified, reduced)",
+        )
+        ax.plot(
+            [e["speed"] for e in ident],
+            [e["ppo_full"].get(gain, 0.0) for e in ident],
+            "bv",
+            ms=5,
+            mfc="none",
+            label="PPO (identified, full)",
+        )
+        ax.set_xlabel("speed [m/s]")
+        ax.set_ylabel(f"{gain} [SI]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("which feedback does the learned rider use? (the paper's identification on its 200 Hz runs)")
+    return _save(fig, path)
+
+
+def write_outputs(result: CompareResult, out: str | os.PathLike) -> dict[str, Path]:
+    """Write ``compare.md``, ``compare.csv``, ``compare.json``, ``compare.png`` and ``gains.png`` to ``out`` (atomically).
+
+    The figures need matplotlib (the ``[plot]`` extra); without it they are left out.
+    """
+    out = Path(out)
+    files = {"md": out / "compare.md", "csv": out / "compare.csv", "json": out / "compare.json"}
+    _write_atomic(files["md"], (format_table(result) + "\n").encode())
+    buf = io.StringIO()
+    keys = [k for k, *_ in COLUMNS] + ["episodes", "mean_time"]
+    writer = csv.DictWriter(buf, fieldnames=keys)
+    writer.writeheader()
+    for row in result.rows:
+        writer.writerow({k: row[k] for k in keys})
+    _write_atomic(files["csv"], buf.getvalue().encode())
+    _write_atomic(files["json"], json.dumps(result.to_json(), indent=2).encode())
+    for key, make, name in (("png", _figure, "compare.png"), ("gains_png", _gains_figure, "gains.png")):
+        written = make(result, out / name)
+        if written is not None:
+            files[key] = written
+    return files

@@ -1,0 +1,124 @@
+"""The rider comparison (``eval/compare.py``) on a tiny budget, and the per-row rider construction."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from riders import paper
+from riders.compare import (
+    RIDER_KINDS,
+    CompareSettings,
+    format_table,
+    make_rider,
+    run_comparison,
+    write_outputs,
+)
+from riders.ppo import PRETRAINED_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+pretrained_missing = not (PRETRAINED_DIR / "rider.npz").is_file()
+
+
+def test_compare_settings_reject_bad_values():
+    with pytest.raises(ValueError, match="run"):
+        CompareSettings(runs=(999,))
+    with pytest.raises(ValueError, match="riders must be some of"):
+        CompareSettings(riders=("pid",))
+    with pytest.raises(ValueError, match="episodes"):
+        CompareSettings(episodes=0)
+    with pytest.raises(ValueError, match="dt"):
+        CompareSettings(dt=-1.0)
+
+
+def test_stacked_riders_give_each_run_its_own_gains():
+    """Row i of the batch is the rider of run i: the same torque as that rider alone."""
+    from riders.identified import IdentifiedRider
+    from riders.lqr import LQRRider
+
+    runs, episodes = (250, 191), 2
+    obs = np.zeros((4, 8))
+    obs[:, 0] = 0.01  # a small lean
+    obs[:, 7] = np.repeat([paper.RUN_SPEEDS[r] for r in runs], episodes)
+    for kind, single in (
+        ("identified", lambda r: IdentifiedRider.from_paper(r, dt=0.005)),
+        ("lqr", lambda r: LQRRider(paper.table5_gains(r), dt=0.005)),
+    ):
+        stacked = make_rider(kind, runs, episodes, 0.005)
+        riders = [single(r) for r in runs]
+        for k in range(5):  # a few steps, so that the lag (if any) has responded
+            torque = stacked.predict(obs, episode_start=np.full(4, k == 0))[0][:, 0]
+            alone = [
+                rider.predict(obs[2 * s], episode_start=[k == 0])[0][0] for s, rider in enumerate(riders)
+            ]
+            for s in range(len(runs)):
+                assert_allclose(torque[2 * s : 2 * s + 2], alone[s], rtol=1e-6, atol=1e-12)
+        assert abs(torque[0] - torque[2]) > 1e-3 * abs(torque[0])  # the runs' gains differ
+    with pytest.raises(ValueError, match="unknown rider kind"):
+        make_rider("pid", runs, 1, 0.005)
+
+
+@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
+def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_path):
+    settings = CompareSettings.quick(runs=(252,), duration=4.0, identify_duration=20.0, inverse_lqr_starts=4)
+    result = run_comparison(settings, progress=False)
+    assert [r["rider"] for r in result.rows] == list(RIDER_KINDS)
+    for row in result.rows:
+        assert row["run"] == 252 and row["speed"] == paper.RUN_SPEEDS[252] and row["episodes"] == 2
+        for key in ("rms_phi", "rms_delta", "rms_y", "rms_torque", "peak_torque", "cost"):
+            assert math.isfinite(row[key]) and row[key] >= 0, (row["rider"], key)
+        assert row["peak_torque"] >= row["rms_torque"]
+        assert 0 <= row["on_belt"] <= row["upright"] <= 100
+    # the inverse-LQR rider of run 252 is close to Table 5's (the paper's inverse LQR), not equal
+    lqr, inv = result.row(252, "lqr"), result.row(252, "inverse_lqr")
+    assert inv["rms_phi"] == pytest.approx(lqr["rms_phi"], rel=0.5)
+    assert result.inverse_lqr[252]["J"] <= paper.TABLE4[252].J * 1.01
+    # every rider met the same perturbations: the same seeds, so the same pulses
+    assert len({r["episodes"] for r in result.rows}) == 1
+    # identification of the learned rider
+    (entry,) = result.identification
+    assert entry["run"] == 252 and entry["samples"] == 4000
+    assert entry["human"] == paper.table3_gains(252)
+    assert 0 < entry["ppo_full_vaf"] <= 100 and set(entry["ppo_reduced"]) <= set(entry["ppo_full"])
+    table = format_table(result)
+    assert "| 252 | 4.25 | PPO (" not in table and "| 252 | 4.25 | PPO |" in table
+    assert "human" in table and "kphi_p" in table
+    files = write_outputs(result, tmp_path / "cmp")
+    assert {p.name for p in files.values()} >= {"compare.md", "compare.csv", "compare.json"}
+    data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert len(data["rows"]) == len(RIDER_KINDS) and data["identification"][0]["run"] == 252
+    assert not list((tmp_path / "cmp").glob(".*.tmp"))
+
+
+@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
+def test_compare_command_line(tmp_path, capsys):
+    spec = importlib.util.spec_from_file_location("eval_compare", ROOT / "eval" / "compare.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "c"
+    argv = [
+        "--quick",
+        "--runs",
+        "191",
+        "--riders",
+        "lqr",
+        "ppo",
+        "--duration",
+        "3",
+        "--no-identify",
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
+    assert module.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "LQR (Table 5)" in text and "| 191 | 6.06 | PPO |" in text
+    assert (out / "compare.csv").read_text().count("\n") == 3  # header + two riders
+    assert module.main(["--quick", "--runs", "12", "--no-progress", "--out", str(out)]) == 2
+    assert "run" in capsys.readouterr().err
