@@ -343,7 +343,7 @@ class TreadmillVectorEnv(VectorEnv):
         if a.dtype.kind not in "fiu":
             raise TypeError(f"actions must be real numbers (steer torques [N m]), got dtype {a.dtype}")
         T = a[:, 0].astype(np.float64)
-        if not np.all(np.isfinite(T)):
+        if not np.isfinite(T).all():
             bad = int(np.flatnonzero(~np.isfinite(T))[0])
             raise ValueError(f"actions must be finite (steer torques [N m]); sub-env {bad} got {T[bad]!r}")
         return T
@@ -371,7 +371,7 @@ class TreadmillVectorEnv(VectorEnv):
             x0 = self._reset_envs(resetting, write_state=False)
         active = ~waiting
         bound = cfg.max_torque
-        T = np.clip(requested, -bound, bound)
+        T = np.minimum(np.maximum(requested, -bound), bound)  # = clip, without its overhead
         A, bT, bw = self._A_rows, self._bT_rows, self._bw_rows
         x, k = self._x, self._k
         pk0, buf = self._pk0, self._pbuf
