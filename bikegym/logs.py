@@ -135,7 +135,7 @@ class RunLog:
     >>> cols = {name: np.zeros(3) for name in COLUMNS}
     >>> cols["t"] = np.arange(3) * 0.005
     >>> log = RunLog(cols, {"speed": 4.3})
-    >>> len(log), log["t"][-1], log.metadata["speed"]
+    >>> len(log), float(log["t"][-1]), log.metadata["speed"]
     (3, 0.01, 4.3)
     """
 
