@@ -254,22 +254,25 @@ def _check_delay_steps(delay_steps: int) -> int:
     return int(delay_steps)
 
 
-def _impulse(A: NDArray, b: NDArray, C: NDArray, n: int, block: int = 128) -> NDArray[np.float64]:
+def _impulse(A: NDArray, b: NDArray, C: NDArray, n: int, block: int = 1024) -> NDArray[np.float64]:
     """``h_k = C A^(k-1) b`` for k = 1 .. n-1, ``h_0 = 0``, shape (n, rows of C), by blocks of powers.
 
-    Stops early (zeros after) once a whole block of states has decayed below 1e-17 of the first.
+    The first block ``[b, A b, ..., A^(L-1) b]`` is built by doubling (``[X, A^j X]``), the later
+    ones as ``A^L`` times the previous. Stops early (zeros after) once a whole block of states
+    has decayed below 1e-17 of the first.
     """
-    ns = A.shape[0]
     h = np.zeros((n, C.shape[0]))
     if n <= 1:
         return h
     L = min(block, n - 1)
-    X = np.empty((ns, L))
-    x = b.copy()
-    for i in range(L):
-        X[:, i] = x
-        x = A @ x
-    P = np.linalg.matrix_power(A, L)
+    X = b[:, None]
+    P = A
+    while X.shape[1] < L:
+        X = np.hstack([X, P @ X])
+        P = P @ P
+    if X.shape[1] != L:  # L is not a power of two: the first block is all there is, or use A^L
+        X = X[:, :L]
+        P = np.linalg.matrix_power(A, L)
     ref = float(np.max(np.abs(X)))
     k = 1
     while k < n:
@@ -634,6 +637,14 @@ def _simplex(x0: NDArray, problem: GrayBoxProblem) -> NDArray:
     return np.vstack([x0] + [x0 + 0.5 * s[i] * np.eye(x0.size)[i] for i in range(x0.size)])
 
 
+#: Extra polishes tried when the best one ends at the stability boundary.
+MAX_EXTRA_POLISH = 4
+
+
+def _at_boundary(problem: GrayBoxProblem, theta: NDArray, margin: float = 1e-9) -> bool:
+    return problem.spectral_radius(theta) > 1.0 - margin
+
+
 def fit_graybox(
     problem: GrayBoxProblem,
     starts: Iterable[Mapping[str, float]] = (),
@@ -662,7 +673,8 @@ def fit_graybox(
     n_score : int
         number of evenly spaced walk points scored by ``V_N`` (plus every start)
     n_polish : int
-        the best scored points (starts first on ties) polished by least squares
+        the best scored points (starts first on ties) polished by least squares; while the best
+        result lies on the stability boundary up to :data:`MAX_EXTRA_POLISH` more are tried
     max_nfev : int
         iteration budget of each polish (:func:`scipy.optimize.least_squares`)
     seed : int or Generator
@@ -697,9 +709,17 @@ def fit_graybox(
     else:
         scored = list(candidates)
     costs = np.array([problem.cost(th) for th in scored])
-    order = np.argsort(costs, kind="stable")[: max(1, n_polish)]
+    order = np.argsort(costs, kind="stable")
+    order = order[np.isfinite(costs[order])]
     best = None
-    for rank, i in enumerate(order):
+    n_done = 0
+    for i in order:
+        # Polish the best n_polish points; go on while the best result is stuck at the stability
+        # boundary (the least-squares path to the optimum would cross an unstable region).
+        if n_done >= max(1, n_polish) and not _at_boundary(problem, best.x):
+            break
+        if n_done >= max(1, n_polish) + MAX_EXTRA_POLISH:
+            break
         sol = least_squares(
             problem.residuals,
             scored[i],
@@ -711,10 +731,11 @@ def fit_graybox(
             gtol=1e-12,
             max_nfev=max_nfev,
         )
+        n_done += 1
         if best is None or sol.cost < best.cost:
             best = sol
         if callback is not None:
-            callback(f"polish {rank + 1}/{len(order)}: V_N = {2 * sol.cost / problem.n:.3e}")
+            callback(f"polish {n_done}: V_N = {2 * sol.cost / problem.n:.3e}")
     assert best is not None
     theta = best.x
     y = problem.predict(theta)

@@ -47,7 +47,7 @@ Criterion = Literal["paper", "fir"]
 
 @dataclass(frozen=True)
 class IdentificationSettings:
-    """Every setting of :func:`identify`; defaults follow the paper's text.
+    """Every setting of :func:`identify`; defaults follow the paper's text, except ``criterion``.
 
     Attributes
     ----------
@@ -68,11 +68,13 @@ class IdentificationSettings:
         Butterworth order (8 in the paper; 4 in the code)
     filter_cutoff : float
         cut-off [Hz] (10 in the paper; 5 in the code)
-    criterion : {"paper", "fir"}
-        "paper": eq. 19 as printed, the smoothed FIR output less the model's response; "fir"
-        (FIR-consistent): the model's response is passed through the same FIR fit and smoothing
-        as the data before the comparison, so that the FIR's truncation and smoothing do not bias
-        the gains (a noise-free run is then reproduced exactly by the true gains)
+    criterion : {"fir", "paper"}
+        "paper": eq. 19 as printed, the smoothed FIR output less the model's response. "fir"
+        (FIR-consistent, the default): the model's response is passed through the same FIR fit
+        and smoothing as the data before the comparison, so that the FIR's truncation (3.84 s,
+        shorter than the slowest closed-loop modes at low speed) and smoothing do not bias the
+        gains: a noise-free run is then reproduced exactly by the true gains. With noise both
+        give the same gains to well within their scatter (docs/identification.md).
     free : tuple of str
         gains of the full model (default all eight)
     delay : float
@@ -104,7 +106,7 @@ class IdentificationSettings:
     smoothing: Smoothing = "output"
     filter_order: int = PAPER_ORDER
     filter_cutoff: float = PAPER_CUTOFF
-    criterion: Criterion = "paper"
+    criterion: Criterion = "fir"
     free: tuple[str, ...] = GAIN_NAMES
     delay: float = 0.0
     estimate_delay: bool = False
@@ -116,7 +118,7 @@ class IdentificationSettings:
     n_polish: int = 2
     max_nfev: int = 60
     refit_walk: int = 100
-    refit_polish: int = 2
+    refit_polish: int = 1
     seed: int = 0
     wc: float = WC_DEFAULT
     zeta: float = ZETA_DEFAULT
@@ -128,6 +130,11 @@ class IdentificationSettings:
             raise ValueError(f"criterion must be 'paper' or 'fir', got {self.criterion!r}")
         if self.fir_method not in ("exact", "toeplitz", "lstsq"):
             raise ValueError(f"fir_method must be 'exact', 'toeplitz' or 'lstsq', got {self.fir_method!r}")
+        if self.criterion == "fir" and self.fir_method != "exact":
+            raise ValueError(
+                f"criterion='fir' projects the model output with the exact FIR least squares; use "
+                f"fir_method='exact' with it, or criterion='paper' with fir_method={self.fir_method!r}"
+            )
         unknown = [g for g in self.free if g not in GAIN_NAMES]
         if unknown or not self.free:
             raise ValueError(f"free must be gain names from {list(GAIN_NAMES)}, got {list(self.free)}")
