@@ -219,6 +219,20 @@ def _atomic_stats_save(env: VecNormalize, path: Path) -> None:
         raise
 
 
+def _limit_blas_threads(n: int) -> None:
+    """Limit NumPy's BLAS to ``n`` threads (``threadpoolctl``, if installed).
+
+    Small matrix work (the env's 8 x 8 matrix exponential at each reset) is many times slower
+    with a multi-threaded OpenBLAS on a small shared CPU; ``train/ppo.py`` also sets
+    ``OPENBLAS_NUM_THREADS=1`` before NumPy is imported.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return
+    threadpool_limits(limits=n, user_api="blas")
+
+
 def _git_commit() -> str | None:
     try:
         out = subprocess.run(
@@ -454,6 +468,7 @@ def train(
     save_config(config, out / CONFIG_FILE)
     _record_command(out, argv, resume)
     torch.set_num_threads(config.torch_threads)
+    _limit_blas_threads(config.torch_threads)
 
     env = make_training_env(config, monitor_file=out / "monitor.csv")
     if resume:
