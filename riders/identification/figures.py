@@ -1,0 +1,231 @@
+"""Figures of the identification like the paper's Figs. 7, 8, 10 and 12, and of the validation.
+
+Every function takes an :class:`~riders.identification.pipeline.IdentificationResult` (or a
+validation report) and returns a :class:`matplotlib.figure.Figure`; matplotlib is imported only
+inside these functions (``pip install bikegym[plot]``). Save with ``fig.savefig(path)``.
+
+* :func:`fir_figure` -- Fig. 7: the FIR impulse responses to roll and steer, raw and smoothed
+* :func:`decomposition_figure` -- Fig. 8: measured steer = FIR output + remnant (eq. 15, 17)
+* :func:`graybox_figure` -- Figs. 10/11: the filtered FIR steer output and the gray-box responses
+* :func:`reduction_figure` -- Fig. 12: normalised covariance matrices along the reduction
+* :func:`validation_figure` -- identified against true gains over a validation report
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from .filtering import lowpass_zero_phase
+
+__all__ = ["fir_figure", "decomposition_figure", "graybox_figure", "reduction_figure", "validation_figure"]
+
+_LABELS = {
+    "kphi_p": r"$k_{\phi p}$",
+    "kphi_i": r"$k_{\phi i}$",
+    "kphi_d": r"$k_{\phi d}$",
+    "kphi_dd": r"$k_{\phi dd}$",
+    "kdelta_p": r"$k_{\delta p}$",
+    "kdelta_i": r"$k_{\delta i}$",
+    "kdelta_d": r"$k_{\delta d}$",
+    "kdelta_dd": r"$k_{\delta dd}$",
+}
+
+
+def _figure(figsize: tuple[float, float], nrows: int = 1, ncols: int = 1, **kw: Any):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    return fig, axes
+
+
+def fir_figure(result: Any, title: str | None = None):
+    """Fig. 7: FIR coefficients from ``w`` to roll and steer [rad/(N s)], raw and smoothed.
+
+    The coefficients are divided by the sample period so that they read as an impulse response
+    per N s; "smoothed" applies the run's smoothing filter (default 8th order, 10 Hz, zero phase)
+    to the coefficients for display.
+    """
+    model, st = result.fir.model, result.settings
+    t = model.times
+    g = model.coefficients / model.dt
+    smooth = lowpass_zero_phase(g, model.dt, st.filter_cutoff, st.filter_order)
+    fig, axes = _figure((7.0, 5.0), 2, 1, sharex=True)
+    for ax, i, name, unit in (
+        (axes[0, 0], 0, r"roll $\phi$", "rad/(N s)"),
+        (axes[1, 0], 1, r"steer $\delta$", "rad/(N s)"),
+    ):
+        ax.plot(t, g[:, i], color="0.7", lw=0.8, label="FIR (raw)")
+        ax.plot(
+            t,
+            smooth[:, i],
+            color="C0",
+            lw=1.5,
+            label=f"smoothed ({st.filter_order}th order, {st.filter_cutoff:g} Hz)",
+        )
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[1, 0].set_xlabel("lag [s]")
+    fig.suptitle(title or f"FIR models at {result.speed:.2f} m/s ({model.taps} taps)")
+    return fig
+
+
+def _window(result: Any, start: float | None, length: float) -> slice:
+    t = result.prepared.t - result.prepared.t[0]
+    if start is None:  # a window around the largest pulse
+        k = int(np.argmax(np.abs(result.prepared.w)))
+        start = max(0.0, t[k] - 1.0)
+    i0 = int(np.searchsorted(t, start))
+    i1 = int(np.searchsorted(t, start + length))
+    return slice(i0, max(i1, i0 + 2))
+
+
+def decomposition_figure(result: Any, start: float | None = 0.0, length: float | None = None):
+    """Fig. 8: the prepared steer angle, its FIR (deterministic) part ``G_hat w`` and the remnant (eq. 17).
+
+    ``start``/``length`` [s] select the time window (default: the whole run).
+    """
+    t = result.prepared.t - result.prepared.t[0]
+    win = _window(result, start, length if length is not None else t[-1] + 1.0)
+    y = result.prepared.delta[win]
+    yd = result.fir.output[win, 1]
+    v = result.fir.remnant[win, 1]
+    fig, axes = _figure((8.0, 5.5), 3, 1, sharex=True)
+    for ax, sig, label, color in (
+        (axes[0, 0], y, r"measured $y(t)$", "k"),
+        (axes[1, 0], yd, r"input related $\hat G(q) w(t)$", "C0"),
+        (axes[2, 0], v, r"remnant $\hat v(t)$", "C3"),
+    ):
+        ax.plot(t[win], np.degrees(sig), color=color, lw=0.8)
+        ax.set_ylabel("steer [deg]")
+        ax.set_title(label, fontsize=9, loc="left")
+    axes[2, 0].set_xlabel("time [s]")
+    fig.suptitle(
+        f"Steer angle decomposition at {result.speed:.2f} m/s (FIR VAF {result.fir.vaf['delta']:.1f} %)"
+    )
+    return fig
+
+
+def graybox_figure(result: Any, start: float | None = None, length: float = 6.0, full: bool = True):
+    """Figs. 10/11: filtered FIR steer output and the gray-box responses (reduced, and full).
+
+    ``start``/``length`` [s] select a window (default: 6 s from 1 s before the largest pulse);
+    ``start=0, length=inf`` shows the whole run.
+    """
+    t = result.prepared.t - result.prepared.t[0]
+    win = _window(result, start, length)
+    fig, axes = _figure((8.0, 4.0))
+    ax = axes[0, 0]
+    ax.plot(t[win], np.degrees(result.fir.output[win, 1]), color="0.75", lw=0.8, label="FIR output (raw)")
+    ax.plot(t[win], np.degrees(result.fir.smoothed[win, 1]), color="k", lw=1.5, label="FIR output (filtered)")
+    red = result.reduced
+    ax.plot(
+        t[win],
+        np.degrees(red.response[win]),
+        "--",
+        color="C1",
+        lw=1.5,
+        label=f"gray box, reduced (VAF {red.vaf:.1f} %)",
+    )
+    if full:
+        ax.plot(
+            t[win],
+            np.degrees(result.full.response[win]),
+            ":",
+            color="C2",
+            lw=1.5,
+            label=f"gray box, full (VAF {result.full.vaf:.1f} %)",
+        )
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(r"steer $\delta$ [deg]")
+    ax.legend(fontsize=8)
+    fig.suptitle(f"Gray box against the FIR model at {result.speed:.2f} m/s")
+    return fig
+
+
+def reduction_figure(result: Any):
+    """Fig. 12: normalised covariance ``|cov_ij| / |theta_i theta_j|`` (log scale) at each step.
+
+    Darker is larger (less sensitive); the gain removed next is marked. Each panel's title is the
+    step's VAF.
+    """
+    steps = [s for s in result.reduction.steps if s.fit is not None]
+    n = len(steps)
+    ncols = min(n, 4)
+    nrows = math.ceil(n / ncols)
+    fig, axes = _figure((2.6 * ncols, 2.6 * nrows + 0.4), nrows, ncols)
+    mats = []
+    for s in steps:
+        cov, th = s.fit.covariance, s.fit.theta
+        with np.errstate(divide="ignore", invalid="ignore"):
+            m = np.log10(np.abs(cov) / np.abs(np.outer(th, th)))
+        mats.append(np.where(np.isfinite(m), m, np.nan))
+    finite = np.concatenate([m[np.isfinite(m)] for m in mats]) if mats else np.array([0.0])
+    vmin, vmax = (
+        (float(np.percentile(finite, 2)), float(np.percentile(finite, 98))) if finite.size else (0, 1)
+    )
+    image = None
+    for k, (s, m) in enumerate(zip(steps, mats, strict=True)):
+        ax = axes[k // ncols, k % ncols]
+        image = ax.imshow(m, cmap="Greys", vmin=vmin, vmax=vmax)
+        labels = [_LABELS[g] for g in s.free]
+        ax.set_xticks(range(len(labels)), labels, fontsize=7, rotation=90)
+        ax.set_yticks(range(len(labels)), labels, fontsize=7)
+        nxt = (
+            result.reduction.steps[result.reduction.steps.index(s) + 1]
+            if s is not result.reduction.steps[-1]
+            else None
+        )
+        if nxt is not None and nxt.removed in s.free:
+            j = s.free.index(nxt.removed)
+            ax.add_patch(_square(j))
+        ax.set_title(f"G{k + 1}: VAF {s.vaf:.2f} %", fontsize=9)
+    for k in range(n, nrows * ncols):
+        axes[k // ncols, k % ncols].set_visible(False)
+    if image is not None:
+        fig.colorbar(image, ax=axes, shrink=0.8, label=r"$\log_{10} |cov_{ij} / (\theta_i \theta_j)|$")
+    fig.suptitle(f"Covariance along the reduction at {result.speed:.2f} m/s (red: removed next)")
+    return fig
+
+
+def _square(j: int):
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((j - 0.5, j - 0.5), 1, 1, fill=False, edgecolor="red", lw=2)
+
+
+def validation_figure(
+    records: Sequence[Mapping[str, Any]] | Any,
+    gains: Sequence[str] = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d"),
+):
+    """Identified (reduced model) against true gains, one panel per gain, over validation records.
+
+    ``records`` is a :class:`~riders.identification.validation.ValidationReport` or its
+    ``records``; only records with true gains of the model's form are drawn (removed gains at 0).
+    """
+    recs = getattr(records, "records", records)
+    recs = [r for r in recs if "true_gains" in r and r.get("kind") not in ("lqr", "ppo")]
+    fig, axes = _figure((3.0 * len(gains), 3.2), 1, len(gains))
+    for ax, g in zip(axes[0], gains, strict=True):
+        true = np.array([r["true_gains"][g] for r in recs])
+        found = np.array([r["reduced"]["gains"][g] for r in recs])
+        ok = np.array([bool(r.get("structure_correct")) for r in recs])
+        ax.plot(true[ok], found[ok], "o", ms=4, color="C0", label="structure right")
+        ax.plot(true[~ok], found[~ok], "x", ms=5, color="C3", label="structure wrong")
+        if true.size:
+            lo, hi = min(true.min(), found.min(), 0.0), max(true.max(), found.max())
+            ax.plot([lo, hi], [lo, hi], color="k", lw=0.7)
+            tol = 0.2 if g == "kdelta_d" else 0.1
+            xs = np.linspace(lo, hi, 2)
+            ax.fill_between(xs, xs * (1 - tol), xs * (1 + tol), color="0.9", zorder=0)
+        ax.set_title(_LABELS.get(g, g))
+        ax.set_xlabel("true")
+    axes[0, 0].set_ylabel("identified")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Identified against true gains (grey: the tolerance band)")
+    return fig

@@ -1,0 +1,92 @@
+"""eval/identify.py and eval/validate.py as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import bikegym  # noqa: F401
+from riders import paper
+from riders.base import rollout
+from riders.identified import IdentifiedRider
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(script: str, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run(
+        [sys.executable, str(ROOT / "eval" / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+@pytest.fixture(scope="module")
+def logfile(tmp_path_factory):
+    v = paper.RUN_SPEEDS[252]
+    env = gym.make("bikegym/Treadmill-v0", speed=v, terminate_off_belt=False, max_episode_steps=6000)
+    log = rollout(env, IdentifiedRider(dict(paper.TABLE3[252].gains), speed=v), seed=5, duration=30.0)
+    return log.to_csv(tmp_path_factory.mktemp("runs") / "run252.csv")
+
+
+def test_help():
+    for script in ("identify.py", "validate.py"):
+        out = _run(script, "--help")
+        assert out.returncode == 0 and "usage" in out.stdout
+
+
+def test_identify_a_runlog_csv(logfile, tmp_path):
+    out_json = tmp_path / "out" / "result.json"
+    proc = _run("identify.py", str(logfile), "--json", str(out_json), "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert "reduced model (*): kphi_p, kphi_d, kdelta_i, kdelta_d" in proc.stdout
+    res = json.loads(out_json.read_text())
+    assert res["speed"] == pytest.approx(4.25)  # from the log's v column
+    assert set(res) >= {"speed", "fir", "full", "reduction", "reduced"}
+    g = res["reduced"]["gains"]
+    assert g["kdelta_i"] == pytest.approx(177.45, rel=1e-3)
+    assert not list(out_json.parent.glob(".*.tmp"))  # written atomically
+
+
+def test_identify_bad_inputs_fail_clearly(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,phi,delta,w\n0,0,0,0\n0.005,0,nan,0\n0.01,0,0,0\n0.015,0,0,0\n")
+    proc = _run("identify.py", str(bad), "--speed", "4")
+    assert proc.returncode == 2 and "column 'delta'" in proc.stderr and "row 1" in proc.stderr
+    short = tmp_path / "short.csv"
+    rows = "\n".join(f"{0.005 * k},0,0,{100.0 if k == 5 else 0.0}" for k in range(100))
+    short.write_text("t,phi,delta,w\n" + rows + "\n")
+    proc = _run("identify.py", str(short), "--speed", "4")
+    assert proc.returncode == 2 and "FIR length" in proc.stderr
+    flat = tmp_path / "flat.csv"
+    rows = "\n".join(f"{0.005 * k},0,0,0" for k in range(1000))
+    flat.write_text("t,phi,delta,w\n" + rows + "\n")
+    proc = _run("identify.py", str(flat), "--speed", "4", "--taps", "100")
+    assert proc.returncode == 2 and "unperturbed" in proc.stderr
+    proc = _run("identify.py", str(tmp_path / "missing.csv"))
+    assert proc.returncode == 2 and "no such run file" in proc.stderr
+    proc = _run("validate.py", "--cases", "nonsense")
+    assert proc.returncode == 2 and "unknown case" in proc.stderr
+
+
+def test_validate_one_case_noise_free(tmp_path):
+    out_json = tmp_path / "val.json"
+    proc = _run(
+        "validate.py", "--cases", "table3-256", "--seeds", "1", "--noise-free", "--workers", "1",
+        "--duration", "40", "--json", str(out_json), "--no-progress",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads(out_json.read_text())
+    (rec,) = rep["records"]
+    assert rec["structure_correct"] and max(abs(e) for e in rec["relative_errors"].values()) < 1e-3
+    assert np.isclose(rec["remnant_rms"], 0.0)

@@ -1,0 +1,104 @@
+"""The remnant and the validation harness on simulated experiments with known riders."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.signal import welch
+
+import bikegym  # noqa: F401
+from riders import paper
+from riders.base import rollout
+from riders.identification.remnant import RemnantRider, remnant_torque
+from riders.identification.validation import (
+    TRUE_GAIN_TOLERANCE,
+    ValidationCase,
+    ValidationReport,
+    case_seeds,
+    make_rider,
+    paper_cases,
+    run_case,
+    validate_runs,
+)
+from riders.identified import IdentifiedRider
+
+
+def test_remnant_is_seeded_coloured_noise_of_the_given_rms():
+    a = remnant_torque(20000, 0.005, 0.3, seed=4)
+    assert_allclose(a, remnant_torque(20000, 0.005, 0.3, seed=4), rtol=0, atol=0)
+    assert not np.allclose(a, remnant_torque(20000, 0.005, 0.3, seed=5))
+    assert np.sqrt(np.mean(a**2)) == pytest.approx(0.3, rel=1e-12)
+    assert abs(a.mean()) < 1e-12
+    f, p = welch(a, fs=200.0, nperseg=2048)
+    low, high = p[(f > 0.2) & (f < 1.0)].mean(), p[(f > 10) & (f < 20)].mean()
+    assert high < 1e-3 * low  # 2nd-order low pass at 2.17 Hz: ~(2.17/15)^4 ~ 4e-4
+    assert np.all(remnant_torque(10, 0.005, 0.0, seed=1) == 0)
+    with pytest.raises(ValueError, match="cutoff"):
+        remnant_torque(10, 0.005, 1.0, seed=1, cutoff=150.0)
+
+
+def test_remnant_rider_adds_the_torque_step_by_step():
+    v = paper.RUN_SPEEDS[252]
+    base = IdentifiedRider(dict(paper.TABLE3[252].gains), speed=v)
+    torque = np.linspace(0.0, 1.0, 50)
+    rider = RemnantRider(IdentifiedRider(dict(paper.TABLE3[252].gains), speed=v), torque)
+    env = gym.make("bikegym/Treadmill-v0", speed=v, max_episode_steps=60)
+    log = rollout(env, rider, seed=0, pulses=[(0.01, 0.2, 200.0)])
+    obs = np.zeros(8)
+    obs[7] = v
+    expected = []
+    base.reset()
+    for k in range(len(log)):
+        obs[:2] = np.float32([log.phi[k], log.delta[k]])
+        expected.append(
+            float(base.predict(obs, episode_start=np.array([k == 0]))[0][0]) + (torque[k] if k < 50 else 0.0)
+        )
+    assert_allclose(log.T_delta, np.float32(expected), rtol=1e-6, atol=1e-6)
+
+
+def test_cases_and_seeds():
+    cases = paper_cases()
+    names = [c.name for c in cases]
+    assert len([c for c in cases if c.kind == "table3" and not c.delay]) == 15
+    assert {"table2-249", "table2-252", "table2-256", "lqr-252", "table3-256-delay30ms"} <= set(names)
+    assert len(set(names)) == len(names)
+    # a case and seed always get the same draws; other cases other draws
+    c252, c253 = (next(c for c in cases if c.name == n) for n in ("table3-252", "table3-253"))
+    assert case_seeds(c252, 0)[0] == case_seeds(c252, 0)[0] != case_seeds(c253, 0)[0]
+    rider, gains = make_rider(next(c for c in cases if c.name == "table2-249"))
+    assert gains["kphi_i"] == pytest.approx(-100.30)
+    with pytest.raises(ValueError, match="needs run_id"):
+        ValidationCase("x", "table3", 4.0)
+
+
+def test_one_table3_rider_with_the_paper_like_remnant():
+    """Run 252 with a remnant at 70 % steer FIR VAF: the reduced model keeps exactly the true
+    gains, each within the tolerance, with a VAF of at least 90 %."""
+    case = next(c for c in paper_cases() if c.name == "table3-252")
+    rec = run_case(case, seed=0)
+    assert 65.0 < rec["fir_vaf"]["delta"] < 75.0
+    assert rec["structure_correct"] and rec["reduced"]["kept"] == ["kphi_p", "kphi_d", "kdelta_i", "kdelta_d"]
+    for k, err in rec["relative_errors"].items():
+        assert abs(err) <= TRUE_GAIN_TOLERANCE.get(k, TRUE_GAIN_TOLERANCE["default"]), k
+    assert rec["reduced"]["vaf"] >= 90.0
+    assert rec["within_tolerance"]
+    table = ValidationReport([rec]).table()
+    assert "table3-252" in table and "ok" in table
+
+
+@pytest.mark.slow
+def test_the_15_table3_riders():
+    """The issue's claim over the 15 Table 3 riders, one seed, in parallel (see
+    docs/identification.md for 3 seeds and the other riders). Run 248 is the known exception:
+    its kphi_p = 5.17 carries too little of the response for the 90 % rule to keep it."""
+    cases = [c for c in paper_cases() if c.kind == "table3" and not c.delay]
+    report = validate_runs(cases, seeds=(0,), processes=2, progress=False)
+    assert not report.errors()
+    for rec in report.records:
+        if rec["case"] == "table3-248":
+            continue
+        assert rec["structure_correct"], rec["case"]
+        assert rec["within_tolerance"], (rec["case"], rec["relative_errors"])
+        assert rec["reduced"]["vaf"] >= 90.0, rec["case"]
