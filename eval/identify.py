@@ -12,13 +12,8 @@ docs/identification.md). Examples::
 
 from __future__ import annotations
 
-import os
-
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # many tiny matrix operations: BLAS threads only cost time
-
-import argparse  # noqa: E402
-import sys  # noqa: E402
+import argparse
+import sys
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,6 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the random search (default: 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    from bikegym.threads import single_threaded_blas
+
+    single_threaded_blas()  # many tiny matrix operations: BLAS threads only cost time
 
     from riders.identification import IdentificationSettings, identify, write_json
 

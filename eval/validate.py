@@ -14,14 +14,10 @@ the true ones. Prints a table and a summary; --json writes every record. Example
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
-
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # many tiny matrix operations: BLAS threads only cost time
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
+import sys
 
 KINDS = ("table3", "table2", "scheduled", "lqr", "delay", "ppo")
 
@@ -60,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", metavar="OUT", default=None, help="write the report as JSON (atomically)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    from bikegym.threads import single_threaded_blas
+
+    single_threaded_blas()  # many tiny matrix operations: BLAS threads only cost time
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
     if not 0 < args.fir_vaf <= 1:

@@ -20,6 +20,7 @@ import json
 import math
 import os
 import tempfile
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -228,6 +229,8 @@ class IdentificationResult:
         step 5 (``reduction.steps[0]`` is the full model)
     delay : DelayProfile or None
         step 6, when ``settings.estimate_delay``
+    timings : dict
+        wall time [s] of the steps ``"fir"`` (1-3), ``"full"`` (4), ``"reduction"`` (5), ``"delay"`` (6)
     """
 
     speed: float
@@ -239,7 +242,7 @@ class IdentificationResult:
     full: GrayBoxFit
     reduction: ReductionPath
     delay: DelayProfile | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
 
     @property
     def reduced(self) -> GrayBoxFit:
@@ -263,6 +266,7 @@ class IdentificationResult:
             "reduction": self.reduction.to_json(),
             "reduced": {**reduced, "below_threshold": self.reduction.full_below_threshold},
             "settings": self.settings.to_json(),
+            "timings": dict(self.timings),
         }
         if self.delay is not None:
             out["delay"] = self.delay.to_json()
@@ -379,11 +383,21 @@ def identify(
     from tqdm.auto import tqdm
 
     with tqdm(total=total, disable=not progress, desc="identify", unit="step", leave=False) as bar:
+        clock = time.perf_counter()
+        timings: dict[str, float] = {}
+
+        def lap(name: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            timings[name] = now - clock
+            clock = now
+
         # 1. preparation
         prep = prepare(run, settings.subtract_mean, settings.detrend_force)
         bar.set_postfix_str("FIR")
         # 2-3. FIR, simulation, smoothing, remnant
         fir = _fir_step(prep, settings)
+        lap("fir")
         bar.update(1)
         # 4. gray box, full model
         loop = SampledLoop(bike, v, prep.dt, settings.wc, settings.zeta)
@@ -406,6 +420,7 @@ def identify(
 
         bar.set_postfix_str("full gray-box fit")
         full = fit(settings.free, [], nd0, True, settings.seed)
+        lap("full")
         bar.update(1)
 
         # 5. reduction
@@ -420,6 +435,7 @@ def identify(
             continue_below=settings.continue_below,
             callback=lambda step: bar.update(1),
         )
+        lap("reduction")
         bar.update(max(0, 2 + n_reduce - bar.n))
         # 6. delay
         profile = None
@@ -438,6 +454,7 @@ def identify(
                 start=reduced.gains,
                 callback=lambda nd, f: bar.update(1),
             )
+            lap("delay")
         bar.update(max(0, total - bar.n))
     return IdentificationResult(
         speed=v,
@@ -449,6 +466,7 @@ def identify(
         full=full,
         reduction=path,
         delay=profile,
+        timings=timings,
     )
 
 

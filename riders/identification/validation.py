@@ -550,8 +550,9 @@ def validate_runs(
         a fixed remnant RMS [N m] instead (0: noise-free)
     processes : int, optional
         worker processes (default ``os.cpu_count()``; 1 runs in this process). Workers are
-        spawned with ``OPENBLAS_NUM_THREADS=1`` etc.: the work is many small matrix operations,
-        for which BLAS threads only cost time.
+        spawned (a script calling this needs the ``if __name__ == "__main__":`` guard) with one
+        BLAS thread each (:func:`bikegym.threads.single_threaded_blas`): the work is many small
+        matrix operations, for which BLAS threads only cost time.
     progress : bool
         show a tqdm progress bar
 
@@ -577,21 +578,14 @@ def validate_runs(
                 records.append(_worker(task))
                 bar.update(1)
         else:
-            saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-            os.environ.update({k: "1" for k in _THREAD_VARS})
-            try:
-                ctx = multiprocessing.get_context("spawn")
-                with ctx.Pool(processes) as pool:
-                    for rec in pool.imap_unordered(_worker, tasks):
-                        records.append(rec)
-                        bar.set_postfix_str(rec["case"])
-                        bar.update(1)
-            finally:
-                for k, v in saved.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
+            from bikegym.threads import single_threaded_blas
+
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(processes, initializer=single_threaded_blas) as pool:
+                for rec in pool.imap_unordered(_worker, tasks):
+                    records.append(rec)
+                    bar.set_postfix_str(rec["case"])
+                    bar.update(1)
     order = {(c.name, int(s)): i for i, (c, s, *_rest) in enumerate(tasks)}
     records.sort(key=lambda r: order.get((r["case"], r["seed"]), 0))
     config = {
@@ -604,6 +598,3 @@ def validate_runs(
         "settings": settings.to_json(),
     }
     return ValidationReport(records, config, time.perf_counter() - t0)
-
-
-_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")

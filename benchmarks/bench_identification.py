@@ -1,0 +1,154 @@
+"""Speed of the identification, against baselines measured in the same process.
+
+Prints
+
+* **FIR** on one simulated 90 s run at 200 Hz (18000 samples, 768 taps, roll and steer): the
+  exact fast path (normal matrix built in O(n log n + m^2), Cholesky) and the Toeplitz path
+  (``scipy.linalg.solve_toeplitz``) against a dense least-squares solve of the 18000 x 768
+  regressor (``numpy.linalg.lstsq``), as ratios; goal: the fast exact path >= 100x faster.
+* **closed-loop simulation** of the gray box (impulse response by blocks of matrix powers + FFT
+  convolution) against stepping the same discrete loop sample by sample and against
+  ``scipy.signal.dlsim``, as ratios.
+* **one whole identification** (FIR, full fit, reduction) per step, on one core.
+* **the 15 Table 3 runs**, simulated and identified in parallel over ``--workers`` processes with
+  a progress bar; goal: under 2 minutes on a 2-core machine.
+
+Every process uses one BLAS thread (:func:`bikegym.threads.single_threaded_blas`). A figure is
+the best of ``--repeat`` timings (the least disturbed by other processes on a shared machine).
+The machine's load average is printed: on a shared machine the wall times depend on it, the
+ratios much less.
+
+Usage::
+
+    python benchmarks/bench_identification.py [--repeat 5] [--workers 2] [--skip-batch]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+
+def best_of(fn: Callable[[], object], repeat: int) -> float:
+    """Smallest wall time [s] of ``repeat`` calls of ``fn``."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--repeat", type=int, default=5, help="timings per figure (best is shown)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for the 15 runs")
+    parser.add_argument("--skip-batch", action="store_true", help="skip the 15-run batch")
+    args = parser.parse_args(argv)
+
+    from bikegym.threads import single_threaded_blas
+
+    single_threaded_blas()
+
+    from scipy.signal import dlsim
+
+    from riders.identification import identify
+    from riders.identification.fir import estimate_fir
+    from riders.identification.graybox import SampledLoop, _Convolver, _impulse
+    from riders.identification.prepare import as_run, prepare
+    from riders.identification.validation import paper_cases, simulate_experiment, validate_runs
+
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()}"
+    )
+    case = next(c for c in paper_cases() if c.name == "table3-252")
+    log, info = simulate_experiment(case, seed=0)
+    prep = prepare(as_run(log))
+    y = np.column_stack([prep.phi, prep.delta])
+    print(
+        f"run: {case.name} at {case.speed} m/s, {prep.n} samples, remnant {info['remnant_rms']:.3f} N m RMS"
+    )
+
+    # -- FIR ---------------------------------------------------------------------------------------
+    t_fast = best_of(lambda: estimate_fir(prep.w, y, 768), args.repeat)
+    t_toep = best_of(lambda: estimate_fir(prep.w, y, 768, method="toeplitz"), args.repeat)
+    t_dense = best_of(lambda: estimate_fir(prep.w, y, 768, method="lstsq"), max(1, min(2, args.repeat)))
+    fast, dense = estimate_fir(prep.w, y, 768), estimate_fir(prep.w, y, 768, method="lstsq")
+    diff = np.abs(fast.simulate(prep.w) - dense.simulate(prep.w)).max() / np.abs(dense.simulate(prep.w)).max()
+    print("\nFIR, 768 taps, 2 outputs:")
+    print(f"  dense lstsq (baseline)  {1e3 * t_dense:9.1f} ms")
+    print(
+        f"  exact fast path         {1e3 * t_fast:9.1f} ms   {t_dense / t_fast:7.0f}x   (outputs agree to {diff:.1e})"
+    )
+    print(
+        f"  Toeplitz (approximate)  {1e3 * t_toep:9.1f} ms   {t_dense / t_toep:7.0f}x   goal >= 100x for the exact path"
+    )
+
+    # -- closed-loop simulation --------------------------------------------------------------------
+    loop = SampledLoop("schwab2013", case.speed)
+    gains = info["true_gains"]
+    A, B, C = loop.matrices(gains)
+    conv = _Convolver(prep.w)
+
+    def fast_sim() -> np.ndarray:
+        return conv.apply(_impulse(A, B[:, 0], C[1:2], prep.n)[:, 0])
+
+    def stepped() -> np.ndarray:
+        s, out = np.zeros(A.shape[0]), np.empty(prep.n)
+        b, c = B[:, 0], C[1]
+        for k, wk in enumerate(prep.w):
+            out[k] = c @ s
+            s = A @ s + b * wk
+        return out
+
+    def scipy_dlsim() -> np.ndarray:
+        return dlsim((A, B[:, :1], C[1:2], np.zeros((1, 1)), loop.dt), prep.w)[1][:, 0]
+
+    ref = stepped()
+    err = np.abs(fast_sim() - ref).max() / np.abs(ref).max()
+    t_sim = best_of(fast_sim, args.repeat)
+    t_step = best_of(stepped, max(1, min(3, args.repeat)))
+    t_dlsim = best_of(scipy_dlsim, max(1, min(3, args.repeat)))
+    print(f"\nclosed-loop steer response, {prep.n} samples ({A.shape[0]} states):")
+    print(f"  impulse + FFT           {1e3 * t_sim:9.2f} ms   (agrees with stepping to {err:.1e})")
+    print(f"  stepping the loop       {1e3 * t_step:9.2f} ms   {t_step / t_sim:7.0f}x slower")
+    print(f"  scipy.signal.dlsim      {1e3 * t_dlsim:9.2f} ms   {t_dlsim / t_sim:7.0f}x slower")
+
+    # -- one whole identification -------------------------------------------------------------------
+    cpu0 = time.process_time()
+    t0 = time.perf_counter()
+    res = identify(log, speed=case.speed)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    tm = res.timings
+    print(f"\none identification (one core): {wall:.2f} s wall, {cpu:.2f} s CPU")
+    print(f"  FIR {tm['fir']:.2f} s, full fit {tm['full']:.2f} s, reduction {tm['reduction']:.2f} s")
+    print(f"  reduced model {res.reduced.free}, VAF {res.reduced.vaf:.2f} %")
+
+    # -- the 15 Table 3 runs -----------------------------------------------------------------------
+    if not args.skip_batch:
+        cases = [c for c in paper_cases() if c.kind == "table3" and not c.delay]
+        print(
+            f"\nthe 15 Table 3 runs: simulate (3 env runs each, for the remnant calibration) and identify, {args.workers} worker(s)"
+        )
+        report = validate_runs(cases, seeds=(0,), processes=args.workers, progress=True)
+        sim = sum(r.get("time_simulate", 0.0) for r in report.records)
+        idt = sum(r.get("time_identify", 0.0) for r in report.records)
+        ok = sum(bool(r.get("structure_correct") and r.get("within_tolerance")) for r in report.records)
+        print(
+            f"  wall time {report.wall_time:.1f} s (goal < 120 s); per-run totals: simulate {sim:.1f} s, identify {idt:.1f} s"
+        )
+        print(
+            f"  {ok}/15 with the true structure and every gain within tolerance; load now {os.getloadavg()}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
