@@ -21,16 +21,12 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # as train/ppo.py: small matrices, shared CPU
-
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
+import gymnasium as gym
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -162,8 +158,10 @@ def main(argv=None) -> int:
 
     import torch
 
+    from bikegym.threads import single_threaded_blas
     from riders.rl.config import load_config
 
+    single_threaded_blas()  # as the training command: small matrices, shared CPU
     torch.set_num_threads(1)
     overrides = [f"env.num_envs={args.num_envs}"] if args.num_envs else []
     config = load_config(args.config, overrides=overrides)

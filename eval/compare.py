@@ -20,7 +20,10 @@ from collections.abc import Sequence
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from bikegym.threads import single_threaded_blas
     from riders.compare import RIDER_KINDS, CompareSettings, format_table, run_comparison, write_outputs
+
+    single_threaded_blas()
 
     parser = argparse.ArgumentParser(
         description="Compare the identified, scheduled, LQR, inverse-LQR and PPO riders."

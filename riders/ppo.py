@@ -45,7 +45,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -55,6 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .base import OBS_DIM, Rider
+from .rl.files import atomic_path
 from .rl.lag import NeuromuscularLag
 
 __all__ = [
@@ -95,17 +95,8 @@ _REQUIRED_META = (
 
 
 def _atomic_save_npz(path: Path, arrays: Mapping[str, NDArray]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
 
 
 def save_rider_file(

@@ -254,6 +254,21 @@ def test_pretrained_rider_loads_and_rides_one_episode_in_the_plain_env():
 
 
 @pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
+def test_pretrained_rider_was_made_by_the_shipped_config():
+    """The committed rider's config is riders/pretrained/config.yaml, which is train/ppo.yaml."""
+    from pathlib import Path
+
+    from riders.rl.config import config_from_dict, load_config
+
+    rider = PPORider.pretrained()
+    made_by = config_from_dict(rider.meta["config"])
+    assert made_by == load_config(PRETRAINED_DIR / "config.yaml")
+    assert made_by == load_config(Path(__file__).resolve().parents[1] / "train" / "ppo.yaml")
+    assert rider.meta["num_timesteps"] <= 2_010_000  # the goal: at most 2 M env steps (+ one rollout)
+    assert (PRETRAINED_DIR / "rider.npz").stat().st_size < 100_000
+
+
+@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_pretrained_rider_survives_a_few_episodes_at_every_speed():
     from riders.rl.evaluation import evaluate_rider
 

@@ -15,14 +15,8 @@ See ``docs/ppo.md`` for the configuration keys and the run folder.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
-
-# One BLAS thread: the env discretises a 8 x 8 matrix exponential at each reset, and a
-# multi-threaded OpenBLAS makes that 30 times slower on a small, shared CPU. Set before NumPy loads.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -48,8 +42,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
 
+    from bikegym.threads import single_threaded_blas
     from riders.rl.config import ConfigError, load_config
     from riders.rl.training import train
+
+    # one BLAS thread: the env discretises an 8 x 8 matrix exponential at each reset, which a
+    # multi-threaded OpenBLAS makes ~30 times slower on a small shared CPU
+    single_threaded_blas()
 
     try:
         if args.resume:

@@ -4,7 +4,7 @@
 # docs/ppo.md explains each choice.
 bikegym/Treadmill-v0:
   seed: 0
-  total_timesteps: 2000000      # env steps, all sub-envs together
+  total_timesteps: 2000000      # env steps, all sub-envs together (the goal: 99 % survival in <= 2 M)
   torch_threads: 1
   env:
     num_envs: 64                # batched sub-envs (TreadmillVectorEnv)
@@ -13,14 +13,14 @@ bikegym/Treadmill-v0:
     duration: 60.0              # [s] per episode (3000 steps), as the held-out evaluation
     kwargs:                     # further TreadmillEnv arguments
       max_torque: 10.0          # [N m]: the env's action bound (human steer torques are a few N m)
-      heading_reward: 20.0      # weights of the env's named reward terms (bikegym.envs.rewards)
-      lateral_reward: 2.0
+      heading_reward: 50.0      # weights of the env's named reward terms (bikegym.envs.rewards)
+      lateral_reward: 5.0
       effort_reward: 0.5
   options:
     torque_scale: 10.0          # [N m] per unit policy action
     neuromuscular: false        # true: the command reaches the handlebar through G_nm
     wc: 13.634512116579701      # [rad/s], 2 pi 2.17 Hz
-    zeta: 0.7071067811865476
+    zeta: 0.7071067811865475
     sensor_noise: 0.0           # observation noise std (one value or 8) [obs units]
     lqr_cost: null              # e.g. {run_id: 252}: reward = -(x'Qx + u'Ru) of Table 4's weights
   normalize:
@@ -36,8 +36,8 @@ bikegym/Treadmill-v0:
     n_steps: 64
     batch_size: 1024
     n_epochs: 10
-    gamma: 0.998
-    gae_lambda: 0.98
+    gamma: 0.995
+    gae_lambda: 0.95
     clip_range: 0.2
     ent_coef: 0.0
     vf_coef: 0.5

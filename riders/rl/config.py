@@ -27,7 +27,6 @@ import dataclasses
 import difflib
 import math
 import os
-import tempfile
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -36,6 +35,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from .files import write_text_atomic
 
 __all__ = [
     "ACTIVATIONS",
@@ -557,18 +558,3 @@ def save_config(config: TrainConfig, path: str | os.PathLike) -> None:
     """Write ``config`` as YAML keyed by its env id, atomically (temp file + ``os.replace``)."""
     text = yaml.safe_dump({config.env_id: config_to_dict(config)}, sort_keys=False)
     write_text_atomic(path, text)
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

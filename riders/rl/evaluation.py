@@ -342,16 +342,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from riders.ppo import PPORider
 
-    rider = PPORider.pretrained() if args.rider == "pretrained" else PPORider.load(args.rider)
+    rider = (
+        PPORider.pretrained(dt=args.dt)
+        if args.rider == "pretrained"
+        else PPORider.load(args.rider, dt=args.dt)
+    )
     result = evaluate_rider(
         rider, args.speeds, args.episodes, args.duration, args.seed, dt=args.dt, progress=True
     )
     print(f"rider: {args.rider} ({rider!r})")
     print(format_summary(result))
     if args.json:
-        from .config import write_text_atomic
+        from .files import write_text_atomic
 
-        write_text_atomic(args.json, json.dumps({"rider": args.rider, "summary": result.summary()}, indent=2))
+        record = {
+            "command": "python -m riders.rl.evaluation "
+            + " ".join(argv if argv is not None else sys.argv[1:]),
+            "rider": args.rider,
+            "episodes_per_speed": args.episodes,
+            "duration_s": args.duration,
+            "first_seed": args.seed,
+            "dt": result.dt,
+            "survival": result.survival(),
+            "summary": result.summary(),
+        }
+        write_text_atomic(args.json, json.dumps(record, indent=2) + "\n")
     return 0
 
 

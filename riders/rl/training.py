@@ -37,7 +37,6 @@ import platform
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -62,10 +61,10 @@ from .config import (
     config_to_dict,
     load_config,
     save_config,
-    write_text_atomic,
 )
 from .evaluation import evaluate_rider
 from .export import MODEL_FILE, VECNORM_FILE, export_rider, policy_arrays, rider_meta
+from .files import atomic_path, write_text_atomic
 from .wrappers import FixedObsNormalization, LQRCostReward, NeuromuscularLagWrapper, ScaledAction, lqr_weights
 
 __all__ = [
@@ -196,41 +195,28 @@ def current_rider(model: PPO, env: VecNormalize, config: TrainConfig) -> PPORide
 
 
 def _atomic_model_save(model: PPO, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".zip", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".zip") as tmp:
         model.save(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _atomic_stats_save(env: VecNormalize, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".pkl", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".pkl") as tmp:
         env.save(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _limit_blas_threads(n: int) -> None:
-    """Limit NumPy's BLAS to ``n`` threads (``threadpoolctl``, if installed).
+    """Limit NumPy's BLAS to ``n`` threads for the rest of the process.
 
     Small matrix work (the env's 8 x 8 matrix exponential at each reset) is many times slower
-    with a multi-threaded OpenBLAS on a small shared CPU; ``train/ppo.py`` also sets
-    ``OPENBLAS_NUM_THREADS=1`` before NumPy is imported.
+    with a multi-threaded OpenBLAS on a small shared CPU (see :mod:`bikegym.threads`).
     """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return
-    threadpool_limits(limits=n, user_api="blas")
+    from threadpoolctl import threadpool_limits
+
+    global _BLAS_LIMIT
+    _BLAS_LIMIT = threadpool_limits(limits=n, user_api="blas")
+
+
+_BLAS_LIMIT = None
 
 
 def _git_commit() -> str | None:
