@@ -9,8 +9,9 @@ entry              what
 ``meta``           JSON: format name and version, the training control period ``dt`` [s],
                    ``torque_scale`` [N m], the activation, the observation-normalisation settings,
                    the neuromuscular-lag setting, the training steps, and the training config
-``obs_mean``       (8,) running mean of the observations (SB3 ``VecNormalize.obs_rms``)
-``obs_var``        (8,) running variance of the observations
+``obs_mean``       (8,) or (10,): offsets of the policy inputs (SB3 ``VecNormalize.obs_rms`` mean, or
+                   the fixed ``normalize.obs_offset``); 10 with ``observe_lag`` (below)
+``obs_var``        same shape: their variances (``obs_scale^2 - epsilon`` for fixed scales)
 ``w0, b0, ...``    weights (out, in) and biases of the policy MLP's hidden layers, then its output
                    layer (SB3 ``mlp_extractor.policy_net`` and ``action_net``)
 ``log_std``        (1,) log standard deviation of the Gaussian policy (for stochastic actions)
@@ -18,7 +19,10 @@ entry              what
 
 At each control step the rider (exactly what the training env did around the policy)
 
-1. normalises the observation ``o`` [``bikegym.envs.OBS_UNITS``]:
+1. normalises the policy input ``o`` -- the observation [``bikegym.envs.OBS_UNITS``], followed by the
+   lag state ``z`` [N m, N m/s] of :class:`riders.rl.lag.NeuromuscularLag` at the start of the step
+   when ``observe_lag`` is set in ``meta`` (the lag's state is part of the rider's own state, like
+   an efference copy; without it a policy behind the lag would not see the whole state):
    ``clip((o - obs_mean) / sqrt(obs_var + epsilon), -clip_obs, clip_obs)``;
 2. runs the MLP: ``a = W_out act(... act(W_0 o + b_0) ...) + b_out`` (the Gaussian's mean;
    ``deterministic=False`` adds ``exp(log_std) * N(0, 1)`` from the rider's seeded generator);
@@ -143,11 +147,15 @@ def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str
     missing = [k for k in names if k not in arrays]
     if missing:
         raise bad(f"arrays {missing} are missing")
-    if arrays["obs_mean"].shape != (OBS_DIM,) or arrays["obs_var"].shape != (OBS_DIM,):
+    observe_lag = bool(meta.get("observe_lag", False))
+    if observe_lag and not meta["neuromuscular"]:
+        raise bad("observe_lag needs the neuromuscular lag (meta neuromuscular is null)")
+    dim = OBS_DIM + (2 if observe_lag else 0)
+    if arrays["obs_mean"].shape != (dim,) or arrays["obs_var"].shape != (dim,):
         raise bad(
-            f"obs_mean and obs_var must have shape ({OBS_DIM},), got {arrays['obs_mean'].shape}, {arrays['obs_var'].shape}"
+            f"obs_mean and obs_var must have shape ({dim},), got {arrays['obs_mean'].shape}, {arrays['obs_var'].shape}"
         )
-    width = OBS_DIM
+    width = dim
     for i in range(n):
         w, b = arrays[f"w{i}"], arrays[f"b{i}"]
         if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
@@ -277,6 +285,7 @@ class PPORider(Rider):
         self.torque_scale = float(meta["torque_scale"])
         nm = meta["neuromuscular"]
         self.neuromuscular = None if not nm else {"wc": float(nm["wc"]), "zeta": float(nm["zeta"])}
+        self.observe_lag = bool(meta.get("observe_lag", False))
         self._act_fn = _ACTIVATIONS[meta["activation"]]
         n = int(meta["n_layers"])
         self._layers = [
@@ -350,12 +359,12 @@ class PPORider(Rider):
 
     # -- the policy ----------------------------------------------------------------------------
     def normalize(self, obs: ArrayLike) -> NDArray[np.float64]:
-        """Normalised observations (step 1 of the module docstring), shape (n, 8)."""
+        """Normalised policy inputs (step 1 of the module docstring), shape (n, 8) or (n, 10)."""
         z = (np.asarray(obs, dtype=np.float64) - self._mean) * self._inv_std
         return np.clip(z, -self._clip_obs, self._clip_obs)
 
     def policy_mean(self, obs: ArrayLike) -> NDArray[np.float64]:
-        """The policy's mean action (before clipping) for raw observations (n, 8): shape (n,)."""
+        """The policy's mean action (before clipping) for raw policy inputs (n, 8) or (n, 10): shape (n,)."""
         h = self.normalize(obs)
         for w, b in self._layers[:-1]:
             h = self._act_fn(h @ w.T + b)
@@ -363,7 +372,11 @@ class PPORider(Rider):
         return (h @ w.T + b)[:, 0]
 
     def command(self, obs: ArrayLike, deterministic: bool = True) -> NDArray[np.float64]:
-        """The command ``u`` [N m], shape (n,), before any lag (steps 1-3 of the module docstring)."""
+        """The command ``u`` [N m], shape (n,), before any lag (steps 1-3 of the module docstring).
+
+        ``obs`` are the policy inputs: observations (n, 8), with the lag state appended, (n, 10),
+        for a rider with ``observe_lag``.
+        """
         a = self.policy_mean(obs)
         if not deterministic:
             a = a + np.exp(self._log_std[0]) * self._rng.standard_normal(a.shape)
@@ -431,10 +444,11 @@ class PPORider(Rider):
             if self._lag is not None:
                 self._lag.reset(episode_start)
         due = self._count % self.hold == 0
+        inputs = np.concatenate([obs, self._lag.z], axis=1) if self.observe_lag else obs
         if due.all():
-            self._held = self.command(obs, deterministic=not self._sample)
+            self._held = self.command(inputs, deterministic=not self._sample)
         elif due.any():
-            self._held[due] = self.command(obs[due], deterministic=not self._sample)
+            self._held[due] = self.command(inputs[due], deterministic=not self._sample)
         self._count += 1
         T = self._lag.step(self._held) if self._lag is not None else self._held.copy()
         z = self._lag.z.copy() if self._lag is not None else np.zeros((n, 2))
@@ -442,5 +456,9 @@ class PPORider(Rider):
 
     def __repr__(self) -> str:
         arch = [w.shape[0] for w, _ in self._layers[:-1]]
-        lag = "with neuromuscular lag" if self.neuromuscular else "no lag"
+        lag = (
+            ("with neuromuscular lag" + (" (observed)" if self.observe_lag else ""))
+            if self.neuromuscular
+            else "no lag"
+        )
         return f"PPORider(name={self.name!r}, hidden={arch}, train_dt={self.train_dt:g} s, dt={self.dt:g} s, {lag})"

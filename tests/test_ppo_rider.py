@@ -160,6 +160,27 @@ def test_neuromuscular_rider_passes_its_command_through_the_lag():
     assert_allclose(again, T[0], rtol=1e-6)
 
 
+def test_a_rider_that_observes_its_lag_feeds_the_lag_state_to_the_policy():
+    meta, arrays = synthetic(neuromuscular=True, observe_lag=True)
+    rng = np.random.default_rng(4)
+    arrays["obs_mean"] = np.concatenate([OBS_OFFSET, [0.0, 0.0]])
+    arrays["obs_var"] = np.concatenate([OBS_SCALE, [10.0, 136.0]]) ** 2
+    arrays["w0"] = rng.normal(scale=0.3, size=(16, 10))
+    rider = PPORider(meta, arrays)
+    obs = random_obs(6, seed=8).astype(float)
+    Ad, Bd, Cm, Dm = lag_matrices(0.02)
+    z = np.zeros(2)
+    for k in range(6):
+        T = rider.predict(obs[k], episode_start=[k == 0])[0][0]
+        u = manual_command(meta, arrays, np.concatenate([obs[k], z])[None, :])[0]
+        assert_allclose(T, Cm @ z + Dm * u, rtol=1e-5, atol=1e-7)
+        z = Ad @ z + Bd * u
+    with pytest.raises(ValueError, match=r"shape \(10,\)"):
+        PPORider(meta, {**arrays, "obs_mean": OBS_OFFSET})
+    with pytest.raises(ValueError, match="observe_lag needs the neuromuscular lag"):
+        PPORider({**meta, "neuromuscular": None}, arrays)
+
+
 def test_period_mean_lag_matches_a_fine_simulation_of_g_nm():
     """The discrete lag's torque is the mean of the continuous G_nm output over each period."""
     from scipy.signal import lsim

@@ -69,6 +69,25 @@ def test_neuromuscular_lag_wrapper_applies_g_nm_and_resets_with_the_episode():
     assert (k + 1) > 7  # at least one episode ended (7-step time limit) and the lag was reset
 
 
+def test_observed_lag_state_is_appended_to_observations_and_final_observations():
+    n = 2
+    env = NeuromuscularLagWrapper(vector_env(n, steps=3), observe=True)
+    assert env.single_observation_space.shape == (10,)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (n, 10) and np.all(obs[:, 8:] == 0)
+    Ad, Bd, Cm, Dm = lag_matrices(0.02)
+    z = np.zeros((n, 2))
+    for k in range(3):
+        u = np.array([[1.0], [-2.0]])
+        obs, _, term, trunc, info = env.step(u)
+        z = z @ Ad.T + np.outer(u[:, 0], Bd)
+        if k < 2:
+            assert_allclose(obs[:, 8:], z, rtol=1e-6)
+    assert trunc.all()  # the episodes ended at step 3: the lag state went to final_obs ...
+    assert_allclose(np.stack(info["final_obs"])[:, 8:], z, rtol=1e-6)
+    assert np.all(obs[:, 8:] == 0)  # ... and the new episodes start at rest
+
+
 def test_lqr_cost_reward_is_minus_the_quadratic_cost_of_the_true_state():
     n, dt = 4, 0.02
     Q = np.diag([1.0, 0.1, 50.0, 20.0, 400.0])

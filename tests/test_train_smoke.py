@@ -225,7 +225,9 @@ def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_ri
         stats = pickle.load(f)
     rng = np.random.default_rng(1)
     obs = rng.normal(size=(5, 8)) * 0.05 + [0, 0, 0, 0, 0, 0, 0, 4.25]
-    action, _ = model.predict(stats.normalize_obs(obs.astype(np.float32)), deterministic=True)
+    assert rider.observe_lag and stats.obs_rms.mean.shape == (10,)  # the policy sees its lag state
+    inputs = np.concatenate([obs, np.zeros((5, 2))], axis=1)  # the arms at rest at the episode start
+    action, _ = model.predict(stats.normalize_obs(inputs.astype(np.float32)), deterministic=True)
     command = load_config(run / "config.yaml").options.torque_scale * action[:, 0]
     expected = NeuromuscularLag(5, 0.02).step(command)  # the first step of the lag from rest
     ours, _ = rider.predict(obs, episode_start=np.ones(5, bool))

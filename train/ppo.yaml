@@ -19,6 +19,7 @@ bikegym/Treadmill-v0:
   options:
     torque_scale: 10.0          # [N m] per unit policy action
     neuromuscular: false        # true: the command reaches the handlebar through G_nm
+    observe_lag: true           # with neuromuscular: the policy also sees the lag state
     wc: 13.634512116579701      # [rad/s], 2 pi 2.17 Hz
     zeta: 0.7071067811865475
     sensor_noise: 0.0           # observation noise std (one value or 8) [obs units]

@@ -161,6 +161,7 @@ class OptionsSection:
 
     torque_scale: float = 50.0  # steer torque [N m] of a policy action of 1 (actions are clipped to [-1, 1])
     neuromuscular: bool = False  # pass the policy's command through G_nm (human arms)
+    observe_lag: bool = True  # with neuromuscular: the policy also sees the lag state (its arms' state)
     wc: float = 2.0 * math.pi * 2.17  # neuromuscular cut-off [rad/s]
     zeta: float = 1.0 / math.sqrt(2.0)  # neuromuscular damping ratio [-]
     sensor_noise: float | list[float] = 0.0  # observation noise std, one value or 8 [obs units]

@@ -85,6 +85,7 @@ def rider_meta(
         else 1e300,  # VecNormalize clips only its own
         "epsilon": config.normalize.epsilon,
         "neuromuscular": {"wc": opt.wc, "zeta": opt.zeta} if opt.neuromuscular else None,
+        "observe_lag": bool(opt.neuromuscular and opt.observe_lag),
         "num_timesteps": int(num_timesteps),
         "obs_names": ["phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v"],
         "config": config_to_dict(config),

@@ -99,16 +99,33 @@ def make_vector_env(config: TrainConfig, num_envs: int | None = None):
         )
     except TypeError as exc:
         raise ConfigError(f"config key env.kwargs holds an argument the env does not take: {exc}") from None
+    observe_lag = opt.neuromuscular and opt.observe_lag
     if opt.neuromuscular:
-        env = NeuromuscularLagWrapper(env, opt.wc, opt.zeta)
+        env = NeuromuscularLagWrapper(env, opt.wc, opt.zeta, observe=observe_lag)
     if opt.lqr_cost is not None:
         Q, R = lqr_weights(opt.lqr_cost)
         c = opt.lqr_cost
         env = LQRCostReward(env, Q, R, scale=c.scale, alive_bonus=c.alive_bonus, fall_penalty=c.fall_penalty)
     nrm = config.normalize
     if nrm.obs_scale is not None:
-        env = FixedObsNormalization(env, nrm.obs_offset or [0.0] * 8, nrm.obs_scale)
+        offset, scale = fixed_obs_scales(config)
+        env = FixedObsNormalization(env, offset, scale)
     return ScaledAction(env, opt.torque_scale)
+
+
+def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets and scales of the policy inputs for ``normalize.obs_scale``.
+
+    The observation's come from the config; an observed lag state ``[m1, m2]`` is scaled by the
+    torque of a unit action and its rate at the cut-off, ``[torque_scale, torque_scale wc]``.
+    """
+    nrm, opt = config.normalize, config.options
+    offset = list(nrm.obs_offset or [0.0] * 8)
+    scale = list(nrm.obs_scale)
+    if opt.neuromuscular and opt.observe_lag:
+        offset += [0.0, 0.0]
+        scale += [opt.torque_scale, opt.torque_scale * opt.wc]
+    return np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
 
 
 def make_training_env(config: TrainConfig, monitor_file: str | os.PathLike | None = None) -> VecNormalize:
@@ -179,10 +196,10 @@ def obs_statistics(env: VecNormalize | None, config: TrainConfig) -> dict[str, n
             "obs_var": np.asarray(env.obs_rms.var, dtype=np.float64).copy(),
         }
     if nrm.obs_scale is not None:
-        scale = np.asarray(nrm.obs_scale, dtype=np.float64)
-        offset = np.asarray(nrm.obs_offset or [0.0] * 8, dtype=np.float64)
+        offset, scale = fixed_obs_scales(config)
         return {"obs_mean": offset, "obs_var": scale**2 - nrm.epsilon}
-    return {"obs_mean": np.zeros(8), "obs_var": np.full(8, 1.0 - nrm.epsilon)}
+    dim = 10 if config.options.neuromuscular and config.options.observe_lag else 8
+    return {"obs_mean": np.zeros(dim), "obs_var": np.full(dim, 1.0 - nrm.epsilon)}
 
 
 def current_rider(model: PPO, env: VecNormalize, config: TrainConfig) -> PPORider:

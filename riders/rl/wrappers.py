@@ -147,9 +147,9 @@ class FixedObsNormalization(VectorWrapper):
     Parameters
     ----------
     env : VectorEnv
-    offset : array_like, shape (8,)
-        in the units of ``bikegym.envs.OBS_UNITS``
-    scale : array_like, shape (8,)
+    offset : array_like, shape (8,) (or the wrapped env's observation size)
+        in the units of ``bikegym.envs.OBS_UNITS`` (and N m, N m/s for an observed lag state)
+    scale : array_like, same shape
         positive, same units
     """
 
@@ -190,18 +190,39 @@ class NeuromuscularLagWrapper(VectorWrapper):
     and its state is zeroed for every sub-env at ``reset`` and whenever its episode ends.
     ``info["command"]`` holds the command of the step (the env's ``T_delta`` is the handlebar torque).
 
+    With ``observe=True`` the observation is extended by the lag state ``z = [m1, m2]`` [N m, N m/s]
+    (shape (N, 10)): the state the next command acts on, so that the policy's problem stays
+    Markov (the rider knows what its arms are doing). A final observation gets the lag state
+    the ended episode reached, a first observation zeros.
+
     Parameters
     ----------
     env : VectorEnv
         ``SAME_STEP`` autoreset, with ``env.unwrapped.dt`` the control period [s]
     wc, zeta : float
         cut-off [rad/s] and damping ratio of ``G_nm``
+    observe : bool
+        append the lag state to the observation
     """
 
-    def __init__(self, env: VectorEnv, wc: float = WC_DEFAULT, zeta: float = ZETA_DEFAULT) -> None:
+    def __init__(
+        self, env: VectorEnv, wc: float = WC_DEFAULT, zeta: float = ZETA_DEFAULT, observe: bool = False
+    ) -> None:
         super().__init__(env)
         require_same_step(env, "NeuromuscularLagWrapper")
         self.lag = NeuromuscularLag(self.num_envs, float(env.unwrapped.dt), wc, zeta)
+        self.observe = bool(observe)
+        if self.observe:
+            inner = env.single_observation_space
+            self.single_observation_space = spaces.Box(
+                -np.inf, np.inf, shape=(inner.shape[0] + 2,), dtype=np.float32
+            )
+            self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+
+    def _with_lag(self, obs: ArrayLike) -> NDArray:
+        if not self.observe:
+            return obs
+        return np.concatenate([np.asarray(obs, dtype=np.float32), self.lag.z.astype(np.float32)], axis=1)
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -211,7 +232,7 @@ class NeuromuscularLagWrapper(VectorWrapper):
             else np.asarray(options["reset_mask"], dtype=bool)
         )
         self.lag.reset(mask)
-        return obs, info
+        return self._with_lag(obs), info
 
     def step(self, actions: ArrayLike):
         u = np.asarray(actions, dtype=np.float64)
@@ -225,8 +246,16 @@ class NeuromuscularLagWrapper(VectorWrapper):
         obs, reward, terminated, truncated, info = self.env.step(T[:, None])
         info["command"] = u[:, 0].copy()
         info["_command"] = np.ones(self.num_envs, dtype=bool)
-        self.lag.reset(terminated | truncated)
-        return obs, reward, terminated, truncated, info
+        done = terminated | truncated
+        if self.observe and "final_obs" in info:
+            final = info["final_obs"].copy()
+            for i in np.flatnonzero(info["_final_obs"]):
+                final[i] = np.concatenate(
+                    [np.asarray(final[i], dtype=np.float32), self.lag.z[i].astype(np.float32)]
+                )
+            info["final_obs"] = final
+        self.lag.reset(done)
+        return self._with_lag(obs), reward, terminated, truncated, info
 
 
 class LQRCostReward(VectorWrapper):
