@@ -303,8 +303,10 @@ def run_comparison(settings: CompareSettings | None = None, progress: bool = Tru
             R=1.0,
             progress=progress,
         )
-        for s, (run, row) in enumerate(zip(runs, result.summary(), strict=True)):
-            m = slice(s * settings.episodes, (s + 1) * settings.episodes)
+        for s, run in enumerate(runs):  # runs may share a speed: group by block, not by speed
+            m = np.zeros(len(result.speed), dtype=bool)
+            m[s * settings.episodes : (s + 1) * settings.episodes] = True
+            row = result.summarize(m)
             on_belt = ~result.fallen[m] & ~result.off_belt[m]
             rows.append(
                 {

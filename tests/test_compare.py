@@ -66,11 +66,19 @@ def test_stacked_riders_give_each_run_its_own_gains():
 
 @pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_path):
-    settings = CompareSettings.quick(runs=(252,), duration=4.0, identify_duration=20.0, inverse_lqr_starts=4)
+    # runs 252 and 253 share a speed (4.25 m/s): rows are per run, not per speed
+    # 12 s: the first pulse comes 5-10 s after the start
+    settings = CompareSettings.quick(
+        runs=(252, 253), duration=12.0, identify_duration=20.0, inverse_lqr_starts=4
+    )
     result = run_comparison(settings, progress=False)
-    assert [r["rider"] for r in result.rows] == list(RIDER_KINDS)
+    assert [(r["run"], r["rider"]) for r in result.rows] == [
+        (run, k) for k in RIDER_KINDS for run in (252, 253)
+    ]
+    ident = [r for r in result.rows if r["rider"] == "identified"]
+    assert ident[0]["rms_phi"] != ident[1]["rms_phi"]  # different riders (and seeds) per run
     for row in result.rows:
-        assert row["run"] == 252 and row["speed"] == paper.RUN_SPEEDS[252] and row["episodes"] == 2
+        assert row["speed"] == paper.RUN_SPEEDS[row["run"]] and row["episodes"] == 2
         for key in ("rms_phi", "rms_delta", "rms_y", "rms_torque", "peak_torque", "cost"):
             assert math.isfinite(row[key]) and row[key] >= 0, (row["rider"], key)
         assert row["peak_torque"] >= row["rms_torque"]
@@ -92,7 +100,7 @@ def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_
     files = write_outputs(result, tmp_path / "cmp")
     assert {p.name for p in files.values()} >= {"compare.md", "compare.csv", "compare.json"}
     data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
-    assert len(data["rows"]) == len(RIDER_KINDS) and data["identification"][0]["run"] == 252
+    assert len(data["rows"]) == 2 * len(RIDER_KINDS) and data["identification"][0]["run"] == 252
     assert not list((tmp_path / "cmp").glob(".*.tmp"))
 
 

@@ -98,35 +98,35 @@ class EvalResult:
             raise ValueError(f"no episodes at speed {speed!r} m/s; speeds are {self.speeds()}")
         return m
 
+    def summarize(self, mask: NDArray[np.bool_]) -> dict[str, float]:
+        """Survival, falls, off-belt and the step-weighted RMS values of the episodes in ``mask``."""
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != self.speed.shape or not m.any():
+            raise ValueError(f"mask must select some of the {len(self.speed)} episodes")
+        w = self.steps[m].astype(float)
+
+        def pooled(rms: NDArray) -> float:
+            return float(np.sqrt(np.sum(w * rms[m] ** 2) / np.sum(w)))
+
+        finite_cost = np.all(np.isfinite(self.cost[m]))
+        return {
+            "speed": float(self.speed[m][0]) if np.all(self.speed[m] == self.speed[m][0]) else math.nan,
+            "episodes": int(m.sum()),
+            "survival": float(self.survived[m].mean()),
+            "falls": int(self.fallen[m].sum()),
+            "off_belt": int((self.off_belt[m] & ~self.fallen[m]).sum()),
+            "mean_time": float(self.time[m].mean()),
+            "rms_phi": pooled(self.rms_phi),
+            "rms_delta": pooled(self.rms_delta),
+            "rms_y": pooled(self.rms_y),
+            "rms_torque": pooled(self.rms_torque),
+            "peak_torque": float(self.peak_torque[m].max()),
+            "cost": float(np.sum(w * self.cost[m]) / np.sum(w)) if finite_cost else math.nan,
+        }
+
     def summary(self) -> list[dict[str, float]]:
-        """One row per speed: episodes, survival, falls, off-belt, and the step-weighted RMS values."""
-        rows = []
-        for v in self.speeds():
-            m = self._mask(v)
-            w = self.steps[m].astype(float)
-
-            def pooled(rms: NDArray, m: NDArray = m, w: NDArray = w) -> float:
-                return float(np.sqrt(np.sum(w * rms[m] ** 2) / np.sum(w)))
-
-            rows.append(
-                {
-                    "speed": v,
-                    "episodes": int(m.sum()),
-                    "survival": float(self.survived[m].mean()),
-                    "falls": int(self.fallen[m].sum()),
-                    "off_belt": int((self.off_belt[m] & ~self.fallen[m]).sum()),
-                    "mean_time": float(self.time[m].mean()),
-                    "rms_phi": pooled(self.rms_phi),
-                    "rms_delta": pooled(self.rms_delta),
-                    "rms_y": pooled(self.rms_y),
-                    "rms_torque": pooled(self.rms_torque),
-                    "peak_torque": float(self.peak_torque[m].max()),
-                    "cost": float(np.sum(w * self.cost[m]) / np.sum(w))
-                    if np.all(np.isfinite(self.cost[m]))
-                    else math.nan,
-                }
-            )
-        return rows
+        """One row per speed (:meth:`summarize` of its episodes)."""
+        return [self.summarize(self._mask(v)) for v in self.speeds()]
 
 
 def _rider_dt(rider: Any, dt: float | None) -> tuple[Any, float]:
