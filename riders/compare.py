@@ -53,6 +53,8 @@ __all__ = [
     "RIDER_KINDS",
     "RIDER_LABELS",
     "IDENTIFY_RUNS",
+    "LINEARISED_INPUTS",
+    "linearised_policy",
     "COLUMNS",
     "CompareSettings",
     "CompareResult",
@@ -226,6 +228,30 @@ def make_rider(
     raise ValueError(f"unknown rider kind {kind!r}: expected one of {list(RIDER_KINDS)}")
 
 
+#: Observation components of the linearised policy (the speed is held at the run's).
+LINEARISED_INPUTS = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q")
+
+
+def linearised_policy(rider: Any, speed: float, step: float = 1e-4) -> dict[str, float]:
+    """``dT/d(observation)`` of a PPO rider's command at upright straight riding, by central differences.
+
+    Units N m per unit of each component (N m/rad, N m s/rad, N m/m); the lag (if any) is at rest.
+    A small ``step`` relative to the observation scales keeps it the local (linear) feedback.
+    """
+    base = np.zeros(8)
+    base[7] = speed
+    extra = np.zeros(2) if getattr(rider, "observe_lag", False) else np.zeros(0)
+    out = {}
+    for j, name in enumerate(LINEARISED_INPUTS):
+        plus, minus = base.copy(), base.copy()
+        plus[j] += step
+        minus[j] -= step
+        rows = np.stack([np.concatenate([plus, extra]), np.concatenate([minus, extra])])
+        u = rider.command(rows)
+        out[name] = float((u[0] - u[1]) / (2 * step))
+    return out
+
+
 def _identify_ppo(settings: CompareSettings, progress: bool) -> list[dict[str, Any]]:
     import gymnasium as gym
 
@@ -260,6 +286,7 @@ def _identify_ppo(settings: CompareSettings, progress: bool) -> list[dict[str, A
                 "ppo_reduced_vaf": float(reduced.vaf),
                 "ppo_full": {k: float(full.gains[k]) for k in full.free},
                 "ppo_full_vaf": float(full.vaf),
+                "ppo_linearised": linearised_policy(rider, v),
                 "human": dict(paper.table3_gains(run)),
                 "human_vaf": float(paper.TABLE3[run].vaf),
             }
@@ -368,6 +395,19 @@ def format_table(result: CompareResult) -> str:
             lines.append(
                 f"| {e['run']} | {e['speed']:.2f} | human | " + " | ".join(hum) + f" | {e['human_vaf']:.1f} |"
             )
+        lines += [
+            "",
+            "The learned policy linearised at upright straight riding, dT/d(observation) "
+            "[N m/rad, N m s/rad, N m/m] (the human riders of Table 3 use kphi_p, kphi_d on roll and "
+            "kdelta_i, kdelta_d on steer only):",
+            "",
+            "| run | speed [m/s] | " + " | ".join(LINEARISED_INPUTS) + " |",
+            "|" + "|".join("---" for _ in range(len(LINEARISED_INPUTS) + 2)) + "|",
+        ]
+        for e in result.identification:
+            lin = e["ppo_linearised"]
+            cells = " | ".join(f"{lin[k]:.1f}" for k in LINEARISED_INPUTS)
+            lines.append(f"| {e['run']} | {e['speed']:.2f} | {cells} |")
     return "\n".join(lines)
 
 
@@ -427,10 +467,9 @@ def _gains_figure(result: CompareResult, path: Path) -> Path | None:
     plt = _pyplot()
     if plt is None or not result.identification:
         return None
-    gains = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
-    fig, axes = plt.subplots(1, len(gains), figsize=(4.0 * len(gains), 3.8), constrained_layout=True)
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7.2), constrained_layout=True)
     ident = result.identification
-    for ax, gain in zip(axes, gains, strict=True):
+    for ax, gain in zip(axes.flat, GAIN_NAMES, strict=True):
         runs = paper.RUN_IDS
         ax.plot(
             [paper.RUN_SPEEDS[r] for r in runs],
@@ -456,8 +495,9 @@ def _gains_figure(result: CompareResult, path: Path) -> Path | None:
         )
         ax.set_xlabel("speed [m/s]")
         ax.set_ylabel(f"{gain} [SI]")
+        ax.set_yscale("symlog", linthresh=1.0)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    axes.flat[0].legend(fontsize=8)
     fig.suptitle("which feedback does the learned rider use? (the paper's identification on its 200 Hz runs)")
     return _save(fig, path)
 

@@ -26,6 +26,31 @@ ROOT = Path(__file__).resolve().parents[1]
 pretrained_missing = not (PRETRAINED_DIR / "rider.npz").is_file()
 
 
+def test_linearised_policy_of_a_nearly_linear_policy_is_its_gain():
+    """Tiny hidden weights keep tanh linear (tanh'(0) = 1): the gain is scale * W1 W0 / obs_std."""
+    from riders.compare import linearised_policy
+    from riders.ppo import PPORider
+
+    meta = {
+        "dt": 0.02,
+        "torque_scale": 10.0,
+        "activation": "tanh",
+        "n_layers": 2,
+        "clip_obs": 10.0,
+        "epsilon": 1e-8,
+        "neuromuscular": None,
+    }
+    std = np.array([0.1, 0.1, 0.5, 1.0, 0.1, 0.25, 0.25, 1.6])
+    w0 = np.zeros((3, 8))
+    w0[0, 0], w0[1, 4] = 1e-3, -2e-3
+    arrays = {"obs_mean": np.zeros(8), "obs_var": std**2 - 1e-8, "log_std": np.array([-1.0]),
+              "w0": w0, "b0": np.zeros(3), "w1": np.array([[1.0, 1.0, 0.0]]), "b1": np.zeros(1)}  # fmt: skip
+    lin = linearised_policy(PPORider(meta, arrays), 4.75)
+    assert lin["phi"] == pytest.approx(10.0 * 1e-3 / 0.1, rel=1e-6)
+    assert lin["psi"] == pytest.approx(-10.0 * 2e-3 / 0.1, rel=1e-6)
+    assert lin["delta"] == pytest.approx(0.0, abs=1e-9)
+
+
 def test_compare_settings_reject_bad_values():
     with pytest.raises(ValueError, match="run"):
         CompareSettings(runs=(999,))
@@ -94,6 +119,8 @@ def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_
     assert entry["run"] == 252 and entry["samples"] == 4000
     assert entry["human"] == paper.table3_gains(252)
     assert 0 < entry["ppo_full_vaf"] <= 100 and set(entry["ppo_reduced"]) <= set(entry["ppo_full"])
+    # the learned rider steers into the fall: a positive roll gain, like every human rider
+    assert entry["ppo_linearised"]["phi"] > 0
     table = format_table(result)
     assert "| 252 | 4.25 | PPO (" not in table and "| 252 | 4.25 | PPO |" in table
     assert "human" in table and "kphi_p" in table
