@@ -184,7 +184,8 @@ def test_training_command_writes_a_loadable_rider_and_resumes(sb3, tmp_path, cap
     state = json.loads((run / "state.json").read_text())
     assert state["num_timesteps"] >= 5000
     assert len(json.loads((run / "command.json").read_text())) == 2
-    assert list(run.glob("progress_resumed_at_*.csv"))
+    assert list(run.glob("progress_resumed_at_*.csv")) and list(run.glob("monitor_resumed_at_*.csv"))
+    assert (run / "monitor.csv").stat().st_size > 100  # the first part's episodes are kept
     assert load_config(run / "config.yaml").total_timesteps == 5000
 
     # refusals: a new run over an existing one, a resume that changes the model's settings

@@ -201,6 +201,9 @@ class NormalizeSection:
     obs: bool = False  # SB3 VecNormalize running observation statistics
     obs_scale: list[float] | None = None  # fixed scales [obs units]
     obs_offset: list[float] | None = None  # fixed offsets [obs units] (default 0)
+    lag_scale: list[float] | None = (
+        None  # fixed scales of an observed lag state [N m, N m/s] (default [torque_scale, torque_scale wc])
+    )
     reward: bool = True
     clip_obs: float = 10.0
     clip_reward: float = 10.0
@@ -219,6 +222,13 @@ class NormalizeSection:
                 "normalize.obs_scale",
                 self.obs_scale,
                 "8 positive scales",
+            )
+        if self.lag_scale is not None:
+            _require(
+                len(self.lag_scale) == 2 and all(s > 0 for s in self.lag_scale),
+                "normalize.lag_scale",
+                self.lag_scale,
+                "2 positive scales [N m, N m/s]",
             )
         if self.obs_offset is not None:
             _require(

@@ -12,6 +12,7 @@ Run folder (``train/ppo.py --out runs/NAME``)
 ``rider_best.npz``       the rider of the best periodic evaluation so far
 ``evaluations.csv``      periodic evaluation: env steps, wall time, survival per speed
 ``monitor.csv``          SB3 ``VecMonitor``: return, length and time of every training episode
+                         (``monitor_resumed_at_<steps>.csv`` after a resume)
 ``progress*.csv``        SB3's training log (losses, KL, explained variance, ...), one per invocation
 ``checkpoints/``         ``model_<steps>.zip``, ``vecnormalize_<steps>.pkl``, ``rider_<steps>.npz``
 =======================  ========================================================================
@@ -116,15 +117,20 @@ def make_vector_env(config: TrainConfig, num_envs: int | None = None):
 def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
     """Offsets and scales of the policy inputs for ``normalize.obs_scale``.
 
-    The observation's come from the config; an observed lag state ``[m1, m2]`` is scaled by the
-    torque of a unit action and its rate at the cut-off, ``[torque_scale, torque_scale wc]``.
+    The observation's come from the config; an observed lag state ``[m1, m2]`` is scaled by
+    ``normalize.lag_scale``, by default the torque of a unit action and its rate at the cut-off,
+    ``[torque_scale, torque_scale wc]``.
     """
     nrm, opt = config.normalize, config.options
     offset = list(nrm.obs_offset or [0.0] * 8)
     scale = list(nrm.obs_scale)
     if opt.neuromuscular and opt.observe_lag:
         offset += [0.0, 0.0]
-        scale += [opt.torque_scale, opt.torque_scale * opt.wc]
+        scale += (
+            list(nrm.lag_scale)
+            if nrm.lag_scale is not None
+            else [opt.torque_scale, opt.torque_scale * opt.wc]
+        )
     return np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
 
 
@@ -445,6 +451,7 @@ def train(
     """
     out = Path(out)
     wall_offset = 0.0
+    saved_steps = 0
     if resume:
         if not (out / CONFIG_FILE).is_file() or not (out / MODEL_FILE).is_file():
             raise FileNotFoundError(
@@ -453,8 +460,11 @@ def train(
         _check_resume_overrides(overrides)
         config = load_config(out / CONFIG_FILE, overrides=overrides)
         state_file = out / "state.json"
+        saved_steps = 0
         if state_file.is_file():
-            wall_offset = float(json.loads(state_file.read_text()).get("wall_s", 0.0))
+            state = json.loads(state_file.read_text())
+            wall_offset = float(state.get("wall_s", 0.0))
+            saved_steps = int(state.get("num_timesteps", 0))
     else:
         if config is None:
             raise ValueError("train: a new run needs a config")
@@ -473,7 +483,9 @@ def train(
     torch.set_num_threads(config.torch_threads)
     _limit_blas_threads(config.torch_threads)
 
-    env = make_training_env(config, monitor_file=out / "monitor.csv")
+    # SB3's monitor file is rewritten when opened: a resumed run writes its own
+    monitor = out / (f"monitor_resumed_at_{saved_steps}.csv" if resume else "monitor.csv")
+    env = make_training_env(config, monitor_file=monitor)
     if resume:
         stats = VecNormalize.load(str(out / VECNORM_FILE), env.venv)
         stats.training, stats.norm_reward = True, config.normalize.reward
