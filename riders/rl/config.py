@@ -201,9 +201,8 @@ class NormalizeSection:
     obs: bool = False  # SB3 VecNormalize running observation statistics
     obs_scale: list[float] | None = None  # fixed scales [obs units]
     obs_offset: list[float] | None = None  # fixed offsets [obs units] (default 0)
-    lag_scale: list[float] | None = (
-        None  # fixed scales of an observed lag state [N m, N m/s] (default [torque_scale, torque_scale wc])
-    )
+    # fixed scales of an observed lag state [N m, N m/s] (default 10 [torque_scale, torque_scale wc])
+    lag_scale: list[float] | None = None
     reward: bool = True
     clip_obs: float = 10.0
     clip_reward: float = 10.0

@@ -118,19 +118,18 @@ def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
     """Offsets and scales of the policy inputs for ``normalize.obs_scale``.
 
     The observation's come from the config; an observed lag state ``[m1, m2]`` is scaled by
-    ``normalize.lag_scale``, by default the torque of a unit action and its rate at the cut-off,
-    ``[torque_scale, torque_scale wc]``.
+    ``normalize.lag_scale``, by default ten times the torque of a unit action and its rate at the
+    cut-off, ``10 [torque_scale, torque_scale wc]``: small inputs at first, because a policy that
+    reacts strongly to its own lag state from the start chatters (its command alternates sign
+    each step); with the unit scales it had not learned to ride after 1.8 M steps.
     """
     nrm, opt = config.normalize, config.options
     offset = list(nrm.obs_offset or [0.0] * 8)
     scale = list(nrm.obs_scale)
     if opt.neuromuscular and opt.observe_lag:
         offset += [0.0, 0.0]
-        scale += (
-            list(nrm.lag_scale)
-            if nrm.lag_scale is not None
-            else [opt.torque_scale, opt.torque_scale * opt.wc]
-        )
+        default = [10.0 * opt.torque_scale, 10.0 * opt.torque_scale * opt.wc]
+        scale += list(nrm.lag_scale) if nrm.lag_scale is not None else default
     return np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
 
 
