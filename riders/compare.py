@@ -181,16 +181,19 @@ def _ppo_rider(source: str, dt: float):
     return rider
 
 
-def _inverse_lqr_gains(run: int, starts: int) -> dict[str, Any]:
-    from .lqr import inverse_lqr
-
-    v = paper.RUN_SPEEDS[run]
-    res = inverse_lqr(None, v, paper.table3_gains(run), n_starts=starts)
+def _inverse_summary(res: Any) -> dict[str, Any]:
     return {
         "gains": dict(res.gains),
         "J": float(res.J),
         "log10_xhat_paper": [float(x) for x in res.log10_xhat_paper],
     }
+
+
+def _inverse_lqr_gains(run: int, starts: int) -> dict[str, Any]:
+    from .lqr import inverse_lqr
+
+    v = paper.RUN_SPEEDS[run]
+    return _inverse_summary(inverse_lqr(None, v, paper.table3_gains(run), n_starts=starts))
 
 
 def make_rider(
@@ -294,8 +297,20 @@ def _identify_ppo(settings: CompareSettings, progress: bool) -> list[dict[str, A
     return out
 
 
-def run_comparison(settings: CompareSettings | None = None, progress: bool = True) -> CompareResult:
+def run_comparison(
+    settings: CompareSettings | None = None,
+    progress: bool = True,
+    inverse_lqr: Mapping[int, Any] | None = None,
+) -> CompareResult:
     """Ride every rider of ``settings`` on the same seeded episodes; identify the learned rider.
+
+    Parameters
+    ----------
+    settings : CompareSettings, optional
+    progress : bool
+    inverse_lqr : mapping, optional
+        already computed :class:`riders.lqr.InverseLQRResult` by run id (e.g. the report's);
+        runs missing from it are solved here with ``settings.inverse_lqr_starts`` starts
 
     Returns
     -------
@@ -313,8 +328,13 @@ def run_comparison(settings: CompareSettings | None = None, progress: bool = Tru
     if "inverse_lqr" in settings.riders:
         from tqdm.auto import tqdm
 
+        given = inverse_lqr or {}
         for r in tqdm(runs, desc="inverse LQR", disable=not progress, leave=False):
-            inverse[r] = _inverse_lqr_gains(r, settings.inverse_lqr_starts)
+            inverse[r] = (
+                _inverse_summary(given[r])
+                if r in given
+                else _inverse_lqr_gains(r, settings.inverse_lqr_starts)
+            )
     rows: list[dict[str, Any]] = []
     for kind in settings.riders:
         rider = make_rider(kind, runs, settings.episodes, settings.dt, settings.ppo, inverse)
