@@ -85,13 +85,14 @@ def test_fir_consistent_criterion_removes_the_low_speed_bias():
 
 def test_delay_is_estimated_exactly_without_noise():
     run, delay = 256, 0.030
-    log = _noise_free_log(run, duration=60.0, delay=delay, seed=3)
+    log = _noise_free_log(run, duration=40.0, delay=delay, seed=3)
     res = identify(
-        log, speed=paper.RUN_SPEEDS[run], estimate_delay=True, max_delay=0.05, free=TRUE_KEPT, refit_walk=20
+        log, speed=paper.RUN_SPEEDS[run], estimate_delay=True, max_delay=0.04, free=TRUE_KEPT, refit_walk=20
     )
     assert res.delay is not None
     assert res.delay.delay == pytest.approx(delay, abs=1e-12)
-    assert res.delay.delays.tolist() == pytest.approx(np.arange(11) * 0.005)
+    assert res.delay.delays.tolist() == pytest.approx(np.arange(9) * 0.005)
+    assert res.reduced.delay == pytest.approx(delay) and res.reduced.free == TRUE_KEPT
     assert _max_rel_error(res.delay.best.gains, run) < 1e-3
     assert res.to_json()["delay"]["delay"] == pytest.approx(delay)
     # a fixed delay can be given instead

@@ -421,8 +421,9 @@ class GrayBoxProblem:
         """``d (model output) / d theta`` by finite differences, shape (n, p).
 
         Steps are ``1e-6`` (forward) or ``1e-4`` (central) of ``scales`` (default
-        ``max(|theta_i|, 1)``); where a step would make the loop unstable the other side is used.
-        The differences are taken of the steer responses and passed through ``transform`` at
+        ``max(|theta_i|, 1)``); where a step would make the loop unstable the other side is used,
+        and where both are unstable for every step down to 1e-8 of it (a non-smooth point of the
+        stability boundary) the column is 0. The differences are taken of the steer responses and passed through ``transform`` at
         once (it is linear).
         """
         theta = np.asarray(theta, dtype=float)
@@ -451,8 +452,8 @@ class GrayBoxProblem:
                 cols[:, i] = (hp - h0) / step
             elif hm is not None:
                 cols[:, i] = (h0 - hm) / step
-            else:
-                raise ValueError(f"every finite-difference step of {self.free[i]} leaves the stable region")
+            else:  # on a non-smooth point of the stability boundary: no usable derivative
+                cols[:, i] = 0.0
         J = self._conv.apply(cols)
         return J if self.transform is None else self.transform(J)
 
@@ -720,23 +721,27 @@ def fit_graybox(
             break
         if n_done >= max(1, n_polish) + MAX_EXTRA_POLISH:
             break
-        sol = least_squares(
-            problem.residuals,
-            scored[i],
-            jac=lambda th: -problem.jacobian(th, s),
-            x_scale=s,
-            method="trf",
-            ftol=1e-12,
-            xtol=1e-12,
-            gtol=1e-12,
-            max_nfev=max_nfev,
-        )
         n_done += 1
+        try:
+            sol = least_squares(
+                problem.residuals,
+                scored[i],
+                jac=lambda th: -problem.jacobian(th, s),
+                x_scale=s,
+                method="trf",
+                ftol=1e-12,
+                xtol=1e-12,
+                gtol=1e-12,
+                max_nfev=max_nfev,
+            )
+        except (ValueError, np.linalg.LinAlgError):  # a start the solver cannot use
+            continue
         if best is None or sol.cost < best.cost:
             best = sol
         if callback is not None:
             callback(f"polish {n_done}: V_N = {2 * sol.cost / problem.n:.3e}")
-    assert best is not None
+    if best is None:
+        raise RuntimeError(f"every least-squares polish failed for the free gains {list(problem.free)}")
     theta = best.x
     y = problem.predict(theta)
     assert y is not None  # every least-squares iterate is stable

@@ -81,7 +81,15 @@ class IdentificationSettings:
     delay : float
         fixed rider delay [s] for the full fit and reduction, a multiple of ``dt`` (paper: 0)
     estimate_delay : bool
-        profile the reduced model over delays ``0 .. max_delay`` (beyond the paper)
+        estimate the rider's delay by profiling the fit over delays ``0 .. max_delay`` (beyond
+        the paper)
+    delay_structure : {"reduced", "full"}
+        "reduced" (default): profile the reduced model found at ``delay``; if it prefers another
+        delay, fit the full model and reduce again at that delay, and repeat (at most
+        ``delay_iterations`` profiles) until the reduced model's profile prefers the delay it was
+        reduced at. "full": profile the full model, then reduce at its best delay.
+    delay_iterations : int
+        at most this many profiles of the reduced model
     max_delay : float
         largest delay of the profile [s]
     vaf_threshold : float
@@ -91,7 +99,10 @@ class IdentificationSettings:
     n_walk, n_score, n_polish, max_nfev : int
         search settings of :func:`.graybox.fit_graybox` for the full fit
     refit_walk, refit_polish : int
-        the same for the refits of the reduction and the delay profile (warm-started)
+        the same for the refits of the reduction (warm-started)
+    profile_walk : int
+        random-walk proposals (and scored points) of each fit of the delay profile, which is
+        warm-started from the neighbouring delay and polished once
     seed : int
         fixes the random search
     wc, zeta : float
@@ -111,6 +122,8 @@ class IdentificationSettings:
     free: tuple[str, ...] = GAIN_NAMES
     delay: float = 0.0
     estimate_delay: bool = False
+    delay_structure: Literal["full", "reduced"] = "reduced"
+    delay_iterations: int = 3
     max_delay: float = 0.150
     vaf_threshold: float = 90.0
     continue_below: bool = False
@@ -120,6 +133,7 @@ class IdentificationSettings:
     max_nfev: int = 60
     refit_walk: int = 100
     refit_polish: int = 1
+    profile_walk: int = 0
     seed: int = 0
     wc: float = WC_DEFAULT
     zeta: float = ZETA_DEFAULT
@@ -127,6 +141,8 @@ class IdentificationSettings:
     def __post_init__(self) -> None:
         if self.smoothing not in ("output", "coefficients", "none"):
             raise ValueError(f"smoothing must be 'output', 'coefficients' or 'none', got {self.smoothing!r}")
+        if self.delay_structure not in ("full", "reduced"):
+            raise ValueError(f"delay_structure must be 'full' or 'reduced', got {self.delay_structure!r}")
         if self.criterion not in ("paper", "fir"):
             raise ValueError(f"criterion must be 'paper' or 'fir', got {self.criterion!r}")
         if self.fir_method not in ("exact", "toeplitz", "lstsq"):
@@ -140,12 +156,22 @@ class IdentificationSettings:
         if unknown or not self.free:
             raise ValueError(f"free must be gain names from {list(GAIN_NAMES)}, got {list(self.free)}")
         object.__setattr__(self, "free", tuple(self.free))
-        for name in ("n_walk", "n_score", "n_polish", "max_nfev", "refit_walk", "refit_polish", "taps"):
+        for name in (
+            "n_walk",
+            "n_score",
+            "n_polish",
+            "max_nfev",
+            "refit_walk",
+            "refit_polish",
+            "profile_walk",
+            "taps",
+        ):
             value = getattr(self, name)
             if (
                 isinstance(value, bool)
                 or int(value) != value
-                or value < (1 if name in ("taps", "n_polish", "refit_polish", "max_nfev") else 0)
+                or value
+                < (1 if name in ("taps", "n_polish", "refit_polish", "max_nfev", "delay_iterations") else 0)
             ):
                 raise ValueError(
                     f"{name} must be a non-negative integer (positive for counts of fits), got {value!r}"
@@ -224,9 +250,10 @@ class IdentificationResult:
     fir : FIRResult
         steps 2-3
     full : GrayBoxFit
-        step 4, the full model
+        step 4, the full model (at the estimated delay when the delay is estimated and differs
+        from ``settings.delay``)
     reduction : ReductionPath
-        step 5 (``reduction.steps[0]`` is the full model)
+        step 5 (``reduction.steps[0]`` is the full model), at the estimated delay if estimated
     delay : DelayProfile or None
         step 6, when ``settings.estimate_delay``
     timings : dict
@@ -377,6 +404,8 @@ def identify(
     check_perturbed(run.w, settings.min_force, run.source)
     nd0 = delay_steps(settings.delay, run.dt)
     n_delays = delay_grid(settings.max_delay, run.dt).size if settings.estimate_delay else 0
+    if settings.delay_structure == "reduced":
+        n_delays *= settings.delay_iterations  # at most (the bar stops early when it converges)
     n_reduce = len(settings.free) - 1  # at most this many reduction steps
     total = 2 + n_reduce + n_delays
 
@@ -423,37 +452,57 @@ def identify(
         lap("full")
         bar.update(1)
 
-        # 5. reduction
-        def refit(free: tuple[str, ...], start: Mapping[str, float]) -> GrayBoxFit:
-            bar.set_postfix_str(f"reduction: {len(free)} gains")
-            return fit(free, [start], nd0, False, settings.seed + len(free))
-
-        path = backward_reduction(
-            full,
-            refit,
-            settings.vaf_threshold,
-            continue_below=settings.continue_below,
-            callback=lambda step: bar.update(1),
-        )
-        lap("reduction")
-        bar.update(max(0, 2 + n_reduce - bar.n))
-        # 6. delay
-        profile = None
-        if settings.estimate_delay:
-            reduced = path.reduced.fit
-            assert reduced is not None
-
+        def delay_profile(free: tuple[str, ...], start: Mapping[str, float]) -> DelayProfile:
             def fit_at(nd: int, starts: list[Mapping[str, float]]) -> GrayBoxFit:
                 bar.set_postfix_str(f"delay {1e3 * nd * prep.dt:.0f} ms")
-                return fit(reduced.free, list(starts), nd, False, settings.seed + 100 + nd)
+                problem = GrayBoxProblem(loop, prep.w, target, free, {}, nd, transform)
+                # warm-started from the neighbouring delay: no random walk, one polish
+                return fit_graybox(
+                    problem, list(starts), n_walk=settings.profile_walk, n_score=settings.profile_walk,
+                    n_polish=1, max_nfev=settings.max_nfev, seed=settings.seed + 100 + nd,
+                )  # fmt: skip
 
-            profile = profile_delay(
+            return profile_delay(
                 fit_at,
                 delay_grid(settings.max_delay, prep.dt),
                 prep.dt,
-                start=reduced.gains,
+                start=start,
                 callback=lambda nd, f: bar.update(1),
             )
+
+        # 6a. delay of the full model, then the reduction at that delay
+        profile = None
+        nd = nd0
+        if settings.estimate_delay and settings.delay_structure == "full":
+            profile = delay_profile(settings.free, full.gains)
+            full, nd = profile.best, profile.best.delay_steps
+            lap("delay")
+
+        # 5. reduction
+        def reduce(full: GrayBoxFit, nd: int) -> ReductionPath:
+            def refit(free: tuple[str, ...], start: Mapping[str, float]) -> GrayBoxFit:
+                bar.set_postfix_str(f"reduction: {len(free)} gains")
+                return fit(free, [start], nd, False, settings.seed + len(free))
+
+            return backward_reduction(
+                full, refit, settings.vaf_threshold, continue_below=settings.continue_below,
+                callback=lambda step: bar.update(1),
+            )  # fmt: skip
+
+        path = reduce(full, nd)
+        lap("reduction")
+        bar.update(max(0, 2 + n_reduce + (n_delays if profile is not None else 0) - bar.n))
+        # 6b. delay of the reduced model, alternated with the reduction at the estimated delay
+        if settings.estimate_delay and settings.delay_structure == "reduced":
+            for _ in range(settings.delay_iterations):
+                reduced = path.reduced.fit
+                assert reduced is not None
+                profile = delay_profile(reduced.free, reduced.gains)
+                if profile.best.delay_steps == reduced.delay_steps:
+                    break  # the structure was chosen at the delay its profile prefers
+                nd = profile.best.delay_steps
+                full = fit(settings.free, [full.gains], nd, True, settings.seed)
+                path = reduce(full, nd)
             lap("delay")
         bar.update(max(0, total - bar.n))
     return IdentificationResult(
