@@ -68,6 +68,24 @@ def test_lqr_section_numbers(quick_report):
     assert m and float(m.group(1)) <= 12.0  # Table 5 from Table 4 within 12 % per gain
 
 
+def test_identification_and_comparison_sections(quick_report):
+    out, _ = quick_report
+    text = (out / "index.md").read_text()
+    m = re.search(r"\*\*(\d+) of (\d+) runs pass\.\*\*", text)
+    assert m and int(m.group(2)) >= 2 and m.group(1) == m.group(2)  # known riders recovered
+    assert "| 7 | kdelta_d |" in text  # the reduction path goes down to one gain, like Table 2
+    assert "Identified gains of the learned rider" in text  # the PPO rider identified
+    for name in (
+        "fig07_fir_run252",
+        "fig08_decomposition_run252",
+        "fig10_graybox_run252",
+        "fig11_graybox_zoom_run252",
+        "fig12_reduction_run252",
+        "filmstrip_run252",
+    ):
+        assert (out / "figures" / f"{name}.png").is_file(), name
+
+
 def test_bad_arguments():
     proc = subprocess.run(
         [sys.executable, str(ROOT / "eval" / "reproduce.py"), "--workers", "0"],

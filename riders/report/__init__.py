@@ -27,10 +27,18 @@ def _sections() -> list[Callable[[Context], Section]]:
     from .bicycle_section import bicycle_section
     from .compare_section import compare_section
     from .filmstrip_section import filmstrip_section
+    from .identification_section import identification_section
     from .lqr_section import lqr_section
     from .riders_section import riders_section
 
-    return [bicycle_section, riders_section, lqr_section, compare_section, filmstrip_section]
+    return [
+        bicycle_section,
+        riders_section,
+        lqr_section,
+        identification_section,
+        compare_section,
+        filmstrip_section,
+    ]
 
 
 SECTIONS = _sections
