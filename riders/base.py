@@ -306,12 +306,17 @@ class StackedRider(LinearRider):
         return self._stack
 
 
-def _check_dt(rider: Rider, dt: float) -> None:
-    if rider.dt is not None and abs(rider.dt - dt) > 1e-12 * dt:
-        raise ValueError(
-            f"the rider was discretised for dt = {rider.dt!r} s but the env's control period is {dt!r} s; "
-            "build the rider with dt=env.unwrapped.dt"
-        )
+def _rider_for(rider: Rider, dt: float) -> Rider:
+    """``rider`` itself if it rides control period ``dt`` [s]; a copy from ``rider.with_dt(dt)``
+    where it can re-time itself (the PPO rider); otherwise ``ValueError``."""
+    if rider.dt is None or abs(rider.dt - dt) <= 1e-12 * dt:
+        return rider
+    if hasattr(rider, "with_dt"):
+        return rider.with_dt(dt)
+    raise ValueError(
+        f"the rider was discretised for dt = {rider.dt!r} s but the env's control period is {dt!r} s; "
+        "build the rider with dt=env.unwrapped.dt"
+    )
 
 
 def rollout(
@@ -330,7 +335,7 @@ def rollout(
         a ``bikegym/Treadmill-v0`` env (``gym.make(...)``, wrappers allowed). Recording is
         switched on for the rollout (and restored afterwards) so that the log can be returned.
     rider : Rider
-        its ``dt`` must equal the env's control period ``env.unwrapped.dt``
+        its ``dt`` must equal the env's control period ``env.unwrapped.dt`` (a rider with ``with_dt``, like the PPO rider, is re-timed to it)
     seed : int, optional
         seed of ``env.reset`` (fixes the perturbations and any noise)
     duration : float, optional
@@ -351,7 +356,7 @@ def rollout(
     """
     base = env.unwrapped
     dt = float(base.dt)
-    _check_dt(rider, dt)
+    rider = _rider_for(rider, dt)
     if duration is not None:
         duration = float(duration)
         if not (math.isfinite(duration) and duration > 0):
@@ -489,7 +494,7 @@ def run_episodes(
     )
     base = envs.unwrapped if hasattr(envs, "unwrapped") else envs
     dt = float(base.dt)
-    _check_dt(rider, dt)
+    rider = _rider_for(rider, dt)
     half = base.config.belt_width / 2
     try:
         obs, _ = envs.reset(seed=seeds.tolist(), options={"speed": speeds})

@@ -306,3 +306,14 @@ def test_pretrained_rider_meets_the_99_percent_goal_on_held_out_episodes():
     result = evaluate_rider(PPORider.pretrained(), episodes=100, seed=HELDOUT_SEED)
     for row in result.summary():
         assert row["survival"] >= 0.99, row
+
+
+def test_rollout_retimes_a_ppo_rider_to_the_env():
+    """rollout() re-times a rider that has with_dt (the PPO rider) instead of refusing it."""
+    from riders.base import rollout
+
+    rider = PPORider.pretrained(dt=0.02)
+    env = gym.make("bikegym/Treadmill-v0", speed=4.3, dt=0.005)
+    log = rollout(env, rider, seed=1, duration=2.0, pulses=[(0.5, 0.2, 200.0)])
+    assert len(log) == 400 and not log.metadata["fallen"]
+    assert rider.dt == 0.02  # the caller's rider is untouched
