@@ -45,7 +45,6 @@ import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +52,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .files import write_bytes_atomic
 
 __all__ = ["RunLog", "COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
 
@@ -65,8 +66,6 @@ COLUMN_UNITS = dict(
 #: Metadata keys always present (``None`` when unknown).
 METADATA_KEYS = ("bicycle", "speed", "seed", "rider")
 _MAGIC = "# bikegym-runlog 1 "
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 
 def _json_default(value: Any) -> Any:
@@ -213,7 +212,8 @@ class RunLog:
         buf.write(",".join(COLUMNS) + "\n")
         if len(self):
             np.savetxt(buf, self.to_array(), fmt="%.17g", delimiter=",")
-        return _write_atomic(Path(path), buf.getvalue().encode("utf-8"))
+        write_bytes_atomic(path, buf.getvalue().encode("utf-8"))
+        return Path(path)
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike) -> RunLog:
@@ -252,7 +252,8 @@ class RunLog:
         """Write the log as ``.npz`` (one array per column and ``__metadata__``); returns the path."""
         buf = io.BytesIO()
         np.savez(buf, __metadata__=np.array(json.dumps(self.metadata, sort_keys=True)), **self.columns)
-        return _write_atomic(Path(path), buf.getvalue())
+        write_bytes_atomic(path, buf.getvalue())
+        return Path(path)
 
     @classmethod
     def load_npz(cls, path: str | os.PathLike) -> RunLog:
@@ -293,18 +294,3 @@ class RunLog:
     def sample_rate(self) -> float:
         """Mean sample rate [Hz] (``nan`` for fewer than two rows)."""
         return (len(self) - 1) / self.duration if len(self) > 1 else math.nan
-
-
-def _write_atomic(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path

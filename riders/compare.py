@@ -432,7 +432,7 @@ def format_table(result: CompareResult) -> str:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    from .rl.files import write_bytes_atomic
+    from bikegym.files import write_bytes_atomic
 
     write_bytes_atomic(path, data)
 

@@ -57,8 +57,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.files import atomic_path
+
 from .base import OBS_DIM, Rider
-from .rl.files import atomic_path
 from .rl.lag import NeuromuscularLag
 
 __all__ = [

@@ -36,7 +36,7 @@ from typing import Any
 
 import yaml
 
-from .files import write_text_atomic
+from bikegym.files import write_text_atomic
 
 __all__ = [
     "ACTIVATIONS",

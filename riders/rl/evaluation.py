@@ -353,7 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"rider: {args.rider} ({rider!r})")
     print(format_summary(result))
     if args.json:
-        from .files import write_text_atomic
+        from bikegym.files import write_text_atomic
 
         record = {
             "command": "python -m riders.rl.evaluation "

@@ -52,6 +52,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 from tqdm import tqdm
 
 from bikegym.envs.vector import TreadmillVectorEnv
+from bikegym.files import atomic_path, write_text_atomic
 from riders.ppo import RIDER_FILE, PPORider
 
 from .adapter import SB3VecEnvAdapter
@@ -65,7 +66,6 @@ from .config import (
 )
 from .evaluation import evaluate_rider
 from .export import MODEL_FILE, VECNORM_FILE, export_rider, policy_arrays, rider_meta
-from .files import atomic_path, write_text_atomic
 from .wrappers import FixedObsNormalization, LQRCostReward, NeuromuscularLagWrapper, ScaledAction, lqr_weights
 
 __all__ = [

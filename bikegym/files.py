@@ -1,4 +1,4 @@
-"""Atomic file writes: a temporary file in the target's folder, then ``os.replace``.
+"""Atomic file writes, used by every writer of the project: a temporary file in the target's folder, then ``os.replace``.
 
 Nothing half-written is ever left under the target's name: a crash leaves either the old file or
 the new one (and at worst a hidden ``.NAME.*.tmp`` file). The new file gets the usual
