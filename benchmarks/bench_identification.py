@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--repeat", type=int, default=5, help="timings per figure (best is shown)")
+    parser.add_argument("--repeat", type=int, default=10, help="timings per fast figure (best is shown)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for the 15 runs")
     parser.add_argument("--skip-batch", action="store_true", help="skip the 15-run batch")
     args = parser.parse_args(argv)

@@ -120,15 +120,8 @@ def _shift(w: NDArray, lag: int) -> NDArray:
     return s
 
 
-def _hankel_view(x: NDArray, m: int) -> NDArray:
-    """Read-only view ``V[s, d] = x[s + d]``, shape (m, m); ``x`` needs at least ``2 m - 1`` entries."""
-    return np.lib.stride_tricks.as_strided(
-        x, shape=(m, m), strides=(x.strides[0], x.strides[0]), writeable=False
-    )
-
-
 def _normal_matrix_upper(w: NDArray, lags: NDArray) -> NDArray:
-    """``R = W^T W`` in its upper triangle (zeros below), shape (m, m), in ``O(n log n + m^2)``.
+    """``R = W^T W`` in its upper triangle (the rest unspecified), shape (m, m), ``O(n log n + m^2)``.
 
     ``R[i+1, j+1] = R[i, j] + a_i a_j - b_i b_j`` with ``a_i = w(-1 - l_i)`` (the row ``t = -1``
     entering the record) and ``b_i = w(n - 1 - l_i)`` (the row ``t = n - 1`` leaving it), so along
@@ -140,18 +133,39 @@ def _normal_matrix_upper(w: NDArray, lags: NDArray) -> NDArray:
     a = np.where((ia >= 0) & (ia < n), w[np.clip(ia, 0, n - 1)], 0.0)
     b = np.where((ib >= 0) & (ib < n), w[np.clip(ib, 0, n - 1)], 0.0)
     row0 = _correlation(_shift(w, int(lags[0])), w, lags)
-    pad_a, pad_b = np.concatenate([a, np.zeros(m)]), np.concatenate([b, np.zeros(m)])
-    H = a[:, None] * _hankel_view(pad_a, m) - b[:, None] * _hankel_view(pad_b, m)  # H[s, d]
-    buf = np.zeros((m, 2 * m))
-    # diag[i, d] = buf[i, i + d]; each row of this view is contiguous. Entries with i + d >= m land
-    # in buf[:, m:] and are dropped.
+    # diag[i, d] = R[i, i + d] for a C-ordered (m, m) R in a flat buffer with m spare entries: each
+    # row of this view is contiguous, and entries with i + d >= m spill into the strictly lower
+    # triangle (row i + 1, column i + d - m < i + 1), which is left unspecified.
+    flat = np.empty(m * m + m)
     diag = np.lib.stride_tricks.as_strided(
-        buf, shape=(m, m), strides=(buf.strides[0] + buf.strides[1], buf.strides[1])
+        flat, shape=(m, m), strides=((m + 1) * flat.itemsize, flat.itemsize)
     )
     diag[0] = row0
-    for i in range(1, m):
-        np.add(diag[i - 1], H[i - 1], out=diag[i])
-    return buf[:, :m]
+    pad_a, pad_b = np.concatenate([a, np.zeros(m)]), np.concatenate([b, np.zeros(m)])
+    with_a = bool(np.any(a))  # a = 0 unless some lag is negative
+    step = np.empty(m)
+    for i in range(1, m):  # diag[i] = diag[i-1] + a_{i-1} a[i-1 + d] - b_{i-1} b[i-1 + d]
+        np.multiply(pad_b[i - 1 : i - 1 + m], -b[i - 1], out=step)
+        if with_a:
+            step += a[i - 1] * pad_a[i - 1 : i - 1 + m]
+        np.add(diag[i - 1], step, out=diag[i])
+    return flat[: m * m].reshape(m, m)
+
+
+def _cholesky(w: NDArray, lags: NDArray) -> tuple[NDArray, bool]:
+    """Cholesky factor of ``R = W^T W`` for :func:`scipy.linalg.cho_solve`, without copying ``R``.
+
+    The C-ordered upper triangle of :func:`_normal_matrix_upper` is, read in Fortran order, the
+    lower triangle of ``R``, which LAPACK factorises in place. Raises ``LinAlgError`` if ``R`` is
+    singular to rounding (:data:`SINGULAR_RTOL`).
+    """
+    factor = scipy.linalg.cho_factor(
+        _normal_matrix_upper(w, lags).T, lower=True, overwrite_a=True, check_finite=False
+    )
+    pivots = np.diag(factor[0]) ** 2
+    if not pivots.min() > SINGULAR_RTOL * pivots.max():  # rounding, not information
+        raise np.linalg.LinAlgError("tiny Cholesky pivot")
+    return factor
 
 
 def fir_normal_equations(
@@ -186,9 +200,8 @@ def fir_normal_equations(
     # Toeplitz part: R_full[i, j] = r(|i - j|), r(d) = sum_s w[s] w[s + d] the full autocorrelation.
     if toeplitz_only:
         return scipy.linalg.toeplitz(_correlation(w, w, np.arange(taps))), c
-    upper = _normal_matrix_upper(w, lags)
-    R = upper + np.triu(upper, 1).T
-    return R, c
+    upper = np.triu(_normal_matrix_upper(w, lags))
+    return upper + np.triu(upper, 1).T, c
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,14 +290,10 @@ def estimate_fir(
         R, c = fir_normal_equations(w, y, taps, first_lag, toeplitz_only=True)
         g = scipy.linalg.solve_toeplitz(R[:, 0], c)
     else:
-        c = _correlation(y, w, fir_lags(taps, first_lag))
-        R = _normal_matrix_upper(w, fir_lags(taps, first_lag))  # the upper triangle is all potrf reads
+        lags = fir_lags(taps, first_lag)
+        c = _correlation(y, w, lags)
         try:
-            factor = scipy.linalg.cho_factor(R, lower=False, check_finite=False)
-            pivots = np.diag(factor[0]) ** 2
-            if not pivots.min() > SINGULAR_RTOL * pivots.max():  # rounding, not information
-                raise np.linalg.LinAlgError("tiny Cholesky pivot")
-            g = scipy.linalg.cho_solve(factor, c, check_finite=False)
+            g = scipy.linalg.cho_solve(_cholesky(w, lags), c, check_finite=False)
         except np.linalg.LinAlgError:
             warnings.warn(
                 "FIR normal equations are numerically singular (the force has too little bandwidth "
@@ -292,7 +301,8 @@ def estimate_fir(
                 RuntimeWarning,
                 stacklevel=2,
             )
-            g = scipy.linalg.lstsq(R + np.triu(R, 1).T, c, cond=SINGULAR_RTOL)[0]
+            R, _ = fir_normal_equations(w, y, taps, first_lag)
+            g = scipy.linalg.lstsq(R, c, cond=SINGULAR_RTOL)[0]
     return FIRModel(np.asarray(g, dtype=float), int(first_lag), float(dt), method)
 
 
@@ -345,9 +355,7 @@ class FIRProjector:
         self.w = _check_input(w, taps, first_lag)
         self.lags = fir_lags(taps, first_lag)
         self.first_lag = int(first_lag)
-        self._factor = scipy.linalg.cho_factor(
-            _normal_matrix_upper(self.w, self.lags), lower=False, check_finite=False
-        )
+        self._factor = _cholesky(self.w, self.lags)
 
     def coefficients(self, x: ArrayLike) -> NDArray[np.float64]:
         """FIR coefficients fitted from ``w`` to ``x`` (shape (n,) or (n, p)): (m,) or (m, p)."""
