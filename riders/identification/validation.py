@@ -478,7 +478,12 @@ class ValidationReport:
         return out
 
     def table(self, gains: Sequence[str] | None = None) -> str:
-        """A readable table: per record, true vs identified (reduced) gains, errors, VAFs."""
+        """A readable table: per record, true/identified (reduced model) gains and relative errors.
+
+        Columns: FIR% is the steer FIR VAF, VAF% the reduced model's; "structure" says whether
+        the reduced model keeps exactly the true non-zero gains ("-" for riders not of the
+        model's form, whose identified gains are equivalent gains).
+        """
         names = list(gains or GAIN_NAMES)
         lines = []
         head = f"{'case':<22}{'seed':>5}{'v':>6}{'FIR%':>6}{'VAF%':>7}  {'structure':<10}" + "".join(
@@ -508,6 +513,8 @@ class ValidationReport:
                     cell = f"{true[n]:.3g}/{idv} {err:+.1f}%"
                 elif true is not None and true[n] != 0:
                     cell = f"{true[n]:.3g}/{idv}"
+                elif true is None:  # no true gains (a PPO rider): the equivalent gain alone
+                    cell = idv
                 else:
                     cell = f"0/{idv}"
                 cells.append(f"{cell:>20}")
