@@ -325,7 +325,8 @@ class IdentificationResult:
         lines += [
             "",
             f"reduced model (*): {', '.join(red.free)}; VAF {red.vaf:.2f} % "
-            f"(threshold {self.reduction.threshold:g} %)"
+            + (f"at a delay of {1e3 * red.delay:.0f} ms " if red.delay_steps else "")
+            + f"(threshold {self.reduction.threshold:g} %)"
             + (
                 "; the full model is already below the threshold"
                 if self.reduction.full_below_threshold
