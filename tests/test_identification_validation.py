@@ -73,6 +73,16 @@ def test_cases_and_seeds():
         ValidationCase("x", "table3", 4.0)
 
 
+def test_the_final_run_has_the_calibration_runs_pulses():
+    """The remnant is calibrated on the pulses of the case's own env seed, and the identified run
+    uses those same pulses (so the calibrated FIR VAF is the one the run gets)."""
+    from riders.identification.validation import simulate_experiment
+
+    case = next(c for c in paper_cases() if c.name == "table3-252")
+    log, info = simulate_experiment(case, seed=3, duration=20.0)
+    assert log.metadata["seed"] == info["env_seed"] == case_seeds(case, 3)[0]
+
+
 def test_one_table3_rider_with_the_paper_like_remnant():
     """Run 252 with a remnant at 70 % steer FIR VAF: the reduced model keeps exactly the true
     gains, each within the tolerance, with a VAF of at least 90 %."""

@@ -295,7 +295,7 @@ def simulate_experiment(
             log = log0
         else:
             log = rollout(
-                env, RemnantRider(rider, rms * unit) if rms > 0 else rider, seed=seed, duration=duration
+                env, RemnantRider(rider, rms * unit) if rms > 0 else rider, seed=env_seed, duration=duration
             )
     finally:
         env.close()
