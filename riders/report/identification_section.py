@@ -24,7 +24,7 @@ def _cases(quick: bool) -> list[ValidationCase]:
         table3=True, table2=True, scheduled_speeds=(2.7, 5.1), lqr_runs=(252,), delay_case=True
     )
     if quick:  # two of the Table 2 runs; the delay profile (30 s a run) only in the full report
-        cases = [c for c in cases if c.name in ("table3-249", "table3-252")]
+        cases = [c for c in cases if c.name in ("table3-252", "table3-256")]
     return cases
 
 
@@ -47,7 +47,7 @@ def _gain_cell(true: float, found: float, kept: bool) -> str:
 
 def identification_section(ctx: Context) -> Section:
     """Section 4: true against identified gains for the paper's riders, the reduction path, the figures."""
-    duration = 45.0 if ctx.quick else 90.0
+    duration = 90.0  # the paper's longest runs; --quick identifies fewer of them
     seeds = (ctx.seed,) if ctx.quick else (ctx.seed, ctx.seed + 1)
     settings = IdentificationSettings(continue_below=True)
     report = validate_runs(_cases(ctx.quick), seeds=seeds, settings=settings, duration=duration,
@@ -74,7 +74,7 @@ def identification_section(ctx: Context) -> Section:
 
     # --- reduction path of the Table 2 runs, beside Table 2
     path_text = []
-    for rid in (249, 252, 256):
+    for rid in (249, 252, 256):  # the runs of Table 2
         rec = next((r for r in t3 if r["case"] == f"table3-{rid}" and r["seed"] == seeds[0]), None)
         if rec is None:
             continue
