@@ -65,6 +65,22 @@ def _episode_start_mask(episode_start: ArrayLike | None, n: int) -> NDArray[np.b
     return mask
 
 
+def needs_fresh_rows(current: int, n: int, episode_start: NDArray[np.bool_] | None) -> bool:
+    """Whether a rider holding per-row state for ``current`` rows must start afresh for ``n``.
+
+    A changed batch size is allowed only where every row starts a new episode; otherwise it
+    would silently mix episodes, and is a ``ValueError``.
+    """
+    if current == n:
+        return False
+    if episode_start is None or not episode_start.all():
+        raise ValueError(
+            f"the batch size changed from {current} to {n} without a new episode on every "
+            "row; call reset() or pass episode_start=True for all rows"
+        )
+    return True
+
+
 class Rider(ABC):
     """A rider: maps treadmill observations to steer torque, SB3-``predict`` style.
 
@@ -235,12 +251,7 @@ class LinearRider(Rider):
         elif self._z is None:
             self._fresh(n)
             self._on_episode_start(obs, np.ones(n, dtype=bool))
-        elif self._z.shape[0] != n:
-            if episode_start is None or not episode_start.all():
-                raise ValueError(
-                    f"the batch size changed from {self._z.shape[0]} to {n} without a new episode on every "
-                    "row; call reset() or pass episode_start=True for all rows"
-                )
+        elif needs_fresh_rows(self._z.shape[0], n, episode_start):
             self._fresh(n)
         if episode_start is not None and episode_start.any():
             self._z[episode_start] = 0.0

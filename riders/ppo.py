@@ -59,7 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bikegym.files import atomic_path
 
-from .base import OBS_DIM, Rider
+from .base import OBS_DIM, Rider, needs_fresh_rows
 from .rl.lag import NeuromuscularLag
 
 __all__ = [
@@ -432,12 +432,7 @@ class PPORider(Rider):
                 self._lag.z = z.astype(np.float64)
         elif self._count is None:
             self._fresh(n)
-        elif self._count.shape[0] != n:
-            if episode_start is None or not episode_start.all():
-                raise ValueError(
-                    f"the batch size changed from {self._count.shape[0]} to {n} without a new episode on every "
-                    "row; call reset() or pass episode_start=True for all rows"
-                )
+        elif needs_fresh_rows(self._count.shape[0], n, episode_start):
             self._fresh(n)
         if episode_start is not None and episode_start.any():
             self._count[episode_start] = 0
