@@ -46,6 +46,8 @@ from typing import Any
 
 import numpy as np
 
+from bikegym.files import write_bytes_atomic
+
 from . import paper
 from .controller import GAIN_NAMES
 
@@ -431,12 +433,6 @@ def format_table(result: CompareResult) -> str:
     return "\n".join(lines)
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    from bikegym.files import write_bytes_atomic
-
-    write_bytes_atomic(path, data)
-
-
 def _pyplot():
     try:
         import matplotlib
@@ -454,7 +450,7 @@ def _save(fig, path: Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
-    _write_atomic(path, buf.getvalue())
+    write_bytes_atomic(path, buf.getvalue())
     return path
 
 
@@ -529,15 +525,15 @@ def write_outputs(result: CompareResult, out: str | os.PathLike) -> dict[str, Pa
     """
     out = Path(out)
     files = {"md": out / "compare.md", "csv": out / "compare.csv", "json": out / "compare.json"}
-    _write_atomic(files["md"], (format_table(result) + "\n").encode())
+    write_bytes_atomic(files["md"], (format_table(result) + "\n").encode())
     buf = io.StringIO()
     keys = [k for k, *_ in COLUMNS] + ["episodes", "mean_time"]
     writer = csv.DictWriter(buf, fieldnames=keys)
     writer.writeheader()
     for row in result.rows:
         writer.writerow({k: row[k] for k in keys})
-    _write_atomic(files["csv"], buf.getvalue().encode())
-    _write_atomic(files["json"], json.dumps(result.to_json(), indent=2).encode())
+    write_bytes_atomic(files["csv"], buf.getvalue().encode())
+    write_bytes_atomic(files["json"], json.dumps(result.to_json(), indent=2).encode())
     for key, make, name in (("png", _figure, "compare.png"), ("gains_png", _gains_figure, "gains.png")):
         written = make(result, out / name)
         if written is not None:
