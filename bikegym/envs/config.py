@@ -221,7 +221,7 @@ class EpisodeStart(NamedTuple):
     speed: float  # [m/s]
     x0: tuple[float, ...]  # initial augmented state
     noise_seed: int  # seeds the episode's sensor-noise generator
-    track: PulseTrack  # its pulses
+    track: PulseTrack | None  # its pulses (None if not asked for)
 
 
 def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -241,6 +241,7 @@ def draw_episode(
     config: TreadmillConfig,
     speed: float | None = None,
     pulses: NDArray | None | str = "config",
+    track: bool = True,
 ) -> EpisodeStart:
     """Draw the start of an episode from ``rng`` in a fixed order.
 
@@ -260,6 +261,9 @@ def draw_episode(
         a validated speed [m/s] from ``options``
     pulses : ndarray (P, 3) or None, optional
         a validated schedule from ``options`` (``None`` for no pulses); default the config's
+    track : bool
+        make the episode's :class:`~.perturbations.PulseTrack` (it draws nothing when made, so
+        an env may leave it out and make it when the episode first needs it)
     """
     if speed is None:
         lo, hi = config.speed_range
@@ -270,6 +274,8 @@ def draw_episode(
     else:
         x0 = (0.0,) * 6
     noise_seed = int(rng.bit_generator.random_raw())
+    if not track:
+        return EpisodeStart(speed, x0, noise_seed, None)
     source = config.pulses if isinstance(pulses, str) else pulses
     if source is None:
         source = np.zeros((0, 3))

@@ -21,6 +21,9 @@ all use :func:`discrete_model`, and both envs advance the state with :func:`tran
 bit-for-bit the same numbers on Python floats (the single env, where that is fastest) and on
 NumPy arrays of any length (the batched env, one array per state component). A matrix product
 (``einsum``, ``matmul``) would round differently for different batch sizes.
+:func:`transition_batch` is the same step, in the same order, on a ``(6, N)`` state with
+per-sub-env matrices in :class:`BatchModel`'s layout: one array operation per term for all six
+rows at once, which is what the batched env runs.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ __all__ = [
     "discrete_model",
     "ModelCache",
     "transition",
+    "BatchModel",
+    "transition_batch",
     "front_contact",
 ]
 
@@ -188,6 +193,69 @@ def transition(
     if w is None:
         return [xi + bt * T for xi, bt in zip(out, b_T, strict=True)]
     return [xi + bt * T + bw * w for xi, bt, bw in zip(out, b_T, b_w, strict=True)]
+
+
+class BatchModel:
+    """Per-sub-env sampled-data matrices in the layout of :func:`transition_batch`.
+
+    Attributes
+    ----------
+    A : ndarray, shape (4, 6, N)
+        ``A[j, i, n] = Ad_n[i, j]``: the columns of the bicycle states ``phi .. delta_dot``
+        (the heading and lateral-position columns are the exact integrator structure)
+    a54 : ndarray, shape (N,)
+        ``Ad_n[5, 4]``, how the heading moves the lateral position
+    b_T, b_w : ndarray, shape (6, N)
+        ``Bd_T`` and ``Bd_w`` of each sub-env
+    """
+
+    def __init__(self, num_envs: int) -> None:
+        n = int(num_envs)
+        self.A = np.zeros((4, 6, n))
+        self.a54 = np.zeros(n)
+        self.b_T = np.zeros((6, n))
+        self.b_w = np.zeros((6, n))
+
+    def set(self, index: NDArray, Ad: NDArray, Bd_T: NDArray, Bd_w: NDArray) -> None:
+        """Write the models ``Ad (M, 6, 6), Bd_T (M, 6), Bd_w (M, 6)`` of sub-envs ``index`` (M,)."""
+        self.A[:, :, index] = Ad[:, :, :4].transpose(2, 1, 0)
+        self.a54[index] = Ad[:, 5, 4]
+        self.b_T[:, index] = Bd_T.T
+        self.b_w[:, index] = Bd_w.T
+
+
+def transition_batch(model: BatchModel, x: NDArray, T: NDArray, w: NDArray | None = None) -> NDArray:
+    """:func:`transition` for N sub-envs at once: the same bits, in fewer array operations.
+
+    Parameters
+    ----------
+    model : BatchModel
+        the sub-envs' matrices
+    x : ndarray, shape (6, N)
+        states, one column per sub-env
+    T : ndarray, shape (N,)
+        steer torques [N m]
+    w : ndarray, shape (N,), or None
+        seat-post forces [N]; ``None`` for none
+
+    Returns
+    -------
+    ndarray, shape (6, N)
+        the next states, a new array
+    """
+    A = model.A
+    out = A[0] * x[0]  # every row at once: x[j] is broadcast over the six rows
+    term = np.empty_like(out)
+    for j in (1, 2, 3):
+        out += np.multiply(A[j], x[j], out=term)
+    out[4] += x[4]
+    row = term[0]
+    out[5] += np.multiply(model.a54, x[4], out=row)
+    out[5] += x[5]
+    out += np.multiply(model.b_T, T, out=term)
+    if w is not None:
+        out += np.multiply(model.b_w, w, out=term)
+    return out
 
 
 def front_contact(bicycle: Bicycle) -> tuple[float, float]:

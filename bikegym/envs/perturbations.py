@@ -288,11 +288,16 @@ class PulseTrack:
         self._next = 0
         if isinstance(source, PulseDistribution):
             self._dist, self._fixed = source, None
-            self.k0 = self.k_end = _first_draw_step(source.interval[0], h)
+            self.k0 = self.k_end = self.first_step(source, h)
         else:
             self._dist, self._fixed = None, [Pulse(*p) for p in np.asarray(source).tolist()]
             self.k0 = self.k_end = NO_PULSE
             self.advance(None)
+
+    @staticmethod
+    def first_step(source: PulseDistribution, physics_dt: float) -> int:
+        """:attr:`k0` (and :attr:`k_end`) of a new track of random pulses, before it draws."""
+        return _first_draw_step(source.interval[0], float(physics_dt))
 
     def advance(self, rng: np.random.Generator | None) -> None:
         """Move to the next pulse with at least one sample (drawing it from ``rng`` if random)."""

@@ -57,20 +57,22 @@ def reward_terms(
     dict
         one entry per name of :data:`REWARD_TERMS`, floats or arrays (N,)
     """
-    lateral_scale = 2.0 / (belt_width * belt_width)  # 1 / 2 / (belt_width / 2)^2
-    torque_scale = 1.0 / (max_torque * max_torque)
+    # the minus signs ride on the scales (the same bits as negating the products, one operation less)
+    lateral_scale = -2.0 / (belt_width * belt_width)  # -1 / 2 / (belt_width / 2)^2
+    torque_scale = -1.0 / (max_torque * max_torque)
     return {
         "alive_reward": 1.0 - terminated,
-        "lateral_reward": -(y_P * y_P + y_Q * y_Q) * lateral_scale,
+        "lateral_reward": (y_P * y_P + y_Q * y_Q) * lateral_scale,
         "heading_reward": -(psi * psi),
-        "effort_reward": -(T_delta * T_delta) * torque_scale,
+        "effort_reward": (T_delta * T_delta) * torque_scale,
     }
 
 
 def weighted_reward(terms: dict[str, Any], weights: dict[str, float], dt: float) -> Any:
     """``dt * sum(weights[name] * terms[name])`` in the order of :data:`REWARD_TERMS`."""
-    total = 0.0
-    for name in REWARD_TERMS:
+    first, *rest = REWARD_TERMS
+    total = weights[first] * terms[first]
+    for name in rest:
         total = total + weights[name] * terms[name]
     return dt * total
 

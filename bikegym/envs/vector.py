@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -23,14 +23,24 @@ from .config import (
     draw_episode,
     noise_chunk,
 )
-from .dynamics import ModelCache, front_contact, transition
-from .perturbations import PulseTrack, validate_pulses
+from .dynamics import BatchModel, ModelCache, front_contact, transition_batch
+from .perturbations import PulseDistribution, PulseTrack, validate_pulses
 from .render import render_frame
 from .rewards import episode_end, reward_terms, weighted_reward
 
 __all__ = ["TreadmillVectorEnv"]
 
-_MASK_KEYS: dict[str, str] = {}  # info key -> the key of its mask, "_" + key
+
+
+class _MaskKeys(dict):
+    """info key -> the key of its mask, ``"_" + key`` (computed once per key)."""
+
+    def __missing__(self, key: str) -> str:
+        self[key] = mask_key = "_" + key
+        return mask_key
+
+
+_MASK_KEYS = _MaskKeys()
 # "NextStep", "next_step", "NEXT_STEP", ... -> AutoresetMode
 _MODES = {m.value.lower(): m for m in AutoresetMode}
 
@@ -42,6 +52,21 @@ def _is_schedule(value: object) -> bool:
     if isinstance(value, str) or not isinstance(value, Sequence):
         return False
     return all(isinstance(p, Sequence | np.ndarray) and not isinstance(p, str) for p in value)
+
+
+def _fill(out: dict, values: Mapping[str, Any], mask: NDArray, off: NDArray | None, in_place: bool) -> None:
+    """Put ``values`` into ``out``, each with ``mask``, and zeroed at ``off`` (None: nowhere)."""
+    for key, value in values.items():
+        if type(value) is dict:
+            out[key] = inner = {}
+            _fill(inner, value, mask, off, in_place)
+        else:
+            if off is not None:
+                if not in_place:
+                    value = value.copy()
+                value[off] = 0
+            out[key] = value
+        out[_MASK_KEYS[key]] = mask
 
 
 class TreadmillVectorEnv(VectorEnv):
@@ -73,8 +98,9 @@ class TreadmillVectorEnv(VectorEnv):
     * ``DISABLED``: nothing is reset automatically; use ``reset(options={"reset_mask": m})``.
 
     **Info** holds the single env's keys as arrays of shape (N,) (``reward_terms`` a dict of
-    them), each with a boolean mask ``"_<key>"`` of the sub-envs it applies to, exactly as
-    ``SyncVectorEnv`` batches them.
+    them), each with a boolean mask ``"_<key>"`` of the sub-envs it applies to, with the values
+    of ``SyncVectorEnv``'s batching. The masks are read-only arrays, shared by the keys that
+    have the same mask (the all-True one from step to step); copy one to change it.
 
     **Reset options**: ``speed`` (a number, or N of them), ``pulses`` (one schedule for all, or a
     list of N schedules), ``reset_mask`` (bool array (N,): reset only those).
@@ -150,17 +176,17 @@ class TreadmillVectorEnv(VectorEnv):
         self._noise_std = cfg.obs_noise if cfg.noisy else None
         # per-sub-env state, filled by reset
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._tracks: list[PulseTrack | None] = [None] * n
+        self._tracks: list[PulseTrack | None] = [None] * n  # None: not made yet (see _reset_envs)
+        dist = cfg.pulses if isinstance(cfg.pulses, PulseDistribution) else None
+        self._first_step = None if dist is None else PulseTrack.first_step(dist, cfg.physics_dt)
         self._noise_rngs: list[np.random.Generator | None] = [None] * n
         self._seeded = False
-        self._A = np.zeros((6, 6, n))
-        self._bT = np.zeros((6, n))
-        self._bw = np.zeros((6, n))
-        self._A_rows = [[self._A[i, j] for j in range(6)] for i in range(6)]
-        self._bT_rows = [self._bT[i] for i in range(6)]
-        self._bw_rows = [self._bw[i] for i in range(6)]
-        self._x = [np.zeros(n) for _ in range(6)]
+        self._model = BatchModel(n)
+        # The state, one column per sub-env. A step makes a new array and nothing writes into
+        # one that was handed out (info entries are its rows, not copies).
+        self._x = np.zeros((6, n))
         self._v = np.zeros(n)
+        self._v_fixed = False  # whether every sub-env rides at the config's fixed speed
         self._k = np.zeros(n, dtype=np.int64)
         self._steps = np.zeros(n, dtype=np.int64)
         self._pk0 = np.zeros(n, dtype=np.int64)
@@ -176,6 +202,8 @@ class TreadmillVectorEnv(VectorEnv):
         self._obs = np.zeros((n, len(OBS_NAMES)), dtype=np.float32)
         self._done = np.zeros(n, dtype=bool)
         self._all = np.arange(n)
+        self._every = np.ones(n, dtype=bool)  # the info mask of entries that every sub-env has
+        self._every.setflags(write=False)
 
     # -- seeding and reset ----------------------------------------------------------------------
     def _seeds(self, seed: int | Sequence[int | None] | None) -> list[int | None]:
@@ -226,7 +254,7 @@ class TreadmillVectorEnv(VectorEnv):
         self._done[idx] = False
         self._obs = self._obs.copy()
         self._obs[idx] = self._observe(idx)
-        info = self._batch(self._state_info(), mask)
+        info = self._batch({}, self._state_info(), None if mask.all() else np.flatnonzero(~mask))
         return self._obs.copy(), info
 
     def _option_speeds(self, opts: Mapping[str, Any]) -> NDArray | None:
@@ -272,35 +300,45 @@ class TreadmillVectorEnv(VectorEnv):
         cfg = self.config
         rngs, tracks = self._rngs, self._tracks
         index = idx.tolist()
+        # Random pulses (the config's): the tracks are made when first needed (_force), at the
+        # step where every new track draws its first pulse.
+        lazy = pulses is None and self._first_step is not None
         starts = [
             draw_episode(
                 rngs[i],  # type: ignore[arg-type]
                 cfg,
                 None if speeds is None else float(speeds[i]),
                 "config" if pulses is None else pulses[i],
+                track=not lazy,
             )
             for i in index
         ]
         for i, start in zip(index, starts, strict=True):
             tracks[i] = start.track
-        self._pk0[idx] = [start.track.k0 for start in starts]
-        self._pend[idx] = [start.track.k_end for start in starts]
+        if lazy:
+            self._pk0[idx] = self._pend[idx] = self._first_step
+        else:
+            steps = np.array([(s.track.k0, s.track.k_end) for s in starts], dtype=np.int64)  # type: ignore[union-attr]
+            self._pk0[idx] = steps[:, 0]
+            self._pend[idx] = steps[:, 1]
         if self._noise is not None:
             for i, start in zip(index, starts, strict=True):
                 rng = np.random.default_rng(start.noise_seed)
                 self._noise_rngs[i] = rng
                 self._noise[i] = noise_chunk(rng)
             self._noise_i[idx] = 0
-        new_speeds = np.array([start.speed for start in starts])
-        changed = new_speeds != self._v[idx]
-        if changed.any():  # discretise (or look up) only speeds that changed
+        lo, hi = cfg.speed_range
+        if speeds is None and lo == hi and self._v_fixed:  # the usual case: nothing to change
+            changed = None
+        else:
+            new_speeds = np.array([start.speed for start in starts])
+            changed = new_speeds != self._v[idx]
+        if changed is not None and changed.any():  # discretise (or look up) only speeds that changed
             where = idx[changed]
-            Ad, BT, Bw = self._models.get(new_speeds[changed])
-            self._A[:, :, where] = Ad.transpose(1, 2, 0)
-            self._bT[:, where] = BT.T
-            self._bw[:, where] = Bw.T
+            self._model.set(where, *self._models.get(new_speeds[changed]))
             self._v = self._v.copy()
             self._v[where] = new_speeds[changed]
+            self._v_fixed = bool(np.all(self._v == lo)) and lo == hi
         if cfg.initial_noise > 0:
             x0 = np.array([start.x0 for start in starts], dtype=float).reshape(len(index), 6)
         else:
@@ -308,12 +346,9 @@ class TreadmillVectorEnv(VectorEnv):
         self._k[idx] = 0
         self._steps[idx] = 0
         if write_state:
-            xs = []
-            for j in range(6):
-                xj = self._x[j].copy()
-                xj[idx] = x0[:, j]
-                xs.append(xj)
-            self._x = xs
+            x = self._x.copy()
+            x[:, idx] = x0.T
+            self._x = x
             self._w_last = self._w_last.copy()
             self._T_last = self._T_last.copy()
             self._w_last[idx] = 0.0
@@ -359,100 +394,108 @@ class TreadmillVectorEnv(VectorEnv):
         requested = self._check_actions(actions)
         cfg = self.config
         mode = self.autoreset_mode
-        waiting = self._done if mode == AutoresetMode.NEXT_STEP else np.zeros(self.num_envs, dtype=bool)
         if mode == AutoresetMode.DISABLED and self._done.any():
             raise RuntimeError(
                 f"sub-envs {np.flatnonzero(self._done).tolist()} have ended; with autoreset_mode DISABLED "
                 "reset them with reset(options={'reset_mask': ...}) before stepping"
             )
-        resetting = np.flatnonzero(waiting)
+        # NEXT_STEP: the sub-envs that ended last step start again instead of stepping
+        resetting = np.flatnonzero(self._done) if mode == AutoresetMode.NEXT_STEP else self._all[:0]
         any_waiting = len(resetting) > 0
         if any_waiting:
             x0 = self._reset_envs(resetting, write_state=False)
-        active = ~waiting
         bound = cfg.max_torque
         T = np.minimum(np.maximum(requested, -bound), bound)  # = clip, without its overhead
-        A, bT, bw = self._A_rows, self._bT_rows, self._bw_rows
         x, k = self._x, self._k
-        pk0, buf = self._pk0, self._pbuf
-        w_sum = 0.0
+        w_sum = None
         for _ in range(cfg.n_sub):
-            need = k >= self._pend
-            if any_waiting:
-                need &= active
-            if need.any():
-                for i in np.flatnonzero(need):
-                    self._tracks[i].advance(self._rngs[i])  # type: ignore[union-attr,arg-type]
-                    self._load_pulse(i)
-                pk0, buf = self._pk0, self._pbuf
-            offset = k - pk0
-            on = np.flatnonzero(offset >= 0)
-            if len(on):
-                for i in on[offset[on] == 0]:  # pulses beginning now: their samples
-                    self._begin_pulse(i)
-                buf = self._pbuf
-                w = np.zeros(self.num_envs)
-                w[on] = buf[on, offset[on]]
-                x = transition(A, bT, bw, x, T, w)
-                w_sum = w_sum + w
-            else:  # no sub-env is being pushed: skip the force term (same values)
-                x = transition(A, bT, bw, x, T)
+            w = self._force(k, resetting if any_waiting else None)
+            x = transition_batch(self._model, x, T, w)
+            if w is not None:
+                w_sum = w if w_sum is None else w_sum + w
             k = k + 1
-        w_mean = w_sum / cfg.n_sub if isinstance(w_sum, np.ndarray) else np.zeros(self.num_envs)
+        w_mean = np.zeros(self.num_envs) if w_sum is None else w_sum / cfg.n_sub
         if any_waiting:  # the reset sub-envs did not step: their state is the initial one
-            for j, xj in enumerate(x):
-                xj[resetting] = x0[:, j]
+            x[:, resetting] = x0.T
             k[resetting] = 0
             w_mean[resetting] = 0.0
-            T = T.copy()
             T[resetting] = 0.0
-        self._x, self._k = x, k
+        steps = self._steps + 1
+        if any_waiting:
+            steps[resetting] = 0
+        self._x, self._k, self._steps = x, k, steps
         self._w_last, self._T_last = w_mean, T
-        self._steps = self._steps + active
-        phi, _, _, _, psi, y_P = x
-        y_Q = y_P + self._k_psi * psi + self._k_delta * x[1]
+        phi, delta, _, _, psi, y_P = x
+        y_Q = y_P + self._k_psi * psi + self._k_delta * delta
         terminated, fallen, off_belt = episode_end(
             phi, y_P, y_Q, cfg.max_roll, cfg.belt_width, cfg.terminate_off_belt
         )
         if self.max_episode_steps is None:
             truncated = np.zeros(self.num_envs, dtype=bool)
         else:
-            truncated = self._steps >= self.max_episode_steps
+            truncated = steps >= self.max_episode_steps
         terms = reward_terms(terminated, y_P, y_Q, psi, T, cfg.belt_width, bound)
         reward = weighted_reward(terms, cfg.weights, cfg.dt)
-        if any_waiting:
-            reward = np.where(active, reward, 0.0)
-            terminated = terminated & active
-            truncated = truncated & active
+        action_clipped = T - requested
+        if any_waiting:  # a reset sub-env's step: reward 0, no flags, no step info
+            reward[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            action_clipped[resetting] = 0.0
         obs = self._observe(None, y_Q)
         step_info = {
             "w": w_mean,
             "T_delta": T,
-            "action_clipped": T - requested,
+            "action_clipped": action_clipped,
             "fallen": fallen,
             "off_belt": off_belt,
             "reward_terms": terms,
-        }
+        }  # fresh arrays: _batch may zero their entries of the reset sub-envs in place
         done = terminated | truncated
         if mode == AutoresetMode.SAME_STEP and done.any():
             ended = np.flatnonzero(done)
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in ended:
                 final_obs[i] = obs[i].copy()
-            final_info = self._batch({**self._state_info(y_Q), **step_info}, done)
+            final_info = self._batch({}, {**self._state_info(y_Q), **step_info}, np.flatnonzero(~done))
             self._reset_envs(ended)
             obs[ended] = self._observe(ended)
-            info = self._batch(self._state_info(), np.ones(self.num_envs, dtype=bool))
-            info.update(self._batch(step_info, ~done))
+            info = self._batch(self._state_info(), step_info, ended, in_place=True)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
             self._done = np.zeros(self.num_envs, dtype=bool)
         else:
-            info = self._batch(self._state_info(y_Q), np.ones(self.num_envs, dtype=bool))
-            info.update(self._batch(step_info, active))
+            info = self._batch(self._state_info(y_Q), step_info, resetting, in_place=True)
             self._done = done
         self._obs = obs
-        return obs.copy(), np.asarray(reward, dtype=np.float64), terminated, truncated, info
+        return obs.copy(), reward, terminated, truncated, info
+
+    def _force(self, k: NDArray, resetting: NDArray | None) -> NDArray | None:
+        """The seat-post force [N] held over physics step ``k`` (per sub-env), None if none.
+
+        Draws the next random pulse of every sub-env whose current pulse has ended (not of the
+        ``resetting`` ones, which do not step).
+        """
+        need = k >= self._pend
+        if resetting is not None:
+            need[resetting] = False
+        if need.any():
+            for i in np.flatnonzero(need):
+                track = self._tracks[i]
+                if track is None:
+                    track = self._tracks[i] = PulseTrack(self.config.pulses, self.physics_dt)  # type: ignore[arg-type]
+                track.advance(self._rngs[i])  # type: ignore[arg-type]
+                self._load_pulse(i)
+        offset = k - self._pk0
+        on = np.flatnonzero(offset >= 0)
+        if not len(on):  # no sub-env is being pushed: the force term is skipped (same values)
+            return None
+        offset = offset[on]
+        for i in on[offset == 0]:  # pulses beginning now: their samples
+            self._begin_pulse(i)
+        w = np.zeros(self.num_envs)
+        w[on] = self._pbuf[on, offset]
+        return w
 
     # -- observation and info ---------------------------------------------------------------------
     def _front(self) -> NDArray:
@@ -462,13 +505,13 @@ class TreadmillVectorEnv(VectorEnv):
     def _observe(self, idx: NDArray | None = None, y_Q: NDArray | None = None) -> NDArray[np.float32]:
         """Observations of sub-envs ``idx`` (all if None), drawing their sensor noise."""
         y_Q = self._front() if y_Q is None else y_Q
-        columns = [*self._x, y_Q, self._v]
         if self._noise_std is None:
-            obs = np.empty((self.num_envs, len(columns)), dtype=np.float32)
-            for j, column in enumerate(columns):
-                obs[:, j] = column  # rounds to float32 as astype does
+            obs = np.empty((self.num_envs, len(OBS_NAMES)), dtype=np.float32)
+            obs[:, :6] = self._x.T  # rounds to float32 as astype does
+            obs[:, 6] = y_Q
+            obs[:, 7] = self._v
             return obs if idx is None else obs[idx]
-        values = np.stack(columns, axis=1)
+        values = np.stack([*self._x, y_Q, self._v], axis=1)
         rows = self._all if idx is None else idx
         if idx is not None:
             values = values[idx]
@@ -487,32 +530,46 @@ class TreadmillVectorEnv(VectorEnv):
             "y_Q": self._front() if y_Q is None else y_Q, "v": self._v, "t": self._k * self.physics_dt,
         }  # fmt: skip
 
-    def _batch(self, values: Mapping[str, Any], mask: NDArray[np.bool_]) -> dict[str, Any]:
-        """Info entries with masks, as ``VectorEnv._add_info`` builds them from sub-env infos."""
-        # The arrays given are fresh or never written in place afterwards, so they are not copied.
-        if not mask.any():
-            return {}
-        full = bool(mask.all())
-        if full:
-            masks = np.ones((len(values), self.num_envs), dtype=bool)  # one mask array per key
+    def _batch(
+        self,
+        every: Mapping[str, Any],
+        values: Mapping[str, Any],
+        off: NDArray | None = None,
+        in_place: bool = False,
+    ) -> dict[str, Any]:
+        """Info entries with masks, as ``VectorEnv._add_info`` builds them from sub-env infos.
+
+        The entries of ``every`` apply to every sub-env; those of ``values`` (which may nest one
+        level of dicts, like ``reward_terms``) to all but ``off`` (indices; None or empty for
+        none), whose mask is False and value 0, as ``SyncVectorEnv`` fills them; entries that
+        apply to no sub-env are left out. The values are zeroed in a copy, or with
+        ``in_place`` in the arrays given (fresh ones that the env does not keep). Arrays are
+        otherwise handed out as they are: the env never writes into them afterwards. The masks
+        are read-only and shared by the entries they belong to.
+        """
+        if off is not None and len(off) == 0:
+            off = None
+        if off is None:
+            mask = self._every
+        elif len(off) == self.num_envs:
+            mask, values = self._every, {}
         else:
-            masks = np.repeat(mask[None, :], len(values), axis=0)
+            mask = np.ones(self.num_envs, dtype=bool)
+            mask[off] = False
+            mask.setflags(write=False)
+        every_mask = self._every
         out: dict[str, Any] = {}
-        for (key, value), key_mask in zip(values.items(), masks, strict=True):
-            if type(value) is dict:
-                out[key] = self._batch(value, mask)
-            elif full:
-                out[key] = value
-            else:
-                out[key] = np.where(mask, value, np.zeros((), value.dtype))
-            out[_MASK_KEYS.get(key) or _MASK_KEYS.setdefault(key, "_" + key)] = key_mask
+        for key, value in every.items():
+            out[key] = value
+            out[_MASK_KEYS[key]] = every_mask
+        _fill(out, values, mask, off, in_place)
         return out
 
     # -- public state -----------------------------------------------------------------------------
     @property
     def state(self) -> NDArray[np.float64]:
         """The sub-envs' augmented states, shape (N, 6) (a copy)."""
-        return np.stack(self._x, axis=1)
+        return self._x.T.copy()
 
     @property
     def speeds(self) -> NDArray[np.float64]:
@@ -526,7 +583,8 @@ class TreadmillVectorEnv(VectorEnv):
 
     def pulses(self, i: int) -> NDArray:
         """The pulses that sub-env ``i`` met so far this episode, shape (P, 3)."""
-        return np.array(self._tracks[i].pulses, dtype=float).reshape(-1, 3)  # type: ignore[union-attr]
+        track = self._tracks[i]
+        return np.array([] if track is None else track.pulses, dtype=float).reshape(-1, 3)
 
     # -- rendering --------------------------------------------------------------------------------
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
