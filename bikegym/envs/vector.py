@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -29,7 +29,6 @@ from .render import render_frame
 from .rewards import episode_end, reward_terms, weighted_reward
 
 __all__ = ["TreadmillVectorEnv"]
-
 
 
 class _MaskKeys(dict):
