@@ -31,14 +31,21 @@ def _compare(a, b, what):
             assert data_equivalence(x, y, exact=True), f"{what}: {part} differs:\n{x}\n{y}"
 
 
+# A fixed schedule whose first pulse begins at the reset and whose last one is still running
+# when the episodes are truncated (60 steps of 0.01 s).
+FIXED = dict(dt=0.01, pulses=[(0.0, 0.1, 200.0), (0.3, 0.2, -150.0), (0.55, 0.2, 250.0)])
+
+
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_equals_sync_vector_env_of_single_envs_exactly(mode):
+@pytest.mark.parametrize("settings", [BUSY, FIXED], ids=["random", "fixed-pulses"])
+def test_equals_sync_vector_env_of_single_envs_exactly(mode, settings):
     """Observations, rewards, flags and the whole info, across terminations, truncations and
     autoresets, equal Gymnasium's SyncVectorEnv of gym.make single envs (seeds s + i)."""
     n, limit = 6, 60
-    vec = TreadmillVectorEnv(n, max_episode_steps=limit, autoreset_mode=mode, **BUSY)
+    vec = TreadmillVectorEnv(n, max_episode_steps=limit, autoreset_mode=mode, **settings)
     ref = SyncVectorEnv(
-        [lambda: gym.make(ENV_ID, max_episode_steps=limit, **BUSY) for _ in range(n)], autoreset_mode=mode
+        [lambda: gym.make(ENV_ID, max_episode_steps=limit, **settings) for _ in range(n)],
+        autoreset_mode=mode,
     )
     _compare(vec.reset(seed=3), ref.reset(seed=3), "reset")
     rng = np.random.default_rng(0)
@@ -259,3 +266,40 @@ def test_transition_rounds_floats_and_arrays_identically():
     np.testing.assert_allclose(batched, expected, rtol=1e-13, atol=1e-13)
     no_force = np.array(transition(rows, list(BT.T), list(Bw.T), list(x), T))
     assert_array_equal(no_force, np.array(transition(rows, list(BT.T), list(Bw.T), list(x), T, np.zeros(64))))
+
+
+def test_transition_batch_gives_the_bits_of_transition():
+    """The batched env's one-array-op-per-term step equals the reference step on floats."""
+    from bikegym.envs.dynamics import BatchModel, discrete_model, transition, transition_batch
+
+    rng = np.random.default_rng(6)
+    n = 50
+    speeds = rng.uniform(0.5, 9.0, n)
+    Ad, BT, Bw = discrete_model(TreadmillEnv().bicycle, speeds)
+    model = BatchModel(n)
+    order = rng.permutation(n)  # written out of order, as resets do
+    model.set(order, Ad[order], BT[order], Bw[order])
+    x, T, w = rng.standard_normal((6, n)), rng.uniform(-50, 50, n), rng.uniform(-280, 280, n)
+    for force in (w, None):
+        batched = transition_batch(model, x, T, force)
+        assert batched.shape == (6, n)
+        for i in range(n):
+            single = transition(
+                Ad[i].tolist(), BT[i].tolist(), Bw[i].tolist(), x[:, i].tolist(), float(T[i]),
+                0.0 if force is None else float(force[i]),
+            )  # fmt: skip
+            assert np.array(single).tobytes() == batched[:, i].tobytes()
+    assert not np.shares_memory(transition_batch(model, x, T, w), x)  # a new array
+
+
+def test_info_masks_are_read_only_and_values_are_not_overwritten_later():
+    envs = TreadmillVectorEnv(3, max_episode_steps=2)
+    _, info = envs.reset(seed=0)
+    _, _, _, _, first = envs.step(np.zeros((3, 1), np.float32))
+    phi = first["phi"].copy()
+    with pytest.raises(ValueError, match="read-only"):
+        first["_phi"][0] = False
+    envs.step(np.full((3, 1), 5.0, np.float32))  # truncates every sub-env
+    _, _, _, _, reset_step = envs.step(np.zeros((3, 1), np.float32))  # NEXT_STEP: they reset
+    assert_array_equal(first["phi"], phi)  # handed-out arrays keep their values
+    assert "w" not in reset_step and reset_step["_phi"].all()  # reset step: state only

@@ -186,10 +186,20 @@ class TreadmillVectorEnv(VectorEnv):
         self._x = np.zeros((6, n))
         self._v = np.zeros(n)
         self._v_fixed = False  # whether every sub-env rides at the config's fixed speed
-        self._k = np.zeros(n, dtype=np.int64)
+        # Time runs on one clock: _G physics steps since construction; sub-env i's episode
+        # began at step _origin[i] (its k = _G - _origin[i]). Its current or next pulse covers
+        # steps _P0[i] <= G < _PE[i] on that clock (_P0 == _PE: the next one is not drawn yet).
+        # Between "events" (a pulse begins, or one ends and the next must be drawn) the set of
+        # pushed sub-envs _on is fixed, so the per-step work is one gather of their samples.
+        self._G = 0
+        self._origin = np.zeros(n, dtype=np.int64)
+        self._P0 = np.zeros(n, dtype=np.int64)
+        self._PE = np.zeros(n, dtype=np.int64)
+        self._on = np.zeros(0, dtype=np.int64)
+        self._P0_on = np.zeros(0, dtype=np.int64)
+        self._is_on = np.zeros(n, dtype=bool)
+        self._event = 0  # the clock's next step with an event (or earlier)
         self._steps = np.zeros(n, dtype=np.int64)
-        self._pk0 = np.zeros(n, dtype=np.int64)
-        self._pend = np.zeros(n, dtype=np.int64)
         width = 2 + (
             math.ceil(cfg.pulses.duration[1] / cfg.physics_dt) if hasattr(cfg.pulses, "duration") else 1
         )
@@ -314,12 +324,19 @@ class TreadmillVectorEnv(VectorEnv):
         ]
         for i, start in zip(index, starts, strict=True):
             tracks[i] = start.track
+        # k = 0 now, or (NEXT_STEP, the state written after the step) when this step ends
+        origin = self._G if write_state else self._G + cfg.n_sub
+        self._origin[idx] = origin
         if lazy:
-            self._pk0[idx] = self._pend[idx] = self._first_step
+            self._P0[idx] = self._PE[idx] = origin + self._first_step
         else:
             steps = np.array([(s.track.k0, s.track.k_end) for s in starts], dtype=np.int64)  # type: ignore[union-attr]
-            self._pk0[idx] = steps[:, 0]
-            self._pend[idx] = steps[:, 1]
+            self._P0[idx] = origin + steps[:, 0]
+            self._PE[idx] = origin + steps[:, 1]
+        if self._is_on[idx].any():  # a pushed sub-env restarts: find the pushed ones again
+            self._event = self._G
+        else:
+            self._event = min(self._event, int(self._P0[idx].min()))
         if self._noise is not None:
             for i, start in zip(index, starts, strict=True):
                 rng = np.random.default_rng(start.noise_seed)
@@ -342,7 +359,6 @@ class TreadmillVectorEnv(VectorEnv):
             x0 = np.array([start.x0 for start in starts], dtype=float).reshape(len(index), 6)
         else:
             x0 = np.zeros((len(index), 6))
-        self._k[idx] = 0
         self._steps[idx] = 0
         if write_state:
             x = self._x.copy()
@@ -353,10 +369,6 @@ class TreadmillVectorEnv(VectorEnv):
             self._w_last[idx] = 0.0
             self._T_last[idx] = 0.0
         return x0
-
-    def _load_pulse(self, i: int) -> None:
-        track = self._tracks[i]
-        self._pk0[i], self._pend[i] = track.k0, track.k_end  # type: ignore[union-attr]
 
     def _begin_pulse(self, i: int) -> None:
         values = self._tracks[i].values  # type: ignore[union-attr]
@@ -405,24 +417,23 @@ class TreadmillVectorEnv(VectorEnv):
             x0 = self._reset_envs(resetting, write_state=False)
         bound = cfg.max_torque
         T = np.minimum(np.maximum(requested, -bound), bound)  # = clip, without its overhead
-        x, k = self._x, self._k
+        x = self._x
         w_sum = None
         for _ in range(cfg.n_sub):
-            w = self._force(k, resetting if any_waiting else None)
+            w = self._force()
             x = transition_batch(self._model, x, T, w)
             if w is not None:
                 w_sum = w if w_sum is None else w_sum + w
-            k = k + 1
+            self._G += 1
         w_mean = np.zeros(self.num_envs) if w_sum is None else w_sum / cfg.n_sub
         if any_waiting:  # the reset sub-envs did not step: their state is the initial one
             x[:, resetting] = x0.T
-            k[resetting] = 0
             w_mean[resetting] = 0.0
             T[resetting] = 0.0
         steps = self._steps + 1
         if any_waiting:
             steps[resetting] = 0
-        self._x, self._k, self._steps = x, k, steps
+        self._x, self._steps = x, steps
         self._w_last, self._T_last = w_mean, T
         phi, delta, _, _, psi, y_P = x
         y_Q = y_P + self._k_psi * psi + self._k_delta * delta
@@ -469,32 +480,40 @@ class TreadmillVectorEnv(VectorEnv):
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, info
 
-    def _force(self, k: NDArray, resetting: NDArray | None) -> NDArray | None:
-        """The seat-post force [N] held over physics step ``k`` (per sub-env), None if none.
+    def _force(self) -> NDArray | None:
+        """The seat-post force [N] held over the clock's current physics step, None if none.
 
-        Draws the next random pulse of every sub-env whose current pulse has ended (not of the
-        ``resetting`` ones, which do not step).
+        Sub-envs reset by NEXT_STEP in this step have their clock origin at the step's end, so
+        they are neither pushed nor draw pulses before then.
         """
-        need = k >= self._pend
-        if resetting is not None:
-            need[resetting] = False
-        if need.any():
-            for i in np.flatnonzero(need):
-                track = self._tracks[i]
-                if track is None:
-                    track = self._tracks[i] = PulseTrack(self.config.pulses, self.physics_dt)  # type: ignore[arg-type]
-                track.advance(self._rngs[i])  # type: ignore[arg-type]
-                self._load_pulse(i)
-        offset = k - self._pk0
-        on = np.flatnonzero(offset >= 0)
+        G = self._G
+        if G >= self._event:
+            self._find_pushed(G)
+        on = self._on
         if not len(on):  # no sub-env is being pushed: the force term is skipped (same values)
             return None
-        offset = offset[on]
-        for i in on[offset == 0]:  # pulses beginning now: their samples
-            self._begin_pulse(i)
         w = np.zeros(self.num_envs)
-        w[on] = self._pbuf[on, offset]
+        w[on] = self._pbuf[on, G - self._P0_on]
         return w
+
+    def _find_pushed(self, G: int) -> None:
+        """At an event: draw the pulses that are due, begin those that start, find the pushed."""
+        for i in np.flatnonzero(self._PE <= G).tolist():  # the current pulse has ended
+            track = self._tracks[i]
+            if track is None:  # made lazily, see _reset_envs
+                track = self._tracks[i] = PulseTrack(self.config.pulses, self.physics_dt)  # type: ignore[arg-type]
+            track.advance(self._rngs[i])  # type: ignore[arg-type]
+            origin = int(self._origin[i])
+            self._P0[i], self._PE[i] = origin + track.k0, origin + track.k_end
+        P0 = self._P0
+        is_on = P0 <= G
+        on = np.flatnonzero(is_on)
+        P0_on = P0[on]
+        for i in on[P0_on == G].tolist():  # pulses beginning now: their samples
+            self._begin_pulse(i)
+        self._on, self._P0_on, self._is_on = on, P0_on, is_on
+        # the next event: a pushed sub-env's pulse ends, or another's begins (or is drawn)
+        self._event = int(np.where(is_on, self._PE, P0).min())
 
     # -- observation and info ---------------------------------------------------------------------
     def _front(self) -> NDArray:
@@ -526,7 +545,7 @@ class TreadmillVectorEnv(VectorEnv):
         x = self._x
         return {
             "phi": x[0], "delta": x[1], "phi_dot": x[2], "delta_dot": x[3], "psi": x[4], "y_P": x[5],
-            "y_Q": self._front() if y_Q is None else y_Q, "v": self._v, "t": self._k * self.physics_dt,
+            "y_Q": self._front() if y_Q is None else y_Q, "v": self._v, "t": self.t,
         }  # fmt: skip
 
     def _batch(
@@ -578,7 +597,7 @@ class TreadmillVectorEnv(VectorEnv):
     @property
     def t(self) -> NDArray[np.float64]:
         """Each sub-env's time since its reset [s], shape (N,)."""
-        return self._k * self.physics_dt
+        return (self._G - self._origin) * self.physics_dt
 
     def pulses(self, i: int) -> NDArray:
         """The pulses that sub-env ``i`` met so far this episode, shape (P, 3)."""
