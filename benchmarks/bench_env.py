@@ -16,10 +16,12 @@ the point; absolute rates depend on the machine.
 
 By default the random steer torques span the whole action space (+-50 N m), so bicycles fall
 within about a second and autoresets are frequent; ``--torque 2`` bounds them to +-2 N m.
+``--speed 2 7`` draws each episode's speed on [2, 7] m/s (both treadmill envs), so that
+resets also look up or discretise that speed's model.
 
 Usage::
 
-    python benchmarks/bench_env.py [--seconds 3] [--sizes 1 64 1024 8192] [--torque 2]
+    python benchmarks/bench_env.py [--seconds 3] [--sizes 1 64 1024 8192] [--torque 2] [--speed 2 7]
 """
 
 from __future__ import annotations
@@ -107,15 +109,31 @@ def main(argv: list[str] | None = None) -> dict[str, tuple[float, float]]:
     parser.add_argument(
         "--torque", type=float, default=None, help="bound of the random steer torques [N m] (default: +-50)"
     )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="V",
+        help="forward speed [m/s] of both treadmill envs, or LOW HIGH to draw one per reset "
+        "(default: the env's 4.3)",
+    )
     args = parser.parse_args(argv)
+    if args.speed is not None and len(args.speed) not in (1, 2):
+        parser.error(f"--speed takes one speed or LOW HIGH, got {args.speed}")
+    kwargs = (
+        {} if args.speed is None else {"speed": args.speed[0] if len(args.speed) == 1 else tuple(args.speed)}
+    )
     single_threaded_blas()  # small matrices only (the discretisation at resets)
 
     steppers = [
         Stepper("Pendulum-v1 (gym.make)", lambda: gym.make("Pendulum-v1"), False, None),
-        Stepper(f"{ENV_ID} (gym.make)", lambda: gym.make(ENV_ID), False, args.torque),
+        Stepper(f"{ENV_ID} (gym.make)", lambda: gym.make(ENV_ID, **kwargs), False, args.torque),
     ]
     for size in args.sizes:
-        make = lambda size=size: gym.make_vec(ENV_ID, num_envs=size, vectorization_mode="vector_entry_point")  # noqa: E731
+        make = lambda size=size: gym.make_vec(  # noqa: E731
+            ENV_ID, num_envs=size, vectorization_mode="vector_entry_point", **kwargs
+        )
         steppers.append(Stepper(f"TreadmillVectorEnv N={size}", make, True, args.torque))
     rounds = max(1, int(args.seconds / CHUNK_S))
     for _ in tqdm(range(rounds), desc="timing (envs take turns)"):
@@ -125,7 +143,8 @@ def main(argv: list[str] | None = None) -> dict[str, tuple[float, float]]:
     pendulum, single = steppers[0], steppers[1]
     torque = "+-50 N m (the action space)" if args.torque is None else f"+-{args.torque:g} N m"
     print(f"\nmachine: {platform.machine()}, numpy {np.__version__}, gymnasium {gym.__version__}")
-    print(f"random steer torques: {torque}; best chunk of {rounds} (median in brackets)")
+    speed = "4.3 m/s" if args.speed is None else " to ".join(f"{v:g}" for v in args.speed) + " m/s"
+    print(f"random steer torques: {torque}; speed {speed}; best chunk of {rounds} (median in brackets)")
     print(f"{'env':<36} {'steps/s':>12} {'(median)':>12} {'ratio':>8}")
     for stepper in steppers:
         if stepper is pendulum:

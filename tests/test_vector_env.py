@@ -303,3 +303,17 @@ def test_info_masks_are_read_only_and_values_are_not_overwritten_later():
     _, _, _, _, reset_step = envs.step(np.zeros((3, 1), np.float32))  # NEXT_STEP: they reset
     assert_array_equal(first["phi"], phi)  # handed-out arrays keep their values
     assert "w" not in reset_step and reset_step["_phi"].all()  # reset step: state only
+
+
+def test_model_cache_returns_the_discrete_model_of_each_speed_in_order():
+    from bikegym.envs.dynamics import ModelCache, discrete_model
+
+    bicycle = TreadmillEnv().bicycle
+    cache = ModelCache(bicycle, max_size=3)
+    for speeds in ([4.0, 2.5], [2.5, 7.0, 4.0, 2.5], [1.0, 9.0, 3.0, 7.0], [], [5.5]):
+        got = cache.get(speeds)
+        want = discrete_model(bicycle, np.array(speeds, dtype=float).reshape(-1))
+        for a, b in zip(got, want, strict=True):
+            assert a.shape == b.shape
+            assert a.tobytes() == b.tobytes()
+        assert len(cache) <= 3

@@ -94,12 +94,17 @@ def discrete_model(
     Ad, Bd = zoh(A, inputs, physics_dt)
     # The structure that transition() relies on, exact in theory (heading and lateral position
     # are pure integrators that do not act back); expm gives it to round-off, here it is exact.
-    if not (
-        np.allclose(Ad[..., :4, 4:], 0.0, rtol=0, atol=1e-12)
-        and np.allclose(Ad[..., 4, 5], 0.0, rtol=0, atol=1e-12)
-        and np.allclose(Ad[..., 4, 4], 1.0, rtol=0, atol=1e-12)
-        and np.allclose(Ad[..., 5, 5], 1.0, rtol=0, atol=1e-12)
-    ):
+    # (One max of the deviations, not np.allclose: this runs at every reset at a new speed.)
+    structure = np.concatenate(
+        [
+            Ad[..., :4, 4:].reshape(*Ad.shape[:-2], 8),
+            Ad[..., 4:5, 5],
+            Ad[..., 4:5, 4] - 1.0,
+            Ad[..., 5:6, 5] - 1.0,
+        ],
+        axis=-1,
+    )
+    if not np.abs(structure).max(initial=0.0) <= 1e-12:
         raise ArithmeticError("discrete_model: the heading and lateral-position rows lost their structure")
     Ad[..., :4, 4:] = 0.0
     Ad[..., 4, 5] = 0.0
@@ -128,22 +133,30 @@ class ModelCache:
         self.bicycle = bicycle
         self.physics_dt = float(physics_dt)
         self.max_size = int(max_size)
-        self._cache: dict[float, tuple[NDArray, NDArray, NDArray]] = {}
+        self._cache: dict[float, NDArray] = {}  # speed -> [Ad.ravel(), Bd_T, Bd_w], shape (48,)
 
     def get(self, speeds: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
         """``(Ad, Bd_T, Bd_w)`` stacked for ``speeds``, shape (M,): (M, 6, 6), (M, 6), (M, 6)."""
-        speeds = [float(s) for s in np.atleast_1d(np.asarray(speeds, dtype=float))]
-        missing = sorted({s for s in speeds if s not in self._cache})
+        keys = np.atleast_1d(np.asarray(speeds, dtype=float)).ravel().tolist()
+        cache = self._cache
+        missing = [s for s in dict.fromkeys(keys) if s not in cache]  # distinct, in order
         if missing:
             Ad, BT, Bw = discrete_model(self.bicycle, np.array(missing), self.physics_dt)
-            for i, s in enumerate(missing):
-                self._cache[s] = (Ad[i], BT[i], Bw[i])
-        out = [self._cache[s] for s in speeds]
-        while len(self._cache) > self.max_size:
-            self._cache.pop(next(iter(self._cache)))
-        if not out:
+            packed = np.concatenate([Ad.reshape(-1, 36), BT, Bw], axis=1)  # one row per speed
+            cache.update(zip(missing, packed, strict=True))
+            if len(missing) == len(keys):  # all new and distinct: random speeds, the usual case
+                self._trim()
+                return Ad, BT, Bw
+        if not keys:
             return np.zeros((0, 6, 6)), np.zeros((0, 6)), np.zeros((0, 6))
-        return tuple(np.stack(parts) for parts in zip(*out, strict=True))  # type: ignore[return-value]
+        rows = np.array([cache[s] for s in keys])
+        self._trim()
+        return rows[:, :36].reshape(-1, 6, 6), rows[:, 36:42], rows[:, 42:]
+
+    def _trim(self) -> None:
+        cache = self._cache
+        while len(cache) > self.max_size:
+            cache.pop(next(iter(cache)))
 
     def __len__(self) -> int:
         return len(self._cache)
