@@ -74,10 +74,11 @@ class TreadmillVectorEnv(VectorEnv):
     Takes the keyword arguments of :class:`~bikegym.envs.TreadmillEnv` (except ``record``)
     plus ``num_envs``, ``max_episode_steps`` (its own step counter, default 12000 = 60 s at
     ``dt = 0.005`` s) and ``autoreset_mode``. Each sub-env has its own speed, initial state,
-    perturbation schedule and random generator; the physics is the same
-    :func:`bikegym.envs.dynamics.transition` as the single env's, applied to arrays of N, and
-    Python loops run over physics steps, never over sub-envs (a sub-env's reset and the draw of
-    its next pulse are per-env, and rare).
+    perturbation schedule and random generator; the physics is
+    :func:`bikegym.envs.dynamics.transition_batch`, the single env's
+    :func:`~bikegym.envs.dynamics.transition` (same operations, same order) on a ``(6, N)``
+    state, and Python loops run over physics steps, never over sub-envs (a sub-env's reset and
+    the draw of its next pulse are per-env, and rare).
 
     **Reproducibility.** ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (as Gymnasium's
     ``SyncVectorEnv``), ``reset(seed=[s0, s1, ...])`` with ``s_i``; sub-env ``i`` then produces
@@ -328,15 +329,17 @@ class TreadmillVectorEnv(VectorEnv):
         origin = self._G if write_state else self._G + cfg.n_sub
         self._origin[idx] = origin
         if lazy:
-            self._P0[idx] = self._PE[idx] = origin + self._first_step
+            first = origin + self._first_step  # type: ignore[operator]
+            self._P0[idx] = self._PE[idx] = first
         else:
             steps = np.array([(s.track.k0, s.track.k_end) for s in starts], dtype=np.int64)  # type: ignore[union-attr]
             self._P0[idx] = origin + steps[:, 0]
             self._PE[idx] = origin + steps[:, 1]
+            first = int(self._P0[idx].min())
         if self._is_on[idx].any():  # a pushed sub-env restarts: find the pushed ones again
             self._event = self._G
         else:
-            self._event = min(self._event, int(self._P0[idx].min()))
+            self._event = min(self._event, first)
         if self._noise is not None:
             for i, start in zip(index, starts, strict=True):
                 rng = np.random.default_rng(start.noise_seed)
