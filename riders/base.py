@@ -521,9 +521,9 @@ def run_episodes(
         start = np.ones(n, dtype=bool)
         iterator = range(steps)
         if progress:
-            from tqdm import tqdm
+            from bikegym.progress import progress_bar
 
-            iterator = tqdm(iterator, desc=f"{n} episodes", unit="step")
+            iterator = progress_bar(iterator, desc=f"{n} episodes", unit="step")
         for k in iterator:
             action, _ = rider.predict(obs, episode_start=start)
             start = np.zeros(n, dtype=bool)

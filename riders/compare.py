@@ -328,10 +328,10 @@ def run_comparison(
     Q = np.stack([lqr_weights(LQRCostSection(run_id=r))[0] for r in runs])
     inverse: dict[int, dict[str, Any]] = {}
     if "inverse_lqr" in settings.riders:
-        from tqdm.auto import tqdm
+        from bikegym.progress import progress_bar
 
         given = inverse_lqr or {}
-        for r in tqdm(runs, desc="inverse LQR", disable=not progress, leave=False):
+        for r in progress_bar(runs, desc="inverse LQR", disable=not progress, leave=False):
             inverse[r] = (
                 _inverse_summary(given[r])
                 if r in given

@@ -409,9 +409,9 @@ def identify(
     n_reduce = len(settings.free) - 1  # at most this many reduction steps
     total = 2 + n_reduce + n_delays
 
-    from tqdm.auto import tqdm
+    from bikegym.progress import progress_bar
 
-    with tqdm(total=total, disable=not progress, desc="identify", unit="step", leave=False) as bar:
+    with progress_bar(total=total, disable=not progress, desc="identify", unit="step", leave=False) as bar:
         clock = time.perf_counter()
         timings: dict[str, float] = {}
 

@@ -567,7 +567,7 @@ def validate_runs(
     -------
     ValidationReport
     """
-    from tqdm.auto import tqdm
+    from bikegym.progress import progress_bar
 
     cases = list(paper_cases() if cases is None else cases)
     settings = settings or IdentificationSettings()
@@ -579,7 +579,7 @@ def validate_runs(
     processes = (os.cpu_count() or 1) if processes is None else int(processes)
     t0 = time.perf_counter()
     records: list[dict[str, Any]] = []
-    with tqdm(total=len(tasks), disable=not progress, desc="validate", unit="run") as bar:
+    with progress_bar(total=len(tasks), disable=not progress, desc="validate", unit="run") as bar:
         if processes <= 1:
             for task in tasks:
                 records.append(_worker(task))

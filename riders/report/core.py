@@ -91,10 +91,10 @@ class Context:
 
         ``func`` must be a picklable module-level function; results keep the order of ``items``.
         """
-        from tqdm.auto import tqdm
+        from bikegym.progress import progress_bar
 
         items = list(items)
-        bar = tqdm(total=len(items), desc=desc, disable=not self.progress, leave=False)
+        bar = progress_bar(total=len(items), desc=desc, disable=not self.progress, leave=False)
         try:
             if self.workers <= 1 or len(items) <= 1:
                 out = []

@@ -245,9 +245,9 @@ def evaluate_rider(
     start = np.ones(n, dtype=bool)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from bikegym.progress import progress_bar
 
-        bar = tqdm(total=steps, desc=f"evaluating {n} episodes", unit="step", leave=False)
+        bar = progress_bar(total=steps, desc=f"evaluating {n} episodes", unit="step", leave=False)
     try:
         for _ in range(steps):
             action, _ = rider.predict(obs, episode_start=start, deterministic=True)

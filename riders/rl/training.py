@@ -49,10 +49,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-from tqdm import tqdm
 
 from bikegym.envs.vector import TreadmillVectorEnv
 from bikegym.files import atomic_path, write_text_atomic
+from bikegym.progress import progress_bar
 from riders.ppo import RIDER_FILE, PPORider
 
 from .adapter import SB3VecEnvAdapter
@@ -290,7 +290,7 @@ class _RunCallback(BaseCallback):
         self.out = out
         self.progress = progress
         self.wall_offset = wall_offset
-        self.bar: tqdm | None = None
+        self.bar: Any = None  # a tqdm bar while training
         self.next_eval = 0
         self.next_ckpt = 0
         self.best = -1.0
@@ -314,7 +314,7 @@ class _RunCallback(BaseCallback):
         self.next_eval = (n // ev + 1) * ev if ev else None
         self.next_ckpt = (n // ck + 1) * ck if ck else None
         if self.progress:
-            self.bar = tqdm(
+            self.bar = progress_bar(
                 total=total, initial=n, unit="step", unit_scale=True, desc="PPO", dynamic_ncols=True
             )
 
