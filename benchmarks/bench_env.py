@@ -33,9 +33,9 @@ from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
-from tqdm import tqdm
 
 import bikegym  # noqa: F401  (registers bikegym/Treadmill-v0)
+from bikegym.progress import progress_bar
 from bikegym.threads import single_threaded_blas
 
 ENV_ID = "bikegym/Treadmill-v0"
@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> dict[str, tuple[float, float]]:
         )
         steppers.append(Stepper(f"TreadmillVectorEnv N={size}", make, True, args.torque))
     rounds = max(1, int(args.seconds / CHUNK_S))
-    for _ in tqdm(range(rounds), desc="timing (envs take turns)"):
+    for _ in progress_bar(range(rounds), desc="timing (envs take turns)"):
         for stepper in steppers:
             stepper.timed_chunk()
 

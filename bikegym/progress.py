@@ -1,9 +1,11 @@
 """Progress bars for long work: ``tqdm``, with a lock that leaves no semaphore behind.
 
-tqdm guards its output with a ``multiprocessing`` lock by default, a named semaphore. When a
-process pool (``spawn``) runs beside a bar, Python's resource tracker finds that semaphore still
-registered at exit and warns ``There appear to be 1 leaked semaphore objects``. Our bars are only
-drawn by the main process, so a thread lock is all they need (tqdm's ``set_lock``).
+tqdm guards its output with a ``multiprocessing`` lock by default, a named semaphore made with
+the first bar of a process. A pool worker that makes a bar (the identification's, hidden, in the
+validation's workers) and is then terminated, as ``multiprocessing.Pool`` does on exit, never
+releases it, and Python's resource tracker warns ``There appear to be 1 leaked semaphore
+objects`` at the end. Each process only draws its own bars, so a thread lock is all they need
+(tqdm's ``set_lock``).
 """
 
 from __future__ import annotations

@@ -19,11 +19,10 @@ all use :func:`discrete_model`, and both envs advance the state with :func:`tran
 
 :func:`transition` is written with ``*`` and ``+`` only, in a fixed order, so that it gives
 bit-for-bit the same numbers on Python floats (the single env, where that is fastest) and on
-NumPy arrays of any length (the batched env, one array per state component). A matrix product
-(``einsum``, ``matmul``) would round differently for different batch sizes.
-:func:`transition_batch` is the same step, in the same order, on a ``(6, N)`` state with
-per-sub-env matrices in :class:`BatchModel`'s layout: one array operation per term for all six
-rows at once, which is what the batched env runs.
+NumPy arrays of any length. A matrix product (``einsum``, ``matmul``) would round differently
+for different batch sizes. :func:`transition_batch`, which the batched env runs, is the same
+step in the same order on a ``(6, N)`` state with per-sub-env matrices in :class:`BatchModel`'s
+layout: one array operation per term for all six rows at once.
 """
 
 from __future__ import annotations

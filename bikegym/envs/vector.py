@@ -198,7 +198,6 @@ class TreadmillVectorEnv(VectorEnv):
         self._PE = np.zeros(n, dtype=np.int64)
         self._on = np.zeros(0, dtype=np.int64)
         self._P0_on = np.zeros(0, dtype=np.int64)
-        self._is_on = np.zeros(n, dtype=bool)
         self._event = 0  # the clock's next step with an event (or earlier)
         self._steps = np.zeros(n, dtype=np.int64)
         width = 2 + (
@@ -325,6 +324,9 @@ class TreadmillVectorEnv(VectorEnv):
         ]
         for i, start in zip(index, starts, strict=True):
             tracks[i] = start.track
+        # A sub-env being pushed has its pulse start at or before now (so may some whose pulse
+        # is due to be drawn or begun, but then an event is due anyway).
+        was_pushed = bool((self._P0[idx] <= self._G).any())
         # k = 0 now, or (NEXT_STEP, the state written after the step) when this step ends
         origin = self._G if write_state else self._G + cfg.n_sub
         self._origin[idx] = origin
@@ -336,7 +338,7 @@ class TreadmillVectorEnv(VectorEnv):
             self._P0[idx] = origin + steps[:, 0]
             self._PE[idx] = origin + steps[:, 1]
             first = int(self._P0[idx].min())
-        if self._is_on[idx].any():  # a pushed sub-env restarts: find the pushed ones again
+        if was_pushed:  # a pushed sub-env restarts: find the pushed ones again
             self._event = self._G
         else:
             self._event = min(self._event, first)
@@ -454,7 +456,6 @@ class TreadmillVectorEnv(VectorEnv):
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
-            action_clipped[resetting] = 0.0
         obs = self._observe(None, y_Q)
         step_info = {
             "w": w_mean,
@@ -463,7 +464,7 @@ class TreadmillVectorEnv(VectorEnv):
             "fallen": fallen,
             "off_belt": off_belt,
             "reward_terms": terms,
-        }  # fresh arrays: _batch may zero their entries of the reset sub-envs in place
+        }  # fresh arrays: _batch zeroes the reset sub-envs' entries in place
         done = terminated | truncated
         if mode == AutoresetMode.SAME_STEP and done.any():
             ended = np.flatnonzero(done)
@@ -514,7 +515,7 @@ class TreadmillVectorEnv(VectorEnv):
         P0_on = P0[on]
         for i in on[P0_on == G].tolist():  # pulses beginning now: their samples
             self._begin_pulse(i)
-        self._on, self._P0_on, self._is_on = on, P0_on, is_on
+        self._on, self._P0_on = on, P0_on
         # the next event: a pushed sub-env's pulse ends, or another's begins (or is drawn)
         self._event = int(np.where(is_on, self._PE, P0).min())
 
