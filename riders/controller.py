@@ -275,7 +275,7 @@ def rider_state_space(
         neuromuscular cut-off [rad/s] and damping ratio [-] (see :func:`neuromuscular_state_space`)
     neuromuscular : bool
         include ``G_nm``. Without it the rider is proper only if all ``kd`` and ``kdd`` gains are
-        zero; otherwise use :func:`riders.closed_loop.closed_loop`, which feeds the rates back from
+        zero; otherwise use :func:`riders.loop.closed_loop`, which feeds the rates back from
         the bicycle's states.
     keep_integrator : bool
         keep the integrator state ``int_u`` even if both integral gains are 0 (a fixed state
@@ -318,7 +318,7 @@ def rider_state_space(
             raise ValueError(
                 f"without the neuromuscular lag the rider with derivative gains {bad} is improper "
                 "(it would differentiate phi and delta); use neuromuscular=True, or "
-                "riders.closed_loop.closed_loop(..., neuromuscular=False), which uses the bicycle's rates"
+                "riders.loop.closed_loop(..., neuromuscular=False), which uses the bicycle's rates"
             )
         A = np.zeros((ni, ni))
         B = np.zeros((ni, n_in))

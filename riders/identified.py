@@ -39,7 +39,6 @@ from bikegym.bicycle import Bicycle
 
 from . import paper
 from .base import LinearRider
-from .closed_loop import _check_speed, as_bicycle, closed_loop
 from .controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
@@ -49,6 +48,7 @@ from .controller import (
     discretize_rider,
     rider_state_space,
 )
+from .loop import _check_speed, as_bicycle, closed_loop
 
 __all__ = ["IdentifiedRider", "outer_loop_gains", "OUTER_TAU_Y", "OUTER_TAU_PSI", "SPEED_TOLERANCE"]
 
@@ -221,7 +221,7 @@ class IdentifiedRider(LinearRider):
         return tuple(m.copy() for m in self._continuous)  # type: ignore[return-value]
 
     def closed_loop(self, speed: float | None = None, pade_order: int | None = None):
-        """The continuous closed loop with this rider (:func:`riders.closed_loop.closed_loop`)."""
+        """The continuous closed loop with this rider (:func:`riders.loop.closed_loop`)."""
         v = self.speed if speed is None else speed
         if v is None:
             raise ValueError("the rider has no design speed; pass speed=")

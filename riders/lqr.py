@@ -50,8 +50,8 @@ from scipy.optimize import least_squares
 from bikegym.bicycle import Bicycle
 
 from .base import LinearRider
-from .closed_loop import _check_speed, as_bicycle
 from .controller import WC_DEFAULT, ZETA_DEFAULT, as_gains, discretize_rider, rider_state_space
+from .loop import _check_speed, as_bicycle
 
 __all__ = [
     "LQR_STATE_NAMES",

@@ -36,7 +36,6 @@ from bikegym.bicycle import Bicycle
 
 from . import paper
 from .base import LinearRider
-from .closed_loop import _check_speed, as_bicycle, closed_loop
 from .controller import (
     GAIN_NAMES,
     WC_DEFAULT,
@@ -47,6 +46,7 @@ from .controller import (
     rider_state_space,
 )
 from .identified import OUTER_TAU_Y, outer_loop_gains
+from .loop import _check_speed, as_bicycle, closed_loop
 
 __all__ = ["SPEED_RANGE", "DEFAULT_DEGREES", "GainSchedule", "ScheduledRider"]
 
@@ -277,7 +277,7 @@ class ScheduledRider(LinearRider):
             Ad[i], Bd[i], Cd[i], Dd[i] = a, b, c[0], d[0]
 
     def closed_loop(self, speed: float | None = None):
-        """The continuous closed loop at ``speed`` [m/s] (:func:`riders.closed_loop.closed_loop`)."""
+        """The continuous closed loop at ``speed`` [m/s] (:func:`riders.loop.closed_loop`)."""
         v = self.speed if speed is None else speed
         if v is None:
             raise ValueError("this rider reads its speed from the observation; pass speed=")

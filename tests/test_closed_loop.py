@@ -1,4 +1,4 @@
-"""Closed loop of bicycle and rider (riders.closed_loop) against the paper's Table 3 and python-control."""
+"""Closed loop of bicycle and rider (riders.loop) against the paper's Table 3 and python-control."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from scipy.optimize import linear_sum_assignment
 
 from bikegym import Bicycle
 from riders import paper
-from riders.closed_loop import closed_loop, closed_loop_eigenvalues, closed_loop_matrices, pade_state_space
 from riders.controller import ZETA_PRINTED, rider_state_space
+from riders.loop import closed_loop, closed_loop_eigenvalues, closed_loop_matrices, pade_state_space
 
 BIKE = Bicycle.schwab2013()
 

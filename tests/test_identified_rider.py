@@ -10,9 +10,9 @@ from numpy.testing import assert_allclose, assert_array_equal
 import bikegym  # noqa: F401  (registers the env)
 from riders import IdentifiedRider, LQRRider, ScheduledRider, paper, rollout
 from riders.base import LinearRider, run_episodes
-from riders.closed_loop import closed_loop_eigenvalues
 from riders.controller import discretize_rider, rider_state_space, simulate_rider
 from riders.identified import outer_loop_gains
+from riders.loop import closed_loop_eigenvalues
 from riders.schedule import SPEED_RANGE, GainSchedule, default_schedule
 
 SPEEDS = [paper.RUN_SPEEDS[r] for r in paper.RUN_IDS]

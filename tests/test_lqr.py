@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 
 from bikegym import Bicycle
 from riders import paper
-from riders.closed_loop import closed_loop_eigenvalues
+from riders.loop import closed_loop_eigenvalues
 from riders.lqr import (
     LQR_GAIN_ORDER,
     LQRRider,

@@ -7,8 +7,8 @@ from scipy.optimize import linear_sum_assignment
 
 from bikegym import Bicycle
 
-from ..closed_loop import closed_loop_eigenvalues
 from ..controller import ZETA_DEFAULT, ZETA_PRINTED
+from ..loop import closed_loop_eigenvalues
 from ..paper import RUN_IDS, TABLE3
 from .core import Context, Section, fmt, markdown_table
 
