@@ -14,7 +14,7 @@ A lateral force ``w`` [N] at the seat post enters as ``f = Hfw * w`` (Table 7 of
 Signs follow Meijaard et al. 2007: x forward, y right, z down; positive roll ``phi`` leans right,
 positive steer ``delta`` turns right, positive yaw ``psi`` turns right.
 
-Two sources of numbers are provided (see ``../shared/reference/REFERENCE.md``):
+Two sources of numbers are provided (see ``docs/reference.md``):
 
 * :meth:`BicycleParameters.benchmark` and :meth:`Bicycle.benchmark`: the Meijaard 2007 benchmark.
 * :meth:`BicycleParameters.schwab2013`: the paper's Table 6 parameters. Through the Meijaard
@@ -375,7 +375,7 @@ class Bicycle:
     def schwab2013(cls) -> Bicycle:
         """The paper's bicycle: Table 7 matrices and ``Hfw``, geometry of Table 6.
 
-        This is the model the paper's identification used (REFERENCE.md, "Bicycle model").
+        This is the model the paper's identification used (docs/reference.md, "The paper's bicycle").
         Its weave speed is 5.8267 m/s.
         """
         p = BicycleParameters.schwab2013()

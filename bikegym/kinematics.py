@@ -4,7 +4,7 @@
 
     psi_dot = (v delta + c delta_dot) cos(lam) / w          (2)
     y_P_dot = v psi                                        (3)
-    y_Q     = y_P + w psi - c delta cos(lam)               (4, as corrected in REFERENCE.md)
+    y_Q     = y_P + w psi - c delta cos(lam)               (4, as corrected in docs/reference.md)
 
 ``psi`` is the heading (yaw) of the rear frame [rad], ``y_P`` and ``y_Q`` the lateral positions
 [m] of the rear and front wheel contacts, all positive to the right. The extracted eq. 4 of the

@@ -35,7 +35,7 @@ MEIJAARD2007 = {
 }
 
 #: The matrices that the paper's original code lists for the Table 6 parameters
-#: (REFERENCE.md, "Bicycle model"), to the digits printed there.
+#: (docs/reference.md, "The paper's bicycle"), to the digits printed there.
 SCHWAB2013_TABLE6_MATRICES = {
     "M": [[131.5085, 2.6812], [2.6812, 0.2495]],
     "C1": [[0.0, 42.748], [-0.31806, 1.6022]],

@@ -2,7 +2,7 @@
 
 Continuous rider
 ----------------
-The rider torque is (docs/conventions.md, ``../shared/reference/REFERENCE.md``)::
+The rider torque is (docs/conventions.md, ``docs/reference.md``)::
 
     T_delta = + G_nm(s) [K_phi(s) phi + K_delta(s) delta],   K_x(s) = kx_p + kx_i/s + kx_d s + kx_dd s^2
     G_nm(s) = wc^2 / (s^2 + 2 zeta wc s + wc^2),              wc = 2 pi 2.17 rad/s, zeta = 1/sqrt(2)
@@ -100,7 +100,7 @@ GAIN_UNITS = {
 }
 #: Neuromuscular cut-off frequency [rad/s] (the paper: 2.17 Hz).
 WC_DEFAULT = 2.0 * math.pi * 2.17
-#: Neuromuscular damping ratio used by the paper's code (REFERENCE.md).
+#: Neuromuscular damping ratio used by the paper's code (docs/reference.md, "Misprints").
 ZETA_DEFAULT = 1.0 / math.sqrt(2.0)
 #: The damping ratio as printed in the paper (a misprint: it destabilises most Table 3 riders).
 ZETA_PRINTED = math.sqrt(2.0)
@@ -226,7 +226,7 @@ def neuromuscular_state_space(
     wc : float
         cut-off frequency [rad/s], default ``2 pi 2.17``
     zeta : float
-        damping ratio [-], default ``1/sqrt(2)`` (REFERENCE.md: the printed ``sqrt(2)`` is a misprint)
+        damping ratio [-], default ``1/sqrt(2)`` (docs/reference.md: the printed ``sqrt(2)`` is a misprint)
 
     Returns
     -------

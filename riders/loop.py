@@ -1,6 +1,6 @@
 """The bicycle and rider in closed loop (Schwab et al. 2013, eq. 18 and Table 3).
 
-The loop is the one of the paper's code (REFERENCE.md): the bicycle ``x' = A(v) x + B [0, T_delta]
+The loop is the one of the paper's code (docs/reference.md, "Conventions"): the bicycle ``x' = A(v) x + B [0, T_delta]
 + B Hfw w`` with ``y = [phi, delta]``, and the rider ``T_delta = +K(s) y`` of
 :func:`riders.controller.rider_state_space`. Two inputs enter the loop:
 

@@ -1,7 +1,7 @@
 """Optimal-control riders: LQR with Bryson weights, the inverse LQR of Tables 4-5, and the LQR rider.
 
-LQR design (Schwab et al. 2013, eqs. 25-27; REFERENCE.md "Optimal control")
----------------------------------------------------------------------------
+LQR design (Schwab et al. 2013, eqs. 25-27; docs/reference.md "How Tables 4 and 5 were made")
+-------------------------------------------------------------------------------------------
 Plant: the bicycle without ``G_nm`` with the state (Table 4's column order,
 :data:`LQR_STATE_NAMES`)::
 

@@ -1,6 +1,6 @@
 """The published numbers of Schwab et al. 2013 (Tables 2, 3, 4 and 5) as plain data.
 
-Values are as printed, except where ``../shared/reference/REFERENCE.md`` gives better ones from
+Values are as printed, except where ``docs/reference.md`` gives better ones from
 the paper's original code and results files:
 
 * run speeds: the tables print speeds rounded to 0.1 m/s; :data:`RUN_SPEEDS` holds the exact ones;
@@ -48,7 +48,7 @@ __all__ = [
 #: The 15 runs of Tables 3-5, in the tables' order.
 RUN_IDS = (248, 249, 250, 184, 185, 186, 251, 252, 253, 190, 191, 192, 255, 256, 257)
 
-#: Exact forward speed [m/s] of each run (REFERENCE.md, from the original results file).
+#: Exact forward speed [m/s] of each run (docs/reference.md, from the original results file).
 RUN_SPEEDS: Mapping[int, float] = MappingProxyType({
     248: 2.15, 249: 2.19, 250: 2.19, 184: 3.19, 185: 3.18, 186: 3.11, 251: 4.27, 252: 4.25,
     253: 4.25, 190: 5.98, 191: 6.06, 192: 6.07, 255: 7.32, 256: 7.34, 257: 7.36,
@@ -155,7 +155,7 @@ class Table3Row:
 
     run_id: int
     gains: Mapping[str, float]  # kphi_p, kphi_d, kdelta_i, kdelta_d
-    vaf: float  # unrounded [%] (REFERENCE.md); printed rounded to 1 %
+    vaf: float  # unrounded [%] (docs/reference.md); printed rounded to 1 %
     eigenvalues: tuple[complex, ...]  # lambda_1 .. lambda_5 as printed, conjugates included
 
     @property

@@ -68,7 +68,7 @@ def test_schwab2013_table7_model():
     bike = Bicycle.schwab2013()
     assert_allclose(bike.M, [[133.31668525, 2.43885691], [2.43885691, 0.22419262]])
     assert_allclose(bike.Hfw, [0.91, 0.014408])
-    # REFERENCE.md: weave speed 5.8267 m/s (the paper reads 5.8 off Fig. 4).
+    # docs/reference.md: weave speed 5.8267 m/s (the paper reads 5.8 off Fig. 4).
     assert_allclose(bike.weave_speed(), 5.8267, atol=5e-5)
     assert round(bike.weave_speed(), 2) == 5.83
 
@@ -76,7 +76,7 @@ def test_schwab2013_table7_model():
 def test_schwab2013_table6_parameters_give_original_code_matrices():
     """Table 6 through the Meijaard formulas vs. the matrices listed in the original code.
 
-    REFERENCE.md lists M = [[131.5085, 2.6812], [2.6812, 0.2495]], ... The printed (rounded)
+    docs/reference.md lists M = [[131.5085, 2.6812], [2.6812, 0.2495]], ... The printed (rounded)
     Table 6 values reproduce these to 0.2 % (largest deviation: K0[1, 1], 0.19 %; M[1, 1], 0.12 %);
     the same formulas reproduce the Meijaard benchmark to 1e-14, so the remaining difference lies
     in the rounding of the printed parameters, not in the formulas (no single parameter, nor any
@@ -86,7 +86,7 @@ def test_schwab2013_table6_parameters_give_original_code_matrices():
     ref = SCHWAB2013_TABLE6_MATRICES
     for got, key in [(M, "M"), (C1, "C1"), (K0, "K0"), (K2, "K2")]:
         assert_allclose(got, ref[key], rtol=2e-3, atol=1e-12)
-    # ... and they are clearly not the Table 7 matrices (REFERENCE.md: "Table 6 does NOT give Table 7").
+    # ... and they are clearly not the Table 7 matrices (docs/reference.md: Table 6 does not give Table 7).
     assert abs(M[0, 0] - Bicycle.schwab2013().M[0, 0]) > 1.0
 
 

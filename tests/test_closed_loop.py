@@ -50,7 +50,7 @@ def test_table3_riders_stable_with_neuromuscular_lag(run_id):
 
 
 def test_printed_zeta_destabilises_most_table3_riders():
-    """With the printed zeta = sqrt(2) most of the 15 loops are unstable (REFERENCE.md)."""
+    """With the printed zeta = sqrt(2) most of the 15 loops are unstable (docs/reference.md)."""
     unstable = [
         r
         for r in paper.RUN_IDS

@@ -9,7 +9,7 @@ either sign (positive pushes the bicycle to the right). A schedule is a sequence
 sorted by start and not overlapping (``start[i+1] >= start[i] + duration[i]``).
 
 Default random schedule (:class:`PulseDistribution`), like the paper's experiments
-(Schwab et al. 2013, "Experiments"; REFERENCE.md, "Identification"):
+(Schwab et al. 2013, "Experiments"; docs/reference.md, "The experiments"):
 
 ============  ======================================  =====
 quantity      distribution                            unit

@@ -2,7 +2,7 @@
 
 The paper smooths the FIR *outputs* with "a zero-phase low pass eighth-order Butterworth filter
 with a cutoff frequency of 10 Hz"; the original code applied a 4th-order Butterworth at 5 Hz to the
-FIR *coefficients* instead (REFERENCE.md). Both are :func:`lowpass_zero_phase` with different
+FIR *coefficients* instead (docs/reference.md, "Identification"). Both are :func:`lowpass_zero_phase` with different
 arguments: a Butterworth low-pass of ``order`` designed by :func:`scipy.signal.butter` (second-order
 sections) and run forwards and backwards by :func:`scipy.signal.sosfiltfilt`, so the phase is zero
 and the magnitude response is that of the filter squared (-6 dB at the cut-off).

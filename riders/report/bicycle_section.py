@@ -10,7 +10,7 @@ from bikegym.plotting import eigenvalue_figure
 
 from .core import Context, Section, comparison_table, markdown_table
 
-#: Exact run speeds of the paper's 15 runs (REFERENCE.md), marked on Fig. 4.
+#: Exact run speeds of the paper's 15 runs (docs/reference.md), marked on Fig. 4.
 _RUN_SPEEDS = (2.15, 2.19, 3.19, 3.18, 3.11, 4.27, 4.25, 5.98, 6.06, 6.07, 7.32, 7.34, 7.36)
 
 
@@ -86,7 +86,7 @@ uncontrolled Table 7 bicycle, 0-10 m/s; stars mark the paper's run speeds.*
 
 ### Table 6 parameters through the Meijaard formulas
 
-The paper's Table 6 parameters do not give its Table 7 matrices (REFERENCE.md). Against the
+The paper's Table 6 parameters do not give its Table 7 matrices (`docs/reference.md`). Against the
 matrices that the paper's original code lists for Table 6:
 
 {

@@ -74,7 +74,7 @@ def riders_section(ctx: Context) -> Section:
 
     body = f"""
 **What was computed.** For each of the paper's 15 reduced riders (Table 3: gains `kphi_p, kphi_d,
-kdelta_i, kdelta_d` with the printed values, at the run's exact speed from REFERENCE.md) the
+kdelta_i, kdelta_d` with the printed values, at the run's exact speed from `docs/reference.md`) the
 eigenvalues of the closed loop of the Table 7 bicycle and the rider, first as in Table 3 (the
 5-state loop without the neuromuscular lag `G_nm`), then with `G_nm` (`wc = 2 pi 2.17 rad/s`),
 for the damping ratio of the paper's code (`zeta = 1/sqrt(2)`) and for the printed one
@@ -101,7 +101,7 @@ Slowest closed-loop eigenvalue (largest real part) with `G_nm`:
 
 With `zeta = 1/sqrt(2)` **{n_stable_nm} of 15** riders are stable; with the printed `zeta = sqrt(2)`
 only **{n_stable_printed} of 15** are. This is why the package follows the original code here
-(REFERENCE.md: "the neuromuscular damping misprint").
+(`docs/reference.md`, "Misprints and garbled text").
 """
     summary = [
         f"Table 3 eigenvalues recomputed within {worst:.3f} 1/s for all 15 runs",

@@ -1,0 +1,69 @@
+"""The repository stands on its own: no file points outside it, and cited doc sections exist."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# Built from pieces so that this file does not match itself.
+FORBIDDEN = ("../" + "shared", "/work/" + "shared", "REFERENCE" + ".md")
+SKIP_DIRS = {".git", ".venv", "build", "report", "runs", "out", "__pycache__", ".pytest_cache", ".ruff_cache"}
+
+
+def _project_files() -> list[Path]:
+    """Tracked files (``git ls-files``), or every file outside build folders without git."""
+    if shutil.which("git") and (ROOT / ".git").exists():
+        out = subprocess.run(
+            ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True, text=True
+        ).stdout
+        return [ROOT / p for p in out.split("\0") if p and (ROOT / p).is_file()]
+    files = []
+    for dirpath, dirnames, filenames in os.walk(ROOT):
+        dirnames[:] = [d for d in dirnames if d not in SKIP_DIRS and not d.endswith(".egg-info")]
+        files += [Path(dirpath) / f for f in filenames]
+    return files
+
+
+@pytest.fixture(scope="module")
+def texts() -> dict[str, str]:
+    out = {}
+    for path in _project_files():
+        data = path.read_bytes()
+        if b"\0" in data:  # binary (npz, png)
+            continue
+        out[path.relative_to(ROOT).as_posix()] = data.decode("utf-8", errors="replace")
+    assert "docs/reference.md" in out and "README.md" in out
+    return out
+
+
+def test_no_file_points_outside_the_repository(texts):
+    hits = [
+        f"{name}:{text[: text.find(word)].count(chr(10)) + 1}: {word}"
+        for name, text in texts.items()
+        for word in FORBIDDEN
+        if word in text
+    ]
+    assert not hits, "files point outside the repository: " + "; ".join(hits)
+
+
+def test_cited_reference_sections_exist(texts):
+    """Every ``docs/reference.md, "Section"`` citation names a heading of docs/reference.md."""
+    headings = [
+        line.lstrip("#").strip() for line in texts["docs/reference.md"].splitlines() if line.startswith("#")
+    ]
+    cite = re.compile(r"docs/reference\.md`?,?\s*\"([^\"]+)\"")
+    cited = {
+        (name, m.group(1))
+        for name, text in texts.items()
+        if name != "tests/test_docs.py"
+        for m in cite.finditer(text)
+    }
+    assert len(cited) >= 5  # the code does cite sections
+    missing = [(n, s) for n, s in cited if not any(h.startswith(s) for h in headings)]
+    assert not missing, f"cited sections missing from docs/reference.md: {missing}"
