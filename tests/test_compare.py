@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,10 +18,6 @@ from riders.compare import (
     run_comparison,
     write_outputs,
 )
-from riders.ppo import PRETRAINED_DIR
-
-ROOT = Path(__file__).resolve().parents[1]
-pretrained_missing = not (PRETRAINED_DIR / "rider.npz").is_file()
 
 
 def test_linearised_policy_of_a_nearly_linear_policy_is_its_gain():
@@ -89,7 +83,6 @@ def test_stacked_riders_give_each_run_its_own_gains():
         make_rider("pid", runs, 1, 0.005)
 
 
-@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_path):
     # runs 252 and 253 share a speed (4.25 m/s): rows are per run, not per speed
     # 12 s: the first pulse comes 5-10 s after the start
@@ -131,11 +124,9 @@ def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_
     assert not list((tmp_path / "cmp").glob(".*.tmp"))
 
 
-@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_compare_command_line(tmp_path, capsys):
-    spec = importlib.util.spec_from_file_location("eval_compare", ROOT / "eval" / "compare.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    from riders.cli import compare as module
+
     out = tmp_path / "c"
     argv = [
         "--quick",

@@ -1,12 +1,14 @@
-"""eval/identify.py and eval/validate.py as a user runs them."""
+"""The identify and validate commands (riders.cli.identify, riders.cli.validate; eval/identify.py, eval/validate.py)."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -20,15 +22,20 @@ from riders.identified import IdentifiedRider
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(script: str, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run(
-        [sys.executable, str(ROOT / "eval" / script), *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=env,
-    )
+@pytest.fixture
+def _run(capsys):
+    """Run a command's main() in this process: ``_run("identify.py", *argv)`` -> returncode, stdout, stderr."""
+
+    def run(script: str, *args: str) -> SimpleNamespace:
+        main = importlib.import_module(f"riders.cli.{script.removesuffix('.py')}").main
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse's own errors and --help
+            code = exc.code
+        out = capsys.readouterr()
+        return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
+
+    return run
 
 
 @pytest.fixture(scope="module")
@@ -39,13 +46,22 @@ def logfile(tmp_path_factory):
     return log.to_csv(tmp_path_factory.mktemp("runs") / "run252.csv")
 
 
-def test_help():
+def test_help(_run):
     for script in ("identify.py", "validate.py"):
         out = _run(script, "--help")
         assert out.returncode == 0 and "usage" in out.stdout
 
 
-def test_identify_a_runlog_csv(logfile, tmp_path):
+def test_the_scripts_run_as_a_user_runs_them():
+    """eval/identify.py is a thin wrapper: run by path it is the same command."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "eval" / "identify.py"), "missing.csv"],
+        capture_output=True, text=True, timeout=120, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )  # fmt: skip
+    assert proc.returncode == 2 and "no such run file" in proc.stderr
+
+
+def test_identify_a_runlog_csv(logfile, tmp_path, _run):
     out_json = tmp_path / "out" / "result.json"
     proc = _run("identify.py", str(logfile), "--json", str(out_json), "--no-progress")
     assert proc.returncode == 0, proc.stderr
@@ -58,7 +74,7 @@ def test_identify_a_runlog_csv(logfile, tmp_path):
     assert not list(out_json.parent.glob(".*.tmp"))  # written atomically
 
 
-def test_identify_bad_inputs_fail_clearly(tmp_path):
+def test_identify_bad_inputs_fail_clearly(tmp_path, _run):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,phi,delta,w\n0,0,0,0\n0.005,0,nan,0\n0.01,0,0,0\n0.015,0,0,0\n")
     proc = _run("identify.py", str(bad), "--speed", "4")
@@ -79,7 +95,7 @@ def test_identify_bad_inputs_fail_clearly(tmp_path):
     assert proc.returncode == 2 and "unknown case" in proc.stderr
 
 
-def test_validate_one_case_noise_free(tmp_path):
+def test_validate_one_case_noise_free(tmp_path, _run):
     out_json = tmp_path / "val.json"
     proc = _run(
         "validate.py", "--cases", "table3-256", "--seeds", "1", "--noise-free", "--workers", "1",

@@ -254,10 +254,8 @@ def test_importing_riders_does_not_import_torch():
 
 
 # ------------------------------------------------------------------------------- the pre-trained rider
-pretrained_missing = not (PRETRAINED_DIR / "rider.npz").is_file()
 
 
-@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_pretrained_rider_loads_and_rides_one_episode_in_the_plain_env():
     rider = PPORider.pretrained(dt=0.005)  # the env's default control period
     assert rider.train_dt == pytest.approx(0.02) and rider.hold == 4
@@ -274,7 +272,6 @@ def test_pretrained_rider_loads_and_rides_one_episode_in_the_plain_env():
     env.close()
 
 
-@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_pretrained_rider_was_made_by_the_shipped_config():
     """The committed rider's config is riders/pretrained/config.yaml, which is train/ppo.yaml."""
     from pathlib import Path
@@ -289,7 +286,6 @@ def test_pretrained_rider_was_made_by_the_shipped_config():
     assert (PRETRAINED_DIR / "rider.npz").stat().st_size < 100_000
 
 
-@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_pretrained_rider_survives_a_few_episodes_at_every_speed():
     from riders.rl.evaluation import evaluate_rider
 
@@ -298,7 +294,6 @@ def test_pretrained_rider_survives_a_few_episodes_at_every_speed():
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(pretrained_missing, reason="riders/pretrained/rider.npz not committed yet")
 def test_pretrained_rider_meets_the_99_percent_goal_on_held_out_episodes():
     """The issue's acceptance test: 100 held-out 60 s episodes at each of five speeds."""
     from riders.rl.evaluation import HELDOUT_SEED, evaluate_rider

@@ -5,7 +5,6 @@ The configuration tests need no torch; the training tests skip without Stable-Ba
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -43,10 +42,9 @@ TINY = [
 
 
 def cli():
-    spec = importlib.util.spec_from_file_location("train_ppo", ROOT / "train" / "ppo.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.main
+    from riders.cli.train_ppo import main
+
+    return main
 
 
 def sets(overrides):
