@@ -13,7 +13,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_bytes_atomic", "write_text_atomic"]
+__all__ = ["atomic_path", "make_temp_dir", "write_bytes_atomic", "write_text_atomic"]
 
 
 def _umask() -> int:
@@ -40,6 +40,17 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def make_temp_dir(parent: str | os.PathLike, prefix: str) -> Path:
+    """A new, empty folder ``parent/PREFIX*`` with the usual permissions (``0o777`` less the umask).
+
+    For writers that assemble a folder and then move it into place: ``tempfile.mkdtemp`` alone
+    makes it ``0o700``, which the folder would keep after the move.
+    """
+    path = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    os.chmod(path, 0o777 & ~_umask())
+    return path
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:

@@ -67,3 +67,23 @@ def test_cited_reference_sections_exist(texts):
     assert len(cited) >= 5  # the code does cite sections
     missing = [(n, s) for n, s in cited if not any(h.startswith(s) for h in headings)]
     assert not missing, f"cited sections missing from docs/reference.md: {missing}"
+
+
+def test_readme_commands_use_the_venv(texts):
+    """Every shell command in the README runs in a fresh shell: the venv's python, never a bare one."""
+    blocks = re.findall(r"```bash\n(.*?)```", texts["README.md"], flags=re.S)
+    commands = [
+        part.strip()
+        for block in blocks
+        for line in block.splitlines()
+        for part in line.split("#")[0].split("&&")
+        if part.strip()
+    ]
+    assert len(commands) >= 5
+    bare = [c for c in commands if re.match(r"(python|pip|pytest)\b", c)]
+    assert not bare, f"README commands that need an activated venv: {bare}"
+    # ... and nothing the README runs writes into the repository root.
+    for c in commands:
+        for arg in c.split()[1:]:
+            if re.search(r"\.(csv|json|npz)$", arg):
+                assert "/" in arg, f"README command writes {arg} into the repository root: {c}"

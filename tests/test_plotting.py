@@ -21,3 +21,16 @@ def test_eigenvalue_figure_lines_and_weave_marker(tmp_path):
     out = tmp_path / "fig4.png"
     fig.savefig(out)
     assert out.stat().st_size > 10_000
+
+
+def test_eigenvalue_figure_keeps_every_mode_in_view_and_the_backend_alone():
+    import matplotlib
+
+    backend = matplotlib.get_backend()
+    bike = Bicycle.schwab2013()
+    fig = eigenvalue_figure(bike)
+    assert matplotlib.get_backend() == backend
+    ax = fig.axes[0]
+    low, high = ax.get_ylim()
+    caster = [ln for ln in ax.lines if ln.get_label() == "caster"][0].get_ydata()
+    assert low <= caster.min() and high >= 10.0  # the caster mode reaches -30 1/s at 10 m/s

@@ -1,5 +1,6 @@
 """The main job: `eval/reproduce.py --quick` writes every section and figure of the report."""
 
+import os
 import re
 import subprocess
 import sys
@@ -38,7 +39,10 @@ def test_every_section_and_figure_is_written(quick_report):
         assert path.is_file() and path.stat().st_size > 5_000, rel
     for _, title in headings:
         assert title in stdout  # progress: each section is announced as it finishes
-    # nothing half-written beside the report
+    # a folder with the usual permissions (not mkdtemp's 0o700), and nothing half-written beside it
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~umask
     assert not [p for p in out.parent.iterdir() if ".partial-" in p.name or ".old-" in p.name]
 
 

@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from bikegym.files import make_temp_dir
 
 __all__ = ["Section", "Context", "comparison_table", "markdown_table", "write_report", "fmt"]
 
@@ -145,7 +146,7 @@ def write_report(
     """
     out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    staging = make_temp_dir(out.parent, prefix=f".{out.name}.partial-")  # 0o755 with umask 022
     try:
         figure_dir = staging / "figures"
         figure_dir.mkdir()
