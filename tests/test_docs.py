@@ -87,3 +87,14 @@ def test_readme_commands_use_the_venv(texts):
         for arg in c.split()[1:]:
             if re.search(r"\.(csv|json|npz)$", arg):
                 assert "/" in arg, f"README command writes {arg} into the repository root: {c}"
+
+
+def test_compare_writes_outside_the_report_folder_by_default(capsys):
+    """``eval/compare.py``'s default output is not inside ``report/``, which the report replaces."""
+    from riders.cli.compare import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "default out/compare" in text and "default report" not in text

@@ -46,3 +46,21 @@ def test_same_seed_same_machine_gives_the_same_bits(tmp_path):
         assert np.array_equal(a[key], b[key]), key  # bit for bit, not merely close
     c = run("c", [*TINY, "seed=1"])
     assert not np.array_equal(a["w0"], c["w0"])  # ... and the seed matters
+
+
+@pytest.mark.parametrize("missing", ["torch", "stable_baselines3"])
+def test_training_without_the_rl_extra_is_one_line_and_exit_2(tmp_path, missing):
+    """A core-only install: ``train/ppo.py`` says to install ``.[rl]`` instead of a traceback."""
+    import subprocess
+    import sys
+
+    code = (
+        f"import sys; sys.modules[{missing!r}] = None\n"  # makes `import NAME` fail as if not installed
+        "from riders.cli.train_ppo import main\n"
+        f"sys.exit(main(['--out', {str(tmp_path / 'run')!r}]))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "[rl]" in lines[0] and missing in lines[0], proc.stderr
+    assert not (tmp_path / "run").exists()

@@ -4,12 +4,13 @@ Examples
 --------
 ::
 
-    python eval/compare.py                     # all 15 runs, 20 episodes each, report/compare/
+    python eval/compare.py                     # all 15 runs, 20 episodes each, into out/compare/
     python eval/compare.py --quick             # a small run for a first look (about a minute)
-    python eval/compare.py --ppo runs/ppo --runs 252 191 --episodes 50 --out report/compare-252
+    python eval/compare.py --ppo runs/ppo --runs 252 191 --episodes 50 --out out/compare-252
 
 Writes ``compare.md`` (the table), ``compare.csv``, ``compare.json`` and ``compare.png`` to
-``--out``. See ``docs/ppo.md``.
+``--out`` (default ``out/compare``, outside the ``report`` folder that ``eval/reproduce.py`` replaces
+as a whole). See ``docs/ppo.md``.
 """
 
 from __future__ import annotations
@@ -28,7 +29,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description="Compare the identified, scheduled, LQR, inverse-LQR and PPO riders."
     )
-    parser.add_argument("--out", default="report/compare", help="output folder (default report/compare)")
+    parser.add_argument(
+        "--out",
+        default="out/compare",
+        help="output folder (default out/compare; not inside report/, which eval/reproduce.py replaces)",
+    )
     parser.add_argument(
         "--quick", action="store_true", help="two runs, 2 short episodes, light identification"
     )

@@ -42,6 +42,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
 
+    try:  # the [rl] extra; a core-only install gets one line, not a traceback
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as exc:
+        print(
+            f"error: training needs the [rl] extra ({exc.name or exc} is not installed): "
+            'pip install torch==2.13.0 && pip install -e ".[rl]"',
+            file=sys.stderr,
+        )
+        return 2
+
     from bikegym.threads import single_threaded_blas
     from riders.rl.config import ConfigError, load_config
     from riders.rl.training import train
