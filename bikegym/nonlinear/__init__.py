@@ -1,0 +1,26 @@
+"""The nonlinear Whipple-Carvallo bicycle (``model="nonlinear"`` of the treadmill envs).
+
+* :class:`NonlinearBicycle`: parameters, contact-constraint (pitch) solve, derivatives,
+  ``linearize(v)``, energy, contact positions;
+* :mod:`~bikegym.nonlinear.kernels`: the right-hand side and the fixed-step RK4 integrator on
+  floats or arrays, pure NumPy or compiled by numba (the ``[fast]`` extra);
+* :mod:`~bikegym.nonlinear.derive`: the SymPy (Kane's method) derivation that writes
+  :mod:`~bikegym.nonlinear._generated` (SymPy is needed only to run it).
+
+See ``docs/nonlinear.md``.
+"""
+
+from .kernels import NEWTON_ITERATIONS, STATE_NAMES, kernels, numba_available
+from .model import MAX_ROLL, MODES, ConstraintError, NonlinearBicycle, moore_parameters
+
+__all__ = [
+    "NonlinearBicycle",
+    "ConstraintError",
+    "moore_parameters",
+    "kernels",
+    "numba_available",
+    "MODES",
+    "MAX_ROLL",
+    "STATE_NAMES",
+    "NEWTON_ITERATIONS",
+]

@@ -1,0 +1,186 @@
+"""The nonlinear Whipple bicycle (bikegym.nonlinear) against published numbers and the linear model."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.integrate import solve_ivp
+
+from bikegym import Bicycle, BicycleParameters
+from bikegym.nonlinear import ConstraintError, NonlinearBicycle, kernels, numba_available
+
+
+@pytest.fixture(scope="module")
+def benchmark() -> NonlinearBicycle:
+    return NonlinearBicycle.benchmark()
+
+
+def test_basu_mandal_table1(benchmark):
+    """Basu-Mandal, Chatterjee & Bhattacharya (2007), Proc. R. Soc. A 463, Table 1.
+
+    The benchmark bicycle in a general configuration (lean 35.6 deg from upright, steer
+    13 deg, all rates non-zero). Their coordinates map to Moore's as ``q4 = pi/2 - psi``,
+    ``q5 = pi - phi + lam``, ``q7 = -psi_f`` and every rate and acceleration changes sign
+    (theta -> u3, psi -> u4, phi -> u5, beta_r -> u6, psi_f -> u7, beta_f -> u8).
+    """
+    lam = math.pi / 10
+    # Table 1, inputs: lean psi, pitch phi, steer psi_f and the independent rates
+    q4 = math.pi / 2 - 0.9501292851472
+    q5 = math.pi - 3.1257073014894 + lam
+    q7 = -0.2311385135743
+    # their pitch satisfies our contact constraint
+    assert abs(benchmark.constraint_residual([q4, q7, 0, 0, 0, 0, 0, 0], q5)) < 1e-12
+    assert benchmark.pitch(q4, q7, guess=q5) == pytest.approx(q5, abs=1e-12)
+    out = benchmark.accelerations(q4, q5, q7, u4=-0.6068425835418, u6=-8.9129896614890, u7=-0.4859824687093)
+    # Table 1, dependent rates (theta_dot, phi_dot, beta_f_dot) and all six accelerations
+    expected = {
+        "u3": -0.7830033527065, "u5": 0.0119185528069, "u8": -8.0133620584155,
+        "u3p": -0.8353281706379, "u4p": 7.8555281128244, "u5p": -0.1205543897884,
+        "u6p": -1.8472554144217, "u7p": 4.6198904039403, "u8p": -2.4548072904550,
+    }  # fmt: skip
+    for key, value in expected.items():
+        assert out[key] == pytest.approx(value, abs=1e-10), key
+
+
+@pytest.mark.parametrize("name", ["benchmark", "schwab2013"])
+def test_linearize_equals_linear_model(name):
+    """linearize(v) from the nonlinear equations == Meijaard's linear model, and w == B @ Hfw."""
+    nonlinear = NonlinearBicycle.from_name(name)
+    linear = Bicycle.from_parameters(nonlinear.params)
+    for v in np.linspace(0.0, 10.0, 11):
+        A, B = nonlinear.linearize(v)
+        A_lin, B_lin = linear.state_space(v)
+        assert_allclose(A, A_lin, rtol=1e-6, atol=1e-6 * np.abs(A_lin).max())
+        assert_allclose(B[:, :2], B_lin, rtol=1e-6, atol=1e-6 * np.abs(B_lin).max())
+        Bw = B_lin @ linear.Hfw
+        assert_allclose(B[:, 2], Bw, rtol=1e-6, atol=1e-6 * np.abs(Bw).max())
+
+
+def test_coasting_conserves_energy(benchmark):
+    """No input, no speed hold: 20 s from 0.1 rad roll at 5 m/s keeps the total energy to 1e-8."""
+    x0 = benchmark.upright(5.0)
+    x0[0] = 0.1
+    states, pitches, residuals = benchmark.simulate(x0, np.zeros((8000, 3)), dt=0.0025, mode="coast")
+    energy = np.array([benchmark.energy(s) for s in states[::40]])
+    assert np.abs(energy / energy[0] - 1.0).max() < 1e-8
+    assert residuals.max() < 1e-10
+    # the pitch is solved, not integrated: the front wheel stays on the ground at every step
+    for s, q5 in zip(states[::400], pitches[::400]):
+        assert abs(benchmark.constraint_residual(s, q5)) < 1e-10
+    # the benchmark is self-stable at 5 m/s: the roll has died out, the speed is nearly kept
+    assert np.abs(states[-400:, 0]).max() < 0.01
+    assert states[-1, 7] * benchmark.params.rR == pytest.approx(5.0, rel=0.01)
+
+
+def _ride_inputs(n: int, dt: float) -> np.ndarray:
+    """Two seat-post pulses (half sines, 150 N and -120 N) and a slowly varying steer torque."""
+    t = np.arange(n) * dt + dt / 2
+    w = np.where((t > 1.0) & (t < 1.2), 150.0 * np.sin(np.pi * (t - 1.0) / 0.2), 0.0)
+    w += np.where((t > 5.0) & (t < 5.25), -120.0 * np.sin(np.pi * (t - 5.0) / 0.25), 0.0)
+    T = 0.5 * np.sin(2 * np.pi * 0.3 * t)
+    return np.column_stack([np.zeros(n), T, w])
+
+
+def test_integrator_matches_solve_ivp(benchmark):
+    """RK4 at 200 Hz, inputs held per step, within 1e-6 rad of solve_ivp (rtol 1e-10) over 10 s."""
+    dt, n = 0.005, 2000
+    u = _ride_inputs(n, dt)
+    x0 = benchmark.upright(5.0)
+    states, _, _ = benchmark.simulate(x0, u, dt=dt, n_sub=1)
+    k = kernels("auto")
+    p = benchmark.p
+    q5 = [benchmark.pitch(0.0, 0.0)]
+
+    def f(_t, y, T4, T7, Fw):
+        dx, q5[0], _ = k.rhs(p, True, y[0], y[1], y[2], y[3], y[4], y[7], q5[0], T4, T7, Fw)
+        return dx
+
+    y = x0.copy()
+    err = 0.0
+    for i in range(n):
+        sol = solve_ivp(f, (0.0, dt), y, args=tuple(u[i]), method="DOP853", rtol=1e-10, atol=1e-12)
+        y = sol.y[:, -1]
+        err = max(err, np.abs(y[:5] - states[i + 1, :5]).max())
+    assert np.abs(states[:, 0]).max() > 0.02  # the pulses did move it
+    assert err < 1e-6
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed (the [fast] extra)")
+def test_numba_equals_numpy(benchmark):
+    """The compiled kernel and the pure NumPy batch give the same numbers (to 1e-12)."""
+    rng = np.random.default_rng(3)
+    N = 16
+    Y = np.zeros((8, N))
+    Y[0] = rng.uniform(-0.3, 0.3, N)
+    Y[1] = rng.uniform(-0.3, 0.3, N)
+    Y[2:4] = rng.uniform(-1, 1, (2, N))
+    Y[7] = rng.uniform(2, 8, N) / benchmark.params.rR
+    Q = np.array([benchmark.pitch(a, b) for a, b in zip(Y[0], Y[1])])
+    Y2, Q2 = Y.copy(), Q.copy()
+    T = rng.uniform(-5, 5, N)
+    w = rng.uniform(-200, 200, N)
+    zero = np.zeros(N)
+    for hold in (True, False):
+        for _ in range(50):
+            kernels("numba").step_batch(benchmark.p, hold, 0.005, 1, Y, Q, zero, T, w)
+            kernels("numpy").step_batch(benchmark.p, hold, 0.005, 1, Y2, Q2, zero, T, w)
+        assert_allclose(Y, Y2, rtol=1e-12, atol=1e-12)
+        assert_allclose(Q, Q2, rtol=1e-12, atol=1e-12)
+
+
+def test_beyond_the_model_is_a_clear_error(benchmark):
+    with pytest.raises(ConstraintError, match="phi = 1.5707"):
+        benchmark.pitch(math.pi / 2, 0.0)
+    x0 = benchmark.upright(0.5)
+    x0[0] = 0.3  # at walking pace it falls over: the simulation stops with a clear error
+    with pytest.raises(ConstraintError, match="beyond the model"):
+        benchmark.simulate(x0, np.zeros((1000, 3)), dt=0.005)
+    with pytest.raises(TypeError, match="BicycleParameters"):
+        NonlinearBicycle(Bicycle.schwab2013())  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="mode"):
+        benchmark.derivatives(benchmark.upright(4.0), mode="pedal")
+    with pytest.raises(ValueError, match="unknown bicycle"):
+        NonlinearBicycle.from_name("penny-farthing")
+
+
+def test_front_contact_and_heading_kinematics(benchmark):
+    """Upright: the front contact is a wheelbase ahead; steering right moves it right (y_Q < 0 lever)."""
+    x = benchmark.upright(4.0)
+    assert_allclose(benchmark.front_contact(x), (benchmark.params.w, 0.0), atol=1e-12)
+    x[1] = 0.01  # small steer: y_Q = y_P + w psi - c delta cos(lam) to first order
+    _, y_Q = benchmark.front_contact(x)
+    p = benchmark.params
+    assert y_Q == pytest.approx(-p.c * math.cos(p.lam) * 0.01, rel=1e-3)
+    x[4] = 0.02
+    _, y_Q = benchmark.front_contact(x)
+    assert y_Q == pytest.approx(p.w * 0.02 - p.c * math.cos(p.lam) * 0.01, rel=2e-3)
+
+
+def test_import_needs_no_sympy():
+    code = "import sys, bikegym, bikegym.nonlinear; print('sympy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+@pytest.mark.skipif(importlib.util.find_spec("sympy") is None, reason="sympy not installed")
+def test_generator_reproduces_module():
+    """Running the derivation again gives the committed module byte for byte."""
+    import sympy
+
+    from bikegym.nonlinear import derive
+
+    committed = derive.OUTPUT.read_text()
+    if f"SymPy {sympy.__version__}:" not in committed.splitlines()[0]:
+        pytest.skip(f"the module was generated with another SymPy than {sympy.__version__}")
+    assert derive.generate() == committed
+
+
+def test_parameters_validated():
+    with pytest.raises(ValueError, match="force_x"):
+        NonlinearBicycle(BicycleParameters.benchmark(), force_x=math.nan)
