@@ -39,7 +39,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -284,9 +284,17 @@ def _record_command(out: Path, argv: Sequence[str] | None, resume: bool) -> None
 class _RunCallback(BaseCallback):
     """Progress bar, periodic evaluation on fixed seeds, checkpoints (module docstring)."""
 
-    def __init__(self, config: TrainConfig, out: Path, progress: bool, wall_offset: float) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        out: Path,
+        progress: bool,
+        wall_offset: float,
+        on_evaluation: Callable[[int, float], None] | None = None,
+    ) -> None:
         super().__init__()
         self.config = config
+        self.on_evaluation = on_evaluation
         self.out = out
         self.progress = progress
         self.wall_offset = wall_offset
@@ -369,6 +377,8 @@ class _RunCallback(BaseCallback):
         if self.bar is not None:
             self.bar.set_postfix(survival=f"{100 * survival:.0f}%")
         self.last_eval = survival
+        if self.on_evaluation is not None:
+            self.on_evaluation(int(row["timesteps"]), survival)
         return survival
 
     def checkpoint(self) -> None:
@@ -420,6 +430,7 @@ def train(
     overrides: Sequence[str] = (),
     progress: bool = True,
     argv: Sequence[str] | None = None,
+    on_evaluation: Callable[[int, float], None] | None = None,
 ) -> Path:
     """Train (or continue training) a PPO rider into the run folder ``out``; returns ``out``.
 
@@ -438,6 +449,10 @@ def train(
         show a tqdm progress bar and print evaluations
     argv : sequence of str, optional
         the command line, recorded in ``command.json``
+    on_evaluation : callable, optional
+        called as ``on_evaluation(env_steps, survival)`` after each periodic evaluation (and the
+        final one); an exception it raises stops the training after the run's state is saved
+        (``train/tune.py`` reports to Optuna and raises ``optuna.TrialPruned`` this way)
 
     Raises
     ------
@@ -500,7 +515,7 @@ def train(
         done = 0
         log_name = "progress.csv"
     model.set_logger(_csv_logger(out / log_name))
-    callback = _RunCallback(config, out, progress, wall_offset)
+    callback = _RunCallback(config, out, progress, wall_offset, on_evaluation)
     remaining = config.total_timesteps - done
     try:
         if remaining > 0:

@@ -24,6 +24,7 @@ import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
@@ -46,6 +47,8 @@ __all__ = [
     "require_same_step",
     "lqr_weights",
     "ended_values",
+    "ScaledActionEnv",
+    "FixedObsNormalizationEnv",
 ]
 
 #: Info keys of the LQR state ``[phi_dot, delta_dot, phi, delta]`` (``int delta`` is integrated here).
@@ -365,3 +368,53 @@ class LQRCostReward(VectorWrapper):
             self._int_delta[done] = 0.0
             self._delta[done] = np.asarray(info["delta"], dtype=np.float64)[done]
         return obs, reward, terminated, truncated, info
+
+
+# ----------------------------------------------------------------------------- single-env versions
+# For tools that build their own vector env from single Gymnasium envs (rl-baselines3-zoo's
+# ``env_wrapper``, SB3's ``make_vec_env(wrapper_class=...)``): the same transforms, one env.
+
+
+class ScaledActionEnv(gym.ActionWrapper):
+    """Single-env :class:`ScaledAction`: actions in ``[-1, 1]``, the command ``torque_scale * a`` [N m].
+
+    Actions outside ``[-1, 1]`` are clipped to it (documented, as in :class:`ScaledAction`).
+    """
+
+    def __init__(self, env: gym.Env, torque_scale: float) -> None:
+        super().__init__(env)
+        if not (math.isfinite(float(torque_scale)) and float(torque_scale) > 0):
+            raise ValueError(f"torque_scale must be a positive torque [N m], got {torque_scale!r}")
+        self.torque_scale = float(torque_scale)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def action(self, action: ArrayLike) -> NDArray[np.float64]:
+        a = np.asarray(action, dtype=np.float64).reshape(1)
+        return self.torque_scale * np.clip(a, -1.0, 1.0)
+
+
+class FixedObsNormalizationEnv(gym.ObservationWrapper):
+    """Single-env :class:`FixedObsNormalization`: observations ``(obs - offset) / scale``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+    offset, scale : array_like, shape of the observation
+        in the units of ``bikegym.envs.OBS_UNITS``; ``scale`` positive
+    """
+
+    def __init__(self, env: gym.Env, offset: ArrayLike, scale: ArrayLike) -> None:
+        super().__init__(env)
+        offset = np.asarray(offset, dtype=np.float64)
+        scale = np.asarray(scale, dtype=np.float64)
+        dim = env.observation_space.shape
+        if offset.shape != dim or scale.shape != dim:
+            raise ValueError(f"offset and scale must have shape {dim}, got {offset.shape} and {scale.shape}")
+        if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
+            raise ValueError(
+                f"offset must be finite and scale positive, got {offset.tolist()} and {scale.tolist()}"
+            )
+        self.offset, self.scale = offset, scale
+
+    def observation(self, observation: ArrayLike) -> NDArray[np.float32]:
+        return ((np.asarray(observation, dtype=np.float64) - self.offset) / self.scale).astype(np.float32)
