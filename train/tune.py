@@ -1,19 +1,5 @@
-"""Optuna search of the PPO rider's hyperparameters (thin CLI over :func:`riders.rl.tune.main`).
-
-Examples
---------
-::
-
-    python train/tune.py --config train/ppo.yaml --trials 20 --storage runs/tune/study.log --out runs/tune \\
-        -s total_timesteps=500000
-    # a second worker, here or on another machine sharing the file system:
-    python train/tune.py --config train/ppo.yaml --trials 20 --storage runs/tune/study.log --out runs/tune \\
-        -s total_timesteps=500000 --seed 1
-
-The search space is ``train/ppo_search.yaml`` (beside the config); see ``docs/ppo.md``.
-"""
-
-from __future__ import annotations
+#!/usr/bin/env python
+"""Optuna search of the PPO rider's config: a thin wrapper of :mod:`riders.rl.tune` (installed as ``bikegym-tune-ppo``)."""
 
 import sys
 
