@@ -20,6 +20,7 @@ WRAPPERS = {
     "eval/compare.py": "bikegym-compare",
     "eval/reproduce.py": "bikegym-reproduce",
     "train/ppo.py": "bikegym-train-ppo",
+    "train/tune.py": "bikegym-tune-ppo",
 }
 
 

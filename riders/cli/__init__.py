@@ -9,6 +9,8 @@ command (entry point)     module                             script in the repos
 ``bikegym-reproduce``     :mod:`riders.cli.reproduce`        ``eval/reproduce.py``
 ``bikegym-train-ppo``     :mod:`riders.cli.train_ppo`        ``train/ppo.py``
 ``bikegym-evaluate-ppo``  :mod:`riders.rl.evaluation`        ``python -m riders.rl.evaluation``
+``bikegym-tune-ppo``      :mod:`riders.rl.tune`              ``train/tune.py``
+``bikegym-export-zoo``    :mod:`riders.rl.zoo`               ``python -m riders.rl.zoo export``
 ========================  =================================  ==========================
 
 The scripts in ``eval/`` and ``train/`` are thin wrappers of these modules, so
