@@ -120,8 +120,8 @@ class Param:
 
     key: str
     type: str
-    low: float | None = None
-    high: float | None = None
+    low: Any = None  # float or int (None for categorical)
+    high: Any = None
     log: bool = False
     step: float | None = None
     choices: tuple[Any, ...] = ()
