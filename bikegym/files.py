@@ -1,19 +1,43 @@
-"""Atomic file writes, used by every writer of the project: a temporary file in the target's folder, then ``os.replace``.
+"""Atomic file writes, used by every writer of the project, and a safe reader of ``.npz`` files.
 
-Nothing half-written is ever left under the target's name: a crash leaves either the old file or
-the new one (and at worst a hidden ``.NAME.*.tmp`` file). The new file gets the usual
-permissions (``0o666`` less the umask), not ``mkstemp``'s ``0o600``.
+Writes go to a temporary file in the target's folder, then ``os.replace``: nothing half-written
+is ever left under the target's name: a crash leaves either the old file or the new one (and at
+worst a hidden ``.NAME.*.tmp`` file). The new file gets the usual permissions (``0o666`` less the
+umask), not ``mkstemp``'s ``0o600``. :func:`check_writable` lets a command refuse an output path
+before it starts its work.
+
+:func:`read_npz` reads an ``.npz`` archive from elsewhere without running its code (no pickle:
+an object array is refused) and without allocating more than the file can hold (each array's
+header is checked against the size of its member before anything is read).
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import os
+import struct
 import tempfile
-from collections.abc import Iterator
+import zipfile
+import zlib
+from collections.abc import Collection, Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "make_temp_dir", "write_bytes_atomic", "write_text_atomic"]
+import numpy as np
+from numpy.lib import format as npy_format
+
+__all__ = [
+    "atomic_path",
+    "make_temp_dir",
+    "write_bytes_atomic",
+    "write_text_atomic",
+    "check_writable",
+    "read_npz",
+]
+
+#: Largest ratio of an archive member's size to its compressed size that :func:`read_npz`
+#: believes (deflate cannot compress by more than about 1032:1).
+MAX_COMPRESSION_RATIO = 1100
 
 
 def _umask() -> int:
@@ -63,3 +87,129 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def check_writable(path: str | os.PathLike, what: str = "output file") -> Path:
+    """Refuse, before any work, an output file that could not be written atomically.
+
+    ``path`` must not be a folder, and its nearest existing parent must be a folder that this
+    process may write (the missing folders between are created when writing). Returns the path.
+
+    Raises
+    ------
+    ValueError
+        naming ``path`` and what is wrong.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder; give a file name")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{what} {str(path)!r}: {str(parent)!r} is not a folder")
+    try:  # os.access says yes to root everywhere: try it
+        fd, probe = tempfile.mkstemp(prefix=".write-check.", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(
+            f"{what} {str(path)!r}: the folder {str(parent)!r} is not writable ({exc.strerror or exc})"
+        ) from None
+    return path
+
+
+class _Refused(ValueError):
+    """A readable archive whose content is refused (kept apart from the low-level read errors)."""
+
+
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, disk_size: int, where: str) -> np.ndarray:
+    name = info.filename[: -len(".npy")]
+    if info.compress_size > disk_size or (
+        info.file_size > MAX_COMPRESSION_RATIO * max(info.compress_size, 1)
+        if info.compress_type != zipfile.ZIP_STORED
+        else info.file_size != info.compress_size
+    ):
+        raise _Refused(
+            f"{where}: array {name!r} declares {info.file_size} bytes ({info.compress_size} compressed) "
+            f"in a file of {disk_size} bytes: corrupt"
+        )
+    with zf.open(info) as f:
+        version = npy_format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = npy_format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, fortran, dtype = npy_format.read_array_header_2_0(f)
+        else:
+            raise _Refused(f"{where}: array {name!r} has the unsupported .npy version {version}")
+        if dtype.hasobject:
+            raise _Refused(
+                f"{where}: array {name!r} holds Python objects (dtype {dtype}), which only pickle can "
+                "load; refused (files from elsewhere are loaded without pickle)"
+            )
+        count = math.prod(shape)
+        nbytes = count * dtype.itemsize
+        header = f.tell()
+        if header + nbytes != info.file_size:
+            raise _Refused(
+                f"{where}: array {name!r} declares shape {shape} of {dtype} ({nbytes} bytes) but its "
+                f"entry holds {info.file_size - header} bytes: corrupt or truncated"
+            )
+        data = f.read(nbytes)
+        f.read()  # to the end, so that the CRC is checked
+    if len(data) != nbytes:
+        raise _Refused(f"{where}: array {name!r} is truncated ({len(data)} of {nbytes} bytes)")
+    if dtype.itemsize == 0:
+        return np.zeros(shape, dtype=dtype)
+    arr = np.frombuffer(data, dtype=dtype, count=count)
+    return arr.reshape(shape, order="F" if fortran else "C").copy()
+
+
+def read_npz(
+    path: str | os.PathLike, names: Collection[str] | None = None, what: str = "an .npz archive"
+) -> dict[str, np.ndarray]:
+    """Read the arrays of an ``.npz`` file safely (module docstring): ``{name: array}``.
+
+    Parameters
+    ----------
+    path : path-like
+    names : collection of str, optional
+        read only these arrays (the others are not read); default all
+    what : str
+        what the file should be, for messages (e.g. ``"a PPO rider file"``)
+
+    Raises
+    ------
+    FileNotFoundError
+        if ``path`` does not exist.
+    ValueError
+        naming the file: a folder, an empty file, not a zip archive, corrupt or truncated (CRC
+        or size mismatch), an entry that is not an ``.npy`` array, an object array, or an array
+        whose header declares more data than its entry holds.
+    """
+    path = Path(path)
+    where = str(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {where!r}")
+    if path.is_dir():
+        raise ValueError(f"{where} is a folder, expected {what}")
+    disk_size = path.stat().st_size
+    if disk_size == 0:
+        raise ValueError(f"{where} is empty (0 bytes), expected {what}")
+    out: dict[str, np.ndarray] = {}
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                if not info.filename.endswith(".npy"):
+                    raise _Refused(f"{where}: entry {info.filename!r} is not an .npy array")
+                name = info.filename[: -len(".npy")]
+                if names is None or name in names:
+                    out[name] = _read_member(zf, info, disk_size, where)
+    except _Refused:
+        raise
+    except (
+        zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError, struct.error,
+        NotImplementedError, RuntimeError, UnicodeDecodeError, OverflowError,
+    ) as exc:  # fmt: skip
+        raise ValueError(f"{where} is not {what} (not a readable .npz archive: {exc})") from None
+    return out

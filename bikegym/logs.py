@@ -30,7 +30,9 @@ Files:
   followed by the metadata as JSON, second line the column names, then one row per sample
   written with ``%.17g`` (every float64 round-trips exactly).
 * NPZ (:meth:`RunLog.save_npz`, :meth:`RunLog.load_npz`): one array per column plus
-  ``__metadata__``, the JSON string; loaded without pickle.
+  ``__metadata__``, the JSON string; loaded without pickle by :func:`bikegym.files.read_npz`
+  (an object array, a corrupt archive or a header declaring more data than the file holds is a
+  ``ValueError`` naming the file).
 
 :meth:`RunLog.save` and :meth:`RunLog.load` choose by the suffix (``.csv`` or ``.npz``). Files
 are written atomically (temporary file, then ``os.replace``).
@@ -53,7 +55,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .files import write_bytes_atomic
+from .files import read_npz, write_bytes_atomic
 
 __all__ = ["RunLog", "COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
 
@@ -105,9 +107,16 @@ def _check_column(name: str, values: ArrayLike) -> NDArray[np.float64]:
     arr = np.array(arr, dtype=np.float64)
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise ValueError(f"RunLog column {name!r} must be finite; row {bad} is {arr[bad]!r}")
+        raise ValueError(f"RunLog column {name!r} must be finite; row {bad} is {float(arr[bad])}")
     arr.setflags(write=False)
     return arr
+
+
+def _check_file(path: Path, what: str) -> None:
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {str(path)!r}")
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, expected {what}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -219,10 +228,17 @@ class RunLog:
     def from_csv(cls, path: str | os.PathLike) -> RunLog:
         """Read a log written by :meth:`to_csv` (validated as on construction)."""
         path = Path(path)
-        with open(path, encoding="utf-8") as f:
-            first = f.readline()
-            header = f.readline().strip()
-            body = f.read()
+        _check_file(path, "a bikegym run log (CSV)")
+        try:
+            with open(path, encoding="utf-8-sig") as f:  # a byte-order mark is skipped
+                first = f.readline()
+                header = f.readline().strip()
+                body = f.read()
+        except UnicodeDecodeError as exc:
+            raise ValueError(
+                f"{path}: not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}), "
+                "expected a bikegym run log (CSV)"
+            ) from None
         if not first.startswith(_MAGIC):
             raise ValueError(f"{path}: not a bikegym run log (first line must start with {_MAGIC.strip()!r})")
         try:
@@ -258,12 +274,21 @@ class RunLog:
     @classmethod
     def load_npz(cls, path: str | os.PathLike) -> RunLog:
         """Read a log written by :meth:`save_npz` (without pickle; validated)."""
-        with np.load(Path(path), allow_pickle=False) as npz:
-            if "__metadata__" not in npz.files:
-                raise ValueError(f"{path}: not a bikegym run log (no '__metadata__' entry)")
-            metadata = json.loads(str(npz["__metadata__"]))
-            columns = {name: npz[name] for name in npz.files if name != "__metadata__"}
-        return cls(columns, metadata)
+        arrays = read_npz(path, what="a bikegym run log (.npz)")
+        if "__metadata__" not in arrays:
+            raise ValueError(
+                f"{path}: not a bikegym run log (no '__metadata__' entry); it has {sorted(arrays)}"
+            )
+        meta = arrays.pop("__metadata__")
+        if meta.shape != () or meta.dtype.kind != "U":
+            raise ValueError(
+                f"{path}: '__metadata__' must be a JSON string, got {meta.dtype} of shape {meta.shape}"
+            )
+        try:
+            metadata = json.loads(str(meta))
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path}: '__metadata__' is not valid JSON: {err}") from None
+        return cls(arrays, metadata)
 
     # -- by suffix ------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
@@ -277,7 +302,7 @@ class RunLog:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> RunLog:
-        """:meth:`from_csv` for ``.csv``, :meth:`load_npz` for ``.npz``."""
+        """:meth:`from_csv` for ``.csv``, :meth:`load_npz` for ``.npz`` (the suffix in any case)."""
         suffix = Path(path).suffix.lower()
         if suffix == ".csv":
             return cls.from_csv(path)

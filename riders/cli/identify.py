@@ -4,10 +4,14 @@
 LOG is a bikegym RunLog (CSV or .npz) or any CSV/.npz with the columns t, phi, delta, w
 (s, rad, rad, N) and optionally v (m/s, used as the speed unless --speed is given). Prints the
 FIR VAFs, the reduction path and the reduced model; --json writes all of it (see
-docs/identification.md). Examples::
+docs/identification.md).
 
-    python eval/identify.py run.csv --speed 4.25
-    python eval/identify.py run.npz --json result.json --estimate-delay
+Exit status: 0 on success; 1 if the full model's VAF is below the --threshold (the gains are
+then printed but are no identification); 2 on bad input (one line on stderr).
+
+examples:
+  python eval/identify.py run.csv --speed 4.25
+  python eval/identify.py run.npz --json result.json --estimate-delay
 """
 
 from __future__ import annotations
@@ -24,7 +28,10 @@ def main(argv: list[str] | None = None) -> int:
         "log", metavar="LOG", help="the run: RunLog CSV or .npz (columns t, phi, delta, w; optional v)"
     )
     parser.add_argument(
-        "--speed", type=float, default=None, help="forward speed [m/s] (default: mean of the log's v)"
+        "--speed",
+        type=float,
+        default=None,
+        help="forward speed [m/s], in (0, 30] (default: the mean of the log's v)",
     )
     parser.add_argument(
         "--bicycle",
@@ -35,7 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--json", metavar="OUT", default=None, help="write the result as JSON to OUT (atomically)"
     )
-    parser.add_argument("--taps", type=int, default=768, help="FIR length in samples (default: 768)")
+    parser.add_argument(
+        "--taps",
+        type=int,
+        default=768,
+        help="FIR length in samples, at most half the run's samples less |--first-lag| (default: 768)",
+    )
     parser.add_argument(
         "--first-lag",
         type=int,
@@ -46,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         "--smoothing",
         default="output",
         choices=("output", "coefficients", "none"),
-        help="zero-phase smoothing of the FIR outputs (paper) or coefficients (original code)",
+        help="zero-phase smoothing of the FIR outputs (paper) or coefficients (original code) "
+        "(default: output)",
     )
     parser.add_argument("--filter-order", type=int, default=8, help="Butterworth order (default: 8)")
     parser.add_argument(
@@ -56,23 +69,32 @@ def main(argv: list[str] | None = None) -> int:
         "--criterion",
         default=None,
         choices=("paper", "fir"),
-        help="gray-box criterion: eq. 19 as printed, or FIR-consistent (default: the library default)",
+        help="gray-box criterion: eq. 19 as printed, or FIR-consistent (default: fir)",
     )
     parser.add_argument(
         "--threshold", type=float, default=90.0, help="VAF threshold of the reduction [%%] (default: 90)"
     )
     parser.add_argument(
-        "--full-path", action="store_true", help="continue the reduction below the threshold to one gain"
+        "--full-path",
+        action="store_true",
+        help="continue the reduction below the threshold to one gain (default: off)",
     )
     parser.add_argument(
-        "--delay", type=float, default=0.0, help="fixed rider delay [s], a multiple of the sample period"
+        "--delay",
+        type=float,
+        default=0.0,
+        help="fixed rider delay [s] in [0, 0.5], a multiple of the sample period (default: 0)",
     )
     parser.add_argument(
-        "--estimate-delay", action="store_true", help="profile the reduced model over delays 0-150 ms"
+        "--estimate-delay",
+        action="store_true",
+        help="profile the reduced model over delays 0-150 ms (default: off)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random search (default: 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    prog = parser.prog
+    from bikegym.files import check_writable
     from bikegym.threads import single_threaded_blas
 
     single_threaded_blas()  # many tiny matrix operations: BLAS threads only cost time
@@ -94,17 +116,28 @@ def main(argv: list[str] | None = None) -> int:
     if args.criterion is not None:
         overrides["criterion"] = args.criterion
     try:
+        if args.json:
+            check_writable(args.json, "--json")  # before the work, not after it
         settings = IdentificationSettings(**overrides)
         result = identify(
             args.log, speed=args.speed, bicycle=args.bicycle, settings=settings, progress=not args.no_progress
         )
-    except (ValueError, TypeError, FileNotFoundError, RuntimeError) as exc:
-        print(f"identify.py: error: {exc}", file=sys.stderr)
+        print(result.summary())
+        if args.json:
+            path = write_json(result.to_json(), args.json)
+            print(f"\nwrote {path}")
+    except (ValueError, TypeError, OSError, RuntimeError) as exc:
+        message = str(exc).replace("\n", " ")
+        if isinstance(exc, OSError) and exc.filename is not None:
+            message = f"{exc.filename}: {exc.strerror or exc}"
+        print(f"{prog}: error: {message}", file=sys.stderr)
         return 2
-    print(result.summary())
-    if args.json:
-        path = write_json(result.to_json(), args.json)
-        print(f"\nwrote {path}")
+    if result.reduction.full_below_threshold:
+        print(
+            f"\n{prog}: the full model's VAF {result.full.vaf:.10g} % is below the threshold "
+            f"{result.reduction.threshold:g} %: these gains are no identification (exit status 1)"
+        )
+        return 1
     return 0
 
 

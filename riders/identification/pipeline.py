@@ -36,7 +36,7 @@ from .filtering import PAPER_CUTOFF, PAPER_ORDER, lowpass_zero_phase
 from .fir import FIRMethod, FIRModel, FIRProjector, estimate_fir, fir_remnant, fir_simulate
 from .graybox import GrayBoxFit, GrayBoxProblem, SampledLoop, fit_graybox
 from .metrics import vaf
-from .prepare import PreparedRun, Run, as_run, check_perturbed, prepare
+from .prepare import PreparedRun, Run, as_run, check_perturbed, check_responds, prepare
 from .reduction import ReductionPath, backward_reduction
 
 __all__ = ["IdentificationSettings", "FIRResult", "IdentificationResult", "identify", "write_json"]
@@ -341,17 +341,56 @@ class IdentificationResult:
         return "\n".join(lines)
 
 
+#: Forward speeds [m/s] a run can be identified at: a bicycle's (the linear Whipple model and the
+#: rider model are meant for riding speeds; the paper's runs are at 1.3-7.4 m/s).
+SPEED_RANGE = (0.0, 30.0)
+#: Longest rider delay [s] (``delay`` and ``max_delay``): human riders' are 0.1-0.3 s; each
+#: sample of delay adds a state to every simulation of the gray-box fit.
+MAX_DELAY = 0.5
+
+
 def _resolve_speed(run: Run, speed: float | None) -> float:
+    where = "speed"
     if speed is None:
         speed = run.logged_speed
+        where = f"{run.source}: the mean of the logged speed 'v'"
         if speed is None:
             raise ValueError(
                 f"{run.source}: no speed: the run has no finite 'v' column; pass speed= (--speed) in m/s"
             )
+    if isinstance(speed, bool) or not isinstance(speed, int | float | np.integer | np.floating):
+        raise ValueError(f"speed must be a number [m/s], got {speed!r}")
     speed = float(speed)
-    if not (math.isfinite(speed) and speed > 0):
-        raise ValueError(f"speed must be a positive forward speed [m/s], got {speed!r}")
+    lo, hi = SPEED_RANGE
+    if not (math.isfinite(speed) and lo < speed <= hi):
+        raise ValueError(
+            f"{where} must be a forward speed in ({lo:g}, {hi:g}] m/s (a bicycle's), got {speed:g} m/s"
+        )
     return speed
+
+
+def _check_record(run: Run, settings: IdentificationSettings) -> None:
+    """Bound the FIR length and the delays by the record, before any costly step."""
+    half = run.n // 2
+    span = settings.taps + abs(settings.first_lag)
+    if span > half:
+        limit = half - abs(settings.first_lag)
+        allowed = f"1 <= taps <= {limit}" if limit >= 1 else "none (the run is too short for this first lag)"
+        raise ValueError(
+            f"{run.source}: the FIR length of {settings.taps} taps from lag {settings.first_lag} needs a run of at "
+            f"least twice taps + |first_lag| = {2 * span} samples ({2 * span * run.dt:.2f} s); the run has "
+            f"{run.n} ({run.duration:.2f} s). Allowed here: {allowed} (taps and first lag in samples of "
+            f"{run.dt:g} s); record a longer run or use fewer taps"
+        )
+    for name in ("delay", "max_delay"):
+        value = getattr(settings, name)
+        if name == "max_delay" and not settings.estimate_delay:
+            continue
+        if value > MAX_DELAY:
+            raise ValueError(
+                f"{name} must be in [0, {MAX_DELAY:g}] s (a rider's delay; human riders' are 0.1-0.3 s), "
+                f"got {value:g} s"
+            )
 
 
 def identify(
@@ -396,12 +435,9 @@ def identify(
     run = as_run(data)
     v = _resolve_speed(run, speed)
     bike = Bicycle.from_name(bicycle) if isinstance(bicycle, str) else bicycle
-    if run.n <= settings.taps:
-        raise ValueError(
-            f"{run.source}: the run has {run.n} samples ({run.duration:.2f} s), not more than the FIR length of "
-            f"{settings.taps} taps ({settings.taps * run.dt:.2f} s); record a longer run or use fewer taps"
-        )
-    check_perturbed(run.w, settings.min_force, run.source)
+    _check_record(run, settings)
+    check_perturbed(run.w, settings.min_force, run.source, t=run.t if settings.detrend_force else None)
+    check_responds(run)
     nd0 = delay_steps(settings.delay, run.dt)
     n_delays = delay_grid(settings.max_delay, run.dt).size if settings.estimate_delay else 0
     if settings.delay_structure == "reduced":

@@ -33,6 +33,7 @@ __all__ = [
     "as_run",
     "prepare",
     "check_perturbed",
+    "check_responds",
 ]
 
 #: Columns every run must have: time [s], roll [rad], steer [rad], seat-post force [N].
@@ -40,8 +41,15 @@ REQUIRED_COLUMNS = ("t", "phi", "delta", "w")
 #: Columns used when present: forward speed [m/s] (NaN entries are ignored).
 OPTIONAL_COLUMNS = ("v",)
 
+#: Unit of each column, for messages.
+COLUMN_UNITS = {"t": "s", "phi": "rad", "delta": "rad", "w": "N", "v": "m/s"}
+
 #: Largest allowed deviation of a time step from the median step, as a fraction of the step.
 SAMPLING_RTOL = 1e-3
+
+#: Smallest standard deviation [rad] of ``phi`` and ``delta`` (after the mean) of a run that
+#: responds to anything; a constant angle has nothing to identify.
+MIN_ANGLE_STD = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,9 +135,22 @@ class PreparedRun:
 
 def _column(name: str, value: ArrayLike, source: str) -> NDArray[np.float64]:
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
     except (TypeError, ValueError):
         raise ValueError(f"{source}: column {name!r} must be numeric, got {value!r:.80}") from None
+    if raw.dtype.kind == "c":
+        raise ValueError(
+            f"{source}: column {name!r} holds complex numbers ({raw.dtype}); a run's signals are real "
+            "(its imaginary part would be dropped)"
+        )
+    if raw.dtype.kind == "b":
+        raise ValueError(
+            f"{source}: column {name!r} holds booleans; it must hold numbers in "
+            f"{COLUMN_UNITS.get(name, 'SI units')} (True would become 1)"
+        )
+    if raw.dtype.kind not in "fiu":
+        raise ValueError(f"{source}: column {name!r} must be numeric, got dtype {raw.dtype} ({value!r:.80})")
+    arr = np.asarray(raw, dtype=float)
     if arr.ndim != 1:
         raise ValueError(f"{source}: column {name!r} must be one-dimensional, got shape {arr.shape}")
     return arr
@@ -181,32 +202,43 @@ def run_from_arrays(
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise ValueError(
-                f"{source}: required column {name!r} has the non-finite value {arr[bad[0]]!r} at row "
+                f"{source}: required column {name!r} has the non-finite value {float(arr[bad[0]])} at row "
                 f"{bad[0]} (0-based sample index; {bad.size} such rows)"
             )
     steps = np.diff(cols["t"])
     dt = float(np.median(steps))
     if not dt > 0:
-        raise ValueError(f"{source}: time 't' must increase; the median step is {dt!r} s")
+        raise ValueError(f"{source}: time 't' must increase; the median step is {dt} s")
     off = np.flatnonzero(np.abs(steps - dt) > SAMPLING_RTOL * dt)
     if off.size:
         k = int(off[0])
         raise ValueError(
-            f"{source}: the run is not uniformly sampled: t[{k + 1}] - t[{k}] = {steps[k]!r} s but the "
-            f"median step is {dt!r} s (allowed deviation {SAMPLING_RTOL:g} of a step; {off.size} bad steps)"
+            f"{source}: the run is not uniformly sampled: t[{k + 1}] - t[{k}] = {float(steps[k])} s but the "
+            f"median step is {dt} s (allowed deviation {SAMPLING_RTOL:g} of a step; {off.size} bad steps)"
         )
     return Run(cols["t"], cols["phi"], cols["delta"], cols["w"], vv, source)
 
 
-def _read_csv(path: str) -> dict[str, NDArray[np.float64]]:
-    with open(path, newline="") as fh:
-        lines = [
-            (i + 1, line) for i, line in enumerate(fh) if line.strip() and not line.lstrip().startswith("#")
-        ]
+def _read_csv(path: str) -> tuple[list[str], dict[str, NDArray[np.float64]]]:
+    """The header and the wanted columns of a CSV file (UTF-8, with or without a byte-order mark)."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            lines = [
+                (i + 1, line)
+                for i, line in enumerate(fh)
+                if line.strip() and not line.lstrip().startswith("#")
+            ]
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{path}: not a UTF-8 text CSV file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+            f"expected a CSV run file with the columns {list(REQUIRED_COLUMNS)} (or an .npz)"
+        ) from None
     if not lines:
         raise ValueError(
             f"{path}: empty file, expected a header line with the columns {list(REQUIRED_COLUMNS)}"
         )
+    if any("\0" in line for _, line in lines):
+        raise ValueError(f"{path}: holds NUL bytes: a binary file, not a CSV run file")
     reader = csv.reader([line for _, line in lines])
     header = [h.strip() for h in next(reader)]
     if len(set(header)) != len(header):
@@ -225,15 +257,16 @@ def _read_csv(path: str) -> dict[str, NDArray[np.float64]]:
                 raise ValueError(
                     f"{path}, line {lineno}: column {h!r} holds {text!r}, not a number"
                 ) from None
-    return {h: np.asarray(vals, dtype=float) for h, vals in data.items()}
+    return header, {h: np.asarray(vals, dtype=float) for h, vals in data.items()}
 
 
-def _read_npz(path: str) -> dict[str, NDArray[np.float64]]:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k]) for k in z.files if k in REQUIRED_COLUMNS + OPTIONAL_COLUMNS}
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not a readable .npz archive ({exc})") from None
+def _read_npz(path: str) -> tuple[list[str], dict[str, NDArray]]:
+    """The entry names and the wanted arrays of an ``.npz`` (:func:`bikegym.files.read_npz`: no pickle)."""
+    from bikegym.files import read_npz
+
+    arrays = read_npz(path, what="an .npz run file")
+    names = sorted(arrays)
+    return names, {k: v for k, v in arrays.items() if k in REQUIRED_COLUMNS + OPTIONAL_COLUMNS}
 
 
 def load_run(path: str | os.PathLike[str]) -> Run:
@@ -243,7 +276,9 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     ----------
     path : str or path-like
         a :class:`bikegym.logs.RunLog` file or any file with the columns ``t, phi, delta, w``
-        (s, rad, rad, N) and optionally ``v`` (m/s); other columns are ignored.
+        (s, rad, rad, N) and optionally ``v`` (m/s); other columns are ignored. A name ending in
+        ``.npz`` (in any case) is read as an ``.npz`` archive (without pickle), anything else as
+        CSV (UTF-8, a byte-order mark allowed).
 
     Returns
     -------
@@ -254,17 +289,23 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     FileNotFoundError
         if ``path`` does not exist.
     ValueError
-        if the file is malformed (naming the line), a required column is missing, or the data
+        naming the file, if it is a folder, empty, binary or corrupt, not UTF-8 text, malformed
+        (naming the line), lacks a required column (listing the columns it has), or the data
         fail :func:`run_from_arrays`.
     """
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"no such run file: {path!r}")
-    cols = _read_npz(path) if path.endswith(".npz") else _read_csv(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path} is a folder, expected a run file (CSV or .npz)")
+    try:
+        header, cols = _read_npz(path) if path.lower().endswith(".npz") else _read_csv(path)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     missing = [c for c in REQUIRED_COLUMNS if c not in cols]
     if missing:
         raise ValueError(
-            f"{path}: missing required column(s) {missing}; found {sorted(cols)} "
+            f"{path}: missing required column(s) {missing}; the file has {header} "
             f"(a run needs {list(REQUIRED_COLUMNS)}, optionally 'v')"
         )
     return run_from_arrays(*(cols[c] for c in REQUIRED_COLUMNS), v=cols.get("v"), source=path)
@@ -298,14 +339,48 @@ def as_run(data: Any) -> Run:
     return run_from_arrays(*(get(c) for c in REQUIRED_COLUMNS), v=get("v", None), source=type(data).__name__)
 
 
-def check_perturbed(w: ArrayLike, min_force: float = 1.0, source: str = "run") -> None:
-    """Raise ``ValueError`` unless the peak ``|w|`` reaches ``min_force`` [N]: an unperturbed run."""
-    peak = float(np.max(np.abs(np.asarray(w, dtype=float)))) if np.size(w) else 0.0
+def check_perturbed(
+    w: ArrayLike, min_force: float = 1.0, source: str = "run", t: ArrayLike | None = None
+) -> None:
+    """Raise ``ValueError`` unless the force ``w`` [N] perturbs the run by at least ``min_force`` [N].
+
+    The peak ``|w|`` must reach ``min_force``; with the sample times ``t`` [s], so must the peak of
+    ``w`` less its least-squares line, which :func:`prepare` removes: a constant or ramp force
+    (a drift, not a perturbation) would be detrended to zero and leave nothing to identify.
+    """
+    w = np.asarray(w, dtype=float)
+    peak = float(np.max(np.abs(w))) if w.size else 0.0
     if not peak >= min_force:
         raise ValueError(
             f"{source}: the run is unperturbed: the peak lateral force |w| is {peak:.3g} N, below the "
             f"{min_force:g} N needed to identify anything (is the perturbation switched on?)"
         )
+    if t is not None and w.size > 1:
+        tt = np.asarray(t, dtype=float)
+        slope, offset = np.polyfit(tt - tt[0], w, 1)
+        rest = float(np.max(np.abs(w - (offset + slope * (tt - tt[0])))))
+        if not rest >= min_force:
+            raise ValueError(
+                f"{source}: the run is unperturbed: the lateral force w is a constant or a ramp "
+                f"({offset:.3g} N + {slope:.3g} N/s t); less that line, which the preparation removes as "
+                f"drift, its peak is {rest:.3g} N, below the {min_force:g} N needed to identify anything"
+            )
+
+
+def check_responds(run: Run) -> None:
+    """Raise ``ValueError`` if ``phi`` or ``delta`` is constant: a run with no response to identify.
+
+    A constant angle (within :data:`MIN_ANGLE_STD` rad) has zero variance once its mean is
+    removed, so every VAF of it would be meaningless (0/0).
+    """
+    for name in ("phi", "delta"):
+        x = getattr(run, name)
+        std = float(np.std(x - x.mean()))
+        if not std >= MIN_ANGLE_STD:
+            raise ValueError(
+                f"{run.source}: column {name!r} is constant ({float(x[0]):.6g} rad, standard deviation "
+                f"{std:.3g} rad): the run has no {'roll' if name == 'phi' else 'steer'} response to identify"
+            )
 
 
 def prepare(run: Run, subtract_mean: bool = True, detrend_force: bool = True) -> PreparedRun:
