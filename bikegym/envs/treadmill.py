@@ -12,7 +12,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from .. import __version__
-from ..bicycle import Bicycle
+from ..bicycle import Bicycle, BicycleParameters
 from ..logs import RunLog
 from .config import (
     NOISE_CHUNK,
@@ -25,6 +25,7 @@ from .config import (
     reset_pulses,
 )
 from .dynamics import PHYSICS_DT, ModelCache, front_contact, transition
+from .physics import NonlinearSingle, resolve_model
 from .render import HumanViewer, render_frame
 from .rewards import episode_end, reward_terms, weighted_reward
 
@@ -75,6 +76,15 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     model is discretised by zero-order hold once per speed (:func:`bikegym.envs.discrete_model`,
     cached). A control step of ``dt`` runs ``dt / physics_dt`` physics steps with the same torque.
     The seat-post force is held over each physics step at its value at the step's midpoint.
+
+    With ``model="nonlinear"`` the bicycle is the nonlinear Whipple-Carvallo model
+    (:mod:`bikegym.nonlinear`, ``docs/nonlinear.md``) of ``bicycle`` given as
+    :class:`bikegym.BicycleParameters` or a name (default: the Table 6 parameters), integrated
+    by classical RK4 at the physics rate with the inputs held, the rear wheel's rate held at
+    ``v / rR`` (the rider pedals to keep pace with the belt); heading and lateral positions
+    come from its kinematics. Observations, info, rewards, end conditions and the RunLog are
+    the same; a steer beyond 90 deg counts as a fall, ``max_roll`` must be at most 80 deg
+    (:mod:`bikegym.envs.physics`). ``env.unwrapped.physics_model`` names the model.
 
     ## Action Space
 
@@ -171,6 +181,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         alive_reward=1.0, lateral_reward=0.5, heading_reward=0.5, effort_reward=0.1,
         record=False,               # keep the 200 Hz RunLog of the episode: env.unwrapped.run_log()
         render_mode=None,           # "rgb_array" or "human"
+        model="linear",             # or "nonlinear" (bicycle then BicycleParameters or a name)
     )
     obs, info = env.reset(seed=0, options={"speed": 5.0, "pulses": [(1.0, 0.2, 250.0)]})
     ```
@@ -207,7 +218,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def __init__(
         self,
-        bicycle: Bicycle | str | None = None,
+        bicycle: Bicycle | BicycleParameters | str | None = None,
         speed: float | tuple[float, float] = 4.3,
         dt: float = PHYSICS_DT,
         belt_width: float = 1.0,
@@ -226,7 +237,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         effort_reward: float = 0.1,
         record: bool = False,
         render_mode: str | None = None,
+        model: str = "linear",
     ) -> None:
+        bicycle, nonlinear = resolve_model(model, bicycle)
         self.config = cfg = TreadmillConfig.from_kwargs(
             bicycle=bicycle, speed=speed, dt=dt, belt_width=belt_width, max_torque=max_torque,
             max_roll=max_roll, terminate_off_belt=terminate_off_belt, pulses=pulses,
@@ -239,7 +252,10 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
         self.render_mode = render_mode
+        self.physics_model = model
+        self._nl = None if nonlinear is None else NonlinearSingle(nonlinear, cfg.physics_dt, cfg.max_roll)
         self.bicycle = cfg.bicycle
+        self.nonlinear = nonlinear
         self.dt = cfg.dt
         self.metadata = {
             **self.metadata,
@@ -277,6 +293,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         Ad, BT, Bw = self._models.get([self.v])
         self._A, self._bT, self._bw = Ad[0].tolist(), BT[0].tolist(), Bw[0].tolist()
         self._x = list(start.x0)
+        if self._nl is not None:
+            self._nl.reset(self.v, self._x)
+        self._yq_rows: list[float] = []
         self._k = 0
         self._track = start.track
         self._load_pulse()
@@ -310,6 +329,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         A, bT, bw = self._A, self._bT, self._bw
         x, k = self._x, self._k
         rows = self._rows if self.record else None
+        nl = self._nl
         w_sum = 0.0
         for _ in range(cfg.n_sub):
             if k >= self._pend:
@@ -325,13 +345,17 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 w = 0.0
             if rows is not None:
                 rows.append((k, *x, w, T))
-            x = transition(A, bT, bw, x, T, w)
+                if nl is not None:
+                    self._yq_rows.append(nl.front(x))
+            x = transition(A, bT, bw, x, T, w) if nl is None else nl.step(x, T, w)
             w_sum = w_sum + w
             k += 1
         self._x, self._k = x, k
         self._w_last, self._T_last = w_sum / cfg.n_sub, T
         phi, _, _, _, psi, y_P = x
-        y_Q = y_P + self._k_psi * psi + self._k_delta * x[1]
+        y_Q = y_P + self._k_psi * psi + self._k_delta * x[1] if nl is None else nl.front(x)
+        if nl is not None:  # steer beyond the nonlinear model's range counts as a fall
+            phi = nl.roll_for_end(x)
         terminated, fallen, off_belt = episode_end(
             phi, y_P, y_Q, cfg.max_roll, cfg.belt_width, cfg.terminate_off_belt
         )
@@ -352,6 +376,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # -- observation and info ---------------------------------------------------------------------
     def _front(self) -> float:
         x = self._x
+        if self._nl is not None:
+            return self._nl.front(x)
         return x[5] + self._k_psi * x[4] + self._k_delta * x[1]
 
     def _observe(self, y_Q: float | None = None) -> NDArray[np.float32]:
@@ -416,6 +442,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "episode": self._episode,
             "rider": None,
             "env": ENV_ID,
+            "model": self.physics_model,
             "bikegym_version": __version__,
             "dt": cfg.dt,
             "physics_dt": cfg.physics_dt,
@@ -433,7 +460,11 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "delta_dot": delta_dot,
             "psi": psi,
             "y_P": y_P,
-            "y_Q": y_P + self._k_psi * psi + self._k_delta * delta,
+            "y_Q": (
+                y_P + self._k_psi * psi + self._k_delta * delta
+                if self._nl is None
+                else np.array(self._yq_rows)
+            ),
             "w": data[:, 7],
             "T_delta": data[:, 8],
         }

@@ -13,7 +13,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from ..bicycle import Bicycle
+from ..bicycle import Bicycle, BicycleParameters
 from .config import (
     NOISE_CHUNK,
     OBS_NAMES,
@@ -25,6 +25,7 @@ from .config import (
 )
 from .dynamics import BatchModel, ModelCache, front_contact, transition_batch
 from .perturbations import PulseDistribution, PulseTrack, validate_pulses
+from .physics import NonlinearBatch, resolve_model
 from .render import render_frame
 from .rewards import episode_end, reward_terms, weighted_reward
 
@@ -124,7 +125,8 @@ class TreadmillVectorEnv(VectorEnv):
         max_episode_steps: int | None = 12000,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
-        bicycle: Bicycle | str | None = None,
+        bicycle: Bicycle | BicycleParameters | str | None = None,
+        model: str = "linear",
         **kwargs: Any,
     ) -> None:
         if "record" in kwargs:
@@ -154,8 +156,11 @@ class TreadmillVectorEnv(VectorEnv):
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
+        bicycle, nonlinear = resolve_model(model, bicycle)
         self.config = cfg = TreadmillConfig.from_kwargs(bicycle=bicycle, **kwargs)
         self.num_envs = n = int(num_envs)
+        self.physics_model = model
+        self._nl = None if nonlinear is None else NonlinearBatch(nonlinear, n, cfg.physics_dt, cfg.max_roll)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.autoreset_mode = autoreset_mode
         self.metadata = {
@@ -165,6 +170,7 @@ class TreadmillVectorEnv(VectorEnv):
         }
         self.render_mode = render_mode
         self.bicycle = cfg.bicycle
+        self.nonlinear = nonlinear
         self.dt = cfg.dt
         self.physics_dt = cfg.physics_dt
         self.single_action_space = spaces.Box(-cfg.max_torque, cfg.max_torque, shape=(1,), dtype=np.float32)
@@ -369,6 +375,8 @@ class TreadmillVectorEnv(VectorEnv):
             x = self._x.copy()
             x[:, idx] = x0.T
             self._x = x
+            if self._nl is not None:
+                self._nl.reset(idx, self._v[idx], x0)
             self._w_last = self._w_last.copy()
             self._T_last = self._T_last.copy()
             self._w_last[idx] = 0.0
@@ -423,16 +431,19 @@ class TreadmillVectorEnv(VectorEnv):
         bound = cfg.max_torque
         T = np.minimum(np.maximum(requested, -bound), bound)  # = clip, without its overhead
         x = self._x
+        nl = self._nl
         w_sum = None
         for _ in range(cfg.n_sub):
             w = self._force()
-            x = transition_batch(self._model, x, T, w)
+            x = transition_batch(self._model, x, T, w) if nl is None else nl.step(x, T, w)
             if w is not None:
                 w_sum = w if w_sum is None else w_sum + w
             self._G += 1
         w_mean = np.zeros(self.num_envs) if w_sum is None else w_sum / cfg.n_sub
         if any_waiting:  # the reset sub-envs did not step: their state is the initial one
             x[:, resetting] = x0.T
+            if nl is not None:
+                nl.reset(resetting, self._v[resetting], x0)
             w_mean[resetting] = 0.0
             T[resetting] = 0.0
         steps = self._steps + 1
@@ -441,7 +452,9 @@ class TreadmillVectorEnv(VectorEnv):
         self._x, self._steps = x, steps
         self._w_last, self._T_last = w_mean, T
         phi, delta, _, _, psi, y_P = x
-        y_Q = y_P + self._k_psi * psi + self._k_delta * delta
+        y_Q = y_P + self._k_psi * psi + self._k_delta * delta if nl is None else nl.front(x)
+        if nl is not None:  # steer beyond the nonlinear model's range counts as a fall
+            phi = nl.roll_for_end(x)
         terminated, fallen, off_belt = episode_end(
             phi, y_P, y_Q, cfg.max_roll, cfg.belt_width, cfg.terminate_off_belt
         )
@@ -522,6 +535,8 @@ class TreadmillVectorEnv(VectorEnv):
     # -- observation and info ---------------------------------------------------------------------
     def _front(self) -> NDArray:
         x = self._x
+        if self._nl is not None:
+            return self._nl.front(x)
         return x[5] + self._k_psi * x[4] + self._k_delta * x[1]
 
     def _observe(self, idx: NDArray | None = None, y_Q: NDArray | None = None) -> NDArray[np.float32]:

@@ -43,8 +43,9 @@ __all__ = ["STATE_NAMES", "NEWTON_ITERATIONS", "kernels", "numba_available"]
 
 STATE_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "x_P", "omega")
 #: Newton iterations for the pitch at each evaluation (quadratic convergence from a warm start:
-#: within one physics step the pitch changes by less than 1e-3 rad, solved to round-off in two).
-NEWTON_ITERATIONS = 2
+#: within one physics step the pitch changes by less than 1e-3 rad, solved to round-off in two;
+#: the third covers violent motion).
+NEWTON_ITERATIONS = 3
 
 
 def pitch(p, q4, q7, q5):
@@ -156,11 +157,19 @@ def _step_batch_loop(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw):  # compiled by numb
     return res
 
 
+def _front_batch_loop(p, phi, delta, psi, y_P, q5):  # compiled by numba only
+    n = phi.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = front_lateral(p, phi[i], delta[i], psi[i], y_P[i], q5[i])
+    return out
+
+
 _GENERATED = (
     _g.constraint, _g.dynamics, _g.holonomic, _g.contact, _g.energy, _g.dependent, _g.dependent_speeds,
     _g.accelerations_coast, _g.accelerations_hold,
 )  # fmt: skip
-_KERNELS = (pitch, rhs, rk4, step, front_lateral, _step_batch_loop)
+_KERNELS = (pitch, rhs, rk4, step, front_lateral, _step_batch_loop, _front_batch_loop)
 _cache: dict[str, Any] = {}
 
 
@@ -178,7 +187,8 @@ def kernels(backend: str = "auto") -> types.SimpleNamespace:
 
     Returns a namespace with ``step`` (floats or arrays), ``step_batch(p, hold, dt, n_sub, Y,
     Q5, T4, T7, Fw)`` (in place on ``Y`` (8, N) and ``Q5`` (N,), returns residuals (N,)),
-    ``pitch``, ``rhs``, ``front_lateral`` and ``backend`` (the name). The numba kernels are
+    ``pitch``, ``rhs``, ``front_lateral`` (floats or arrays), ``front_batch`` (arrays) and
+    ``backend`` (the name). The numba kernels are
     compiled at first use and cached on disk.
     """
     if backend == "auto":
@@ -190,7 +200,7 @@ def kernels(backend: str = "auto") -> types.SimpleNamespace:
     if backend == "numpy":
         ns = types.SimpleNamespace(
             backend="numpy", step=step, step_batch=step_batch_numpy, pitch=pitch, rhs=rhs,
-            front_lateral=front_lateral,
+            front_lateral=front_lateral, front_batch=front_lateral,
         )  # fmt: skip
     else:
         if not numba_available():
@@ -207,7 +217,7 @@ def kernels(backend: str = "auto") -> types.SimpleNamespace:
             glob[f.__name__] = numba.njit(cache=True, error_model="numpy")(clone)
         ns = types.SimpleNamespace(
             backend="numba", step=glob["step"], step_batch=glob["_step_batch_loop"], pitch=glob["pitch"],
-            rhs=glob["rhs"], front_lateral=glob["front_lateral"],
+            rhs=glob["rhs"], front_lateral=glob["front_lateral"], front_batch=glob["_front_batch_loop"],
         )  # fmt: skip
     _cache[backend] = ns
     return ns
