@@ -49,7 +49,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -57,7 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bikegym.files import atomic_path
+from bikegym.files import atomic_path, read_npz
 
 from .base import OBS_DIM, Rider, needs_fresh_rows
 from .rl.lag import NeuromuscularLag
@@ -128,29 +127,68 @@ def save_rider_file(
     return path
 
 
+#: Largest ``torque_scale`` [N m] a rider file may declare (a human steers with a few N m; the
+#: env's default ``max_torque`` is 50 N m).
+MAX_TORQUE_SCALE = 1000.0
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str) -> None:
+    """Check a rider file's ``meta`` and arrays; every error names ``where`` and the field."""
+
     def bad(msg: str) -> ValueError:
         return ValueError(f"{where} is not a valid PPO rider file: {msg}")
 
+    def number(key: str, ok: Any, expected: str) -> float:
+        value = meta[key]
+        if not _is_number(value) or not math.isfinite(value) or not ok(value):
+            raise bad(f"meta {key!r} must be {expected}, got {value!r}")
+        return float(value)
+
     if meta.get("format") != FORMAT:
         raise bad(f"meta format is {meta.get('format')!r}, expected {FORMAT!r}")
-    if meta.get("version") != FORMAT_VERSION:
+    if meta.get("version") != FORMAT_VERSION or isinstance(meta.get("version"), bool):
         raise bad(f"format version {meta.get('version')!r} is not supported (expected {FORMAT_VERSION})")
     missing = [k for k in _REQUIRED_META if k not in meta]
     if missing:
         raise bad(f"meta lacks {missing}")
-    if meta["activation"] not in _ACTIVATIONS:
-        raise bad(f"activation {meta['activation']!r} is not one of {sorted(_ACTIVATIONS)}")
+    activation = meta["activation"]
+    if not isinstance(activation, str) or activation not in _ACTIVATIONS:
+        raise bad(f"meta 'activation' {activation!r} is not one of {sorted(_ACTIVATIONS)}")
     n = meta["n_layers"]
-    if not isinstance(n, int) or n < 1:
-        raise bad(f"n_layers must be a positive integer, got {n!r}")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise bad(f"meta 'n_layers' must be a positive integer, got {n!r}")
+    number("dt", lambda x: x > 0, "a positive control period [s]")
+    number("torque_scale", lambda x: 0 < x <= MAX_TORQUE_SCALE, f"a torque in (0, {MAX_TORQUE_SCALE:g}] N m")
+    number("clip_obs", lambda x: x > 0, "a positive bound of the normalised inputs")
+    number("epsilon", lambda x: x >= 0, "a non-negative variance offset")
+    nm = meta["neuromuscular"]
+    if nm is not None:
+        if not isinstance(nm, Mapping) or not {"wc", "zeta"} <= set(nm):
+            raise bad(f"meta 'neuromuscular' must be null or {{'wc': ..., 'zeta': ...}}, got {nm!r}")
+        for key, unit in (("wc", "a positive frequency [rad/s]"), ("zeta", "a positive damping ratio")):
+            value = nm[key]
+            if not _is_number(value) or not math.isfinite(value) or value <= 0:
+                raise bad(f"meta 'neuromuscular' {key!r} must be {unit}, got {value!r}")
+    observe_lag = meta.get("observe_lag", False)
+    if not isinstance(observe_lag, bool):
+        raise bad(f"meta 'observe_lag' must be true or false, got {observe_lag!r}")
+    if observe_lag and not nm:
+        raise bad("observe_lag needs the neuromuscular lag (meta neuromuscular is null)")
     names = ["obs_mean", "obs_var", "log_std"] + [f"{p}{i}" for i in range(n) for p in ("w", "b")]
     missing = [k for k in names if k not in arrays]
     if missing:
         raise bad(f"arrays {missing} are missing")
-    observe_lag = bool(meta.get("observe_lag", False))
-    if observe_lag and not meta["neuromuscular"]:
-        raise bad("observe_lag needs the neuromuscular lag (meta neuromuscular is null)")
+    for k in names:
+        kind = arrays[k].dtype.kind
+        if kind not in "fiu":
+            what = {"c": "complex numbers", "b": "booleans", "U": "strings", "S": "bytes", "O": "objects"}
+            raise bad(
+                f"array {k!r} must hold real numbers, got {what.get(kind, 'dtype')} ({arrays[k].dtype})"
+            )
     dim = OBS_DIM + (2 if observe_lag else 0)
     if arrays["obs_mean"].shape != (dim,) or arrays["obs_var"].shape != (dim,):
         raise bad(
@@ -168,14 +206,11 @@ def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str
         raise bad(f"log_std must have shape (1,), got {arrays['log_std'].shape}")
     for k in names:
         if not np.all(np.isfinite(arrays[k])):
-            raise bad(f"array {k} holds non-finite values")
+            raise bad(f"array {k!r} holds non-finite values")
     if not np.all(arrays["obs_var"] >= 0):
-        raise bad("obs_var holds negative values")
-    dt, scale = meta["dt"], meta["torque_scale"]
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise bad(f"dt must be a positive control period [s], got {dt!r}")
-    if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
-        raise bad(f"torque_scale must be a positive torque [N m], got {scale!r}")
+        raise bad("array 'obs_var' holds negative values")
+    if not np.all(arrays["obs_var"] + meta["epsilon"] > 0):
+        raise bad("obs_var + epsilon must be positive (it divides the inputs)")
 
 
 def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
@@ -192,17 +227,17 @@ def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"PPO rider file {str(path)!r} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: np.array(data[k]) for k in data.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-        raise ValueError(
-            f"{str(path)!r} is not a valid PPO rider file (corrupt or not an .npz archive): {exc}"
-        ) from None
+    # without pickle: an object array is refused (bikegym.files.read_npz)
+    arrays = read_npz(path, what="a valid PPO rider file")
     if "meta" not in arrays:
         raise ValueError(f"{str(path)!r} is not a valid PPO rider file: it has no 'meta' entry")
+    raw = arrays.pop("meta")
+    if raw.shape != () or raw.dtype.kind != "U":
+        raise ValueError(
+            f"{str(path)!r} is not a valid PPO rider file: 'meta' must be a JSON string, got {raw.dtype} {raw.shape}"
+        )
     try:
-        meta = json.loads(str(arrays.pop("meta")))
+        meta = json.loads(str(raw))
     except json.JSONDecodeError as exc:
         raise ValueError(
             f"{str(path)!r} is not a valid PPO rider file: its meta is not JSON ({exc})"
@@ -335,7 +370,8 @@ class PPORider(Rider):
             if not file.is_file():
                 raise FileNotFoundError(
                     f"run folder {str(path)!r} has no {RIDER_FILE} (a run writes it at each checkpoint and at the end "
-                    f"of training; riders.rl.export.export_run({str(path)!r}) makes one from model.zip)"
+                    f"of training; for a run you made yourself, riders.rl.export.export_run({str(path)!r}) makes one from "
+                    f"model.zip, which it unpickles: never for a folder from elsewhere)"
                 )
             path = file
         meta, arrays = load_rider_file(path)

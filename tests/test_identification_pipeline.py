@@ -107,7 +107,9 @@ def test_bad_runs_give_clear_errors(tmp_path):
     w[100:140] = 200 * np.sin(np.pi * np.arange(40) / 40)
     rng = np.random.default_rng(0)
     good = {"t": t, "phi": 1e-3 * rng.standard_normal(n), "delta": 1e-3 * rng.standard_normal(n), "w": w}
-    with pytest.raises(ValueError, match=r"FIR length of 768 taps .* needs a run of at least .* 1538 samples"):
+    with pytest.raises(
+        ValueError, match=r"FIR length of 768 taps .* needs a run of at least .* 1538 samples"
+    ):
         identify({k: v[:700] for k, v in good.items()}, speed=4.0)
     with pytest.raises(ValueError, match="unperturbed"):
         identify({**good, "w": np.zeros(n)}, speed=4.0)

@@ -178,7 +178,12 @@ def test_training_command_writes_a_loadable_rider_and_resumes(sb3, tmp_path, cap
     assert_allclose(ours[:, 0], config.options.torque_scale * sb3_action[:, 0], rtol=1e-5, atol=1e-5)
 
     # --resume continues the same run to a larger budget
-    assert main(["--out", str(run), "--resume", "--no-progress", "-s", "total_timesteps=5000"]) == 0
+    from riders.rl.trust import UnpicklingWarning
+
+    with pytest.warns(
+        UnpicklingWarning, match="unpickling model.zip, vecnormalize.pkl of the SB3 run folder"
+    ):
+        assert main(["--out", str(run), "--resume", "--no-progress", "-s", "total_timesteps=5000"]) == 0
     state = json.loads((run / "state.json").read_text())
     assert state["num_timesteps"] >= 5000
     assert len(json.loads((run / "command.json").read_text())) == 2
@@ -233,7 +238,10 @@ def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_ri
     assert_allclose(ours[:, 0], expected, rtol=1e-4, atol=1e-6)
     # export_run rebuilds the same rider file from model.zip and vecnormalize.pkl
     (run / "rider.npz").unlink()
-    export_run(run)
+    from riders.rl.trust import UnpicklingWarning
+
+    with pytest.warns(UnpicklingWarning, match="load only run folders you made yourself or trust"):
+        export_run(run)
     again, _ = PPORider.load(run).predict(obs, episode_start=np.ones(5, bool))
     assert_allclose(again, ours, rtol=1e-6)
 

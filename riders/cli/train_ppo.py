@@ -28,7 +28,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--env-id", default="bikegym/Treadmill-v0", help="section of the config file to read")
     parser.add_argument("--out", required=True, help="run folder to create (or to continue with --resume)")
     parser.add_argument(
-        "--resume", action="store_true", help="continue the run in --out from its latest model"
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its latest model; this unpickles the folder's model.zip "
+        "and vecnormalize.pkl, so resume only runs you made yourself (default: a new run)",
     )
     parser.add_argument(
         "-s",

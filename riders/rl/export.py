@@ -5,6 +5,10 @@ The rider file format is described in :mod:`riders.ppo`. The export reads the po
 ``ActorCriticPolicy`` with an ``MlpPolicy`` (flatten features extractor, no shared layers), and
 the observation running mean and variance of ``VecNormalize``. :func:`export_run` does it for a
 run folder's ``model.zip`` and ``vecnormalize.pkl``. Needs torch and Stable-Baselines3.
+
+Trusted folders only: ``PPO.load`` and the ``vecnormalize.pkl`` unpickle, and a crafted run folder
+runs its code when loaded (:mod:`riders.rl.trust`). Use :func:`export_run` on run folders you
+made yourself; share and load riders as ``rider.npz``, which loads without pickle.
 """
 
 from __future__ import annotations
@@ -120,8 +124,14 @@ def export_run(
     model_file: str | os.PathLike | None = None,
     vecnorm_file: str | os.PathLike | None = None,
 ) -> Path:
-    """Export ``run/model.zip`` (or ``model_file``) with its statistics to ``run/rider.npz``."""
+    """Export ``run/model.zip`` (or ``model_file``) with its statistics to ``run/rider.npz``.
+
+    **Only for run folders you made yourself or trust**: the model and the statistics are
+    unpickled, which runs any code a crafted file holds; an :class:`~riders.rl.trust.UnpicklingWarning`
+    says so each time. A rider from elsewhere should come as its ``rider.npz``.
+    """
     from .config import load_config
+    from .trust import warn_unpickling
 
     run = Path(run)
     model_path = Path(model_file) if model_file else run / MODEL_FILE
@@ -130,6 +140,7 @@ def export_run(
         if not p.is_file():
             raise FileNotFoundError(f"cannot export run {str(run)!r}: {str(p)!r} does not exist")
     config = load_config(run / "config.yaml")
+    warn_unpickling(run, [p.name for p in (model_path, stats_path) if p.is_file()])
     model = PPO.load(model_path, device="cpu")
     stats = None
     if stats_path.is_file():

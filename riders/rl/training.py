@@ -501,6 +501,9 @@ def train(
     monitor = out / (f"monitor_resumed_at_{saved_steps}.csv" if resume else "monitor.csv")
     env = make_training_env(config, monitor_file=monitor)
     if resume:
+        from .trust import warn_unpickling
+
+        warn_unpickling(out, [MODEL_FILE, VECNORM_FILE], stacklevel=2)  # trusted run folders only
         stats = VecNormalize.load(str(out / VECNORM_FILE), env.venv)
         stats.training, stats.norm_reward = True, config.normalize.reward
         env = stats
