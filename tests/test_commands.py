@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import os
 import subprocess
@@ -58,3 +59,59 @@ def test_the_wrapper_scripts_run_by_path(path):
         capture_output=True, text=True, timeout=120, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
     )  # fmt: skip
     assert proc.returncode == 0 and "usage:" in proc.stdout, proc.stderr
+
+
+class _Parsed(Exception):
+    def __init__(self, parser: argparse.ArgumentParser) -> None:
+        self.parser = parser
+
+
+def _parser(name: str, monkeypatch) -> argparse.ArgumentParser:
+    """The ArgumentParser an entry point builds (caught at its parse_args)."""
+
+    def capture(self, *args, **kwargs):
+        raise _Parsed(self)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", capture)
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", capture)
+    with pytest.raises(_Parsed) as caught:
+        _entry(name)([])
+    return caught.value.parser
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_help_names_every_default_in_percent_and_without_rest(name, monkeypatch):
+    parser = _parser(name, monkeypatch)
+    parsers = [parser] + [
+        sub for action in parser._actions if isinstance(action, argparse._SubParsersAction)
+        for sub in action.choices.values()
+    ]  # fmt: skip
+    for p in parsers:
+        text = "\n".join(filter(None, [p.description, p.epilog]))
+        assert "::" not in text, f"{name}: raw reST in --help"
+        for action in p._actions:
+            if (
+                isinstance(action, argparse._HelpAction | argparse._SubParsersAction)
+                or not action.option_strings
+            ):
+                continue
+            helptext = (action.help or "") % {"default": action.default, "prog": p.prog}
+            assert helptext, f"{name} {action.option_strings}: no help"
+            assert "fraction" not in helptext, f"{name} {action.option_strings}: use %"
+            assert "library default" not in helptext, f"{name} {action.option_strings}: name the default"
+            if action.default not in (None, False, argparse.SUPPRESS, []):
+                assert "default" in helptext, f"{name} {action.option_strings}: the default is not named"
+
+
+def test_the_named_defaults_are_the_library_defaults(monkeypatch):
+    from riders.identification import IdentificationSettings
+
+    defaults = IdentificationSettings()
+    parser = _parser("bikegym-identify", monkeypatch)
+    actions = {a.dest: a for a in parser._actions}
+    assert f"(default: {defaults.criterion})" in actions["criterion"].help
+    assert actions["taps"].default == defaults.taps and actions["threshold"].default == defaults.vaf_threshold
+    assert actions["filter_order"].default == defaults.filter_order
+    assert actions["filter_cutoff"].default == defaults.filter_cutoff
+    parser = _parser("bikegym-validate", monkeypatch)
+    assert f"(default: {defaults.criterion})" in {a.dest: a for a in parser._actions}["criterion"].help

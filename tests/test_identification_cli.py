@@ -106,3 +106,9 @@ def test_validate_one_case_noise_free(tmp_path, _run):
     (rec,) = rep["records"]
     assert rec["structure_correct"] and max(abs(e) for e in rec["relative_errors"].values()) < 1e-3
     assert np.isclose(rec["remnant_rms"], 0.0)
+
+
+def test_validate_fir_vaf_is_a_percentage(_run):
+    proc = _run("validate.py", "--fir-vaf", "0.7", "--cases", "table3-256")
+    assert proc.returncode == 2 and "--fir-vaf must be a VAF in (1, 100] %, got 0.7" in proc.stderr
+    assert "give 70 for 0.7" in proc.stderr

@@ -43,7 +43,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--episodes", type=int, default=None, help="episodes per run and rider (default 20)")
     parser.add_argument("--duration", type=float, default=None, help="episode length [s] (default 60)")
-    parser.add_argument("--seed", type=int, default=None, help="first episode seed")
+    parser.add_argument(
+        "--seed", type=int, default=None, help="first episode seed (default 3000000; --quick: the same)"
+    )
     parser.add_argument(
         "--dt", type=float, default=None, help="control period [s] of every rider (default 0.005)"
     )
@@ -52,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--terminate-off-belt", action="store_true", help="end an episode when a wheel leaves the belt"
     )
     parser.add_argument("--no-identify", action="store_true", help="skip the identification of the PPO rider")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)
 
     changes = {

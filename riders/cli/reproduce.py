@@ -1,7 +1,9 @@
 #!/usr/bin/env python
 """Reproduce Schwab et al. (2013) and validate its method: writes OUT/index.md with PNG figures.
 
-Uses only built-in defaults (no data, no training). Example::
+Uses only built-in defaults (no data, no training).
+
+examples:
 
     python eval/reproduce.py --out report/          # the full report (< 10 min on 2 cores)
     python eval/reproduce.py --out /tmp/r --quick   # a sub-minute smoke version

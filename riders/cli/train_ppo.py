@@ -25,7 +25,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--config", default=None, help="YAML file keyed by env id (default: built-in defaults)"
     )
-    parser.add_argument("--env-id", default="bikegym/Treadmill-v0", help="section of the config file to read")
+    parser.add_argument(
+        "--env-id",
+        default="bikegym/Treadmill-v0",
+        help="section of the config file to read (default: bikegym/Treadmill-v0)",
+    )
     parser.add_argument("--out", required=True, help="run folder to create (or to continue with --resume)")
     parser.add_argument(
         "--resume",

@@ -5,11 +5,13 @@ Runs the perturbation experiment in the treadmill env with each rider (the 15 Ta
 their speeds, the Table 2 full models, the speed-scheduled rider between the paper's speeds, the
 Table 5 LQR riders, a delayed rider; optionally a PPO rider), adds a remnant calibrated to a
 steer FIR VAF like the paper's, identifies each 90 s run and compares the identified gains with
-the true ones. Prints a table and a summary; --json writes every record. Examples::
+the true ones. Prints a table and a summary; --json writes every record. Exit status 1 if a
+run failed, 2 on bad input.
 
-    python eval/validate.py --cases table3 --seeds 0 1 2 --json validation.json
-    python eval/validate.py --cases table3 --seeds 0 --workers 2      # the 15 Table 3 runs
-    python eval/validate.py --noise-free --cases table3
+examples:
+  python eval/validate.py --cases table3 --seeds 0 1 2 --json validation.json
+  python eval/validate.py --cases table3 --seeds 0 --workers 2      # the 15 Table 3 runs
+  python eval/validate.py --noise-free --cases table3
 """
 
 from __future__ import annotations
@@ -33,22 +35,27 @@ def main(argv: list[str] | None = None) -> int:
         help=f"case groups from {KINDS} or case names (e.g. table3-252); default: all but ppo",
     )
     parser.add_argument(
-        "--ppo", default=None, help="PPO rider file or run folder ('pretrained' for the shipped one)"
+        "--ppo",
+        default=None,
+        help="PPO rider file or run folder ('pretrained' for the shipped one; default: none, needed by "
+        "--cases ppo)",
     )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default: 0 1 2)")
     parser.add_argument("--duration", type=float, default=90.0, help="run length [s] (default: 90)")
     parser.add_argument(
         "--fir-vaf",
         type=float,
-        default=0.70,
-        help="steer FIR VAF the remnant is calibrated to, as a fraction (default: 0.70)",
+        default=70.0,
+        help="steer FIR VAF [%%] the remnant is calibrated to, in (1, 100] (default: 70)",
     )
-    parser.add_argument("--noise-free", action="store_true", help="no remnant")
+    parser.add_argument(
+        "--noise-free", action="store_true", help="no remnant (default: a remnant for --fir-vaf)"
+    )
     parser.add_argument(
         "--criterion",
         choices=("fir", "paper"),
         default=None,
-        help="gray-box criterion (default: library default)",
+        help="gray-box criterion: FIR-consistent or eq. 19 as printed (default: fir)",
     )
     parser.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: all cores)"
@@ -61,8 +68,13 @@ def main(argv: list[str] | None = None) -> int:
     single_threaded_blas()  # many tiny matrix operations: BLAS threads only cost time
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
-    if not 0 < args.fir_vaf <= 1:
-        parser.error(f"--fir-vaf must be a fraction in (0, 1], got {args.fir_vaf}")
+    if not 1 < args.fir_vaf <= 100:
+        hint = (
+            f" (a fraction? give {100 * args.fir_vaf:g} for {args.fir_vaf:g})"
+            if 0 < args.fir_vaf <= 1
+            else ""
+        )
+        parser.error(f"--fir-vaf must be a VAF in (1, 100] %, got {args.fir_vaf:g}{hint}")
 
     from riders.identification import IdentificationSettings, write_json
     from riders.identification.validation import paper_cases, validate_runs
@@ -99,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
             seeds=args.seeds,
             settings=settings,
             duration=args.duration,
-            target_fir_vaf=None if args.noise_free else args.fir_vaf,
+            target_fir_vaf=None if args.noise_free else args.fir_vaf / 100.0,
             remnant_rms=0.0 if args.noise_free else None,
             processes=args.workers,
             progress=not args.no_progress,

@@ -329,16 +329,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m riders.rl.evaluation``: the held-out survival evaluation of a PPO rider."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument(
-        "--rider", default="pretrained", help="'pretrained', a run folder or a rider .npz file"
+        "--rider",
+        default="pretrained",
+        help="'pretrained', a run folder or a rider .npz file (default: pretrained)",
     )
     parser.add_argument("--episodes", type=int, default=100, help="episodes per speed (default 100)")
-    parser.add_argument("--speeds", type=float, nargs="+", default=list(EVAL_SPEEDS), help="speeds [m/s]")
-    parser.add_argument("--duration", type=float, default=60.0, help="episode length [s]")
-    parser.add_argument("--seed", type=int, default=HELDOUT_SEED, help="first episode seed")
+    parser.add_argument(
+        "--speeds",
+        type=float,
+        nargs="+",
+        default=list(EVAL_SPEEDS),
+        help=f"speeds [m/s] (default: {' '.join(f'{v:g}' for v in EVAL_SPEEDS)})",
+    )
+    parser.add_argument("--duration", type=float, default=60.0, help="episode length [s] (default: 60)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=HELDOUT_SEED,
+        help=f"first episode seed (default: {HELDOUT_SEED}, held out)",
+    )
     parser.add_argument(
         "--dt", type=float, default=None, help="env control period [s] (default: the rider's)"
     )
-    parser.add_argument("--json", default=None, help="also write the per-speed summary to this JSON file")
+    parser.add_argument(
+        "--json", default=None, help="also write the per-speed summary to this JSON file (default: none)"
+    )
     args = parser.parse_args(argv)
     from riders.ppo import PPORider
 

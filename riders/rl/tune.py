@@ -643,7 +643,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="search-space YAML keyed by env id (default: NAME_search.yaml beside --config NAME.yaml)",
     )
-    parser.add_argument("--env-id", default=ENV_ID, help="section of the config and search space to read")
+    parser.add_argument(
+        "--env-id", default=ENV_ID, help=f"section of the config and search space to read (default: {ENV_ID})"
+    )
     parser.add_argument("--trials", type=int, required=True, help="trials this process runs (>= 1)")
     parser.add_argument(
         "--storage", required=True, help="Optuna journal file (created if needed; share it between processes)"
@@ -654,7 +656,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--seed", type=int, default=0, help="sampler seed (give each worker its own; default 0)"
     )
     parser.add_argument(
-        "--pruner", choices=["median", "none"], default="median", help="prune on the periodic evaluation"
+        "--pruner",
+        choices=["median", "none"],
+        default="median",
+        help="prune on the periodic evaluation (default: median)",
     )
     parser.add_argument(
         "--objective",

@@ -304,7 +304,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="'final' (<env>.zip, default), 'best' (best_model.zip) or a model zip",
     )
     ex.add_argument("--out", default=None, help="rider file to write (default RUN/rider.npz)")
-    ex.add_argument("--env-id", default=ENV_ID, help="the env the run trained on")
+    ex.add_argument("--env-id", default=ENV_ID, help=f"the env the run trained on (default: {ENV_ID})")
     args = parser.parse_args(argv)
     try:
         path = export_zoo_run(args.run, args.model, args.out, args.env_id)
