@@ -240,18 +240,24 @@ LINEARISED_INPUTS = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q"
 def linearised_policy(rider: Any, speed: float, step: float = 1e-4) -> dict[str, float]:
     """``dT/d(observation)`` of a PPO rider's command at upright straight riding, by central differences.
 
-    Units N m per unit of each component (N m/rad, N m s/rad, N m/m); the lag (if any) is at rest.
+    Units N m per unit of each component (N m/rad, N m s/rad, N m/m); the lag and the delay line
+    (if any) are at rest, and a rider with limited observation senses the perturbed observation
+    first (an unsensed or coarse component then has a gain of 0: the policy does not see a small change).
     A small ``step`` relative to the observation scales keeps it the local (linear) feedback.
     """
     base = np.zeros(8)
     base[7] = speed
-    extra = np.zeros(2) if getattr(rider, "observe_lag", False) else np.zeros(0)
+    # the rider's own state at rest (lag state, pending commands): zeros after the observation
+    width = int(np.shape(getattr(rider, "_mean", np.zeros(8)))[0])
+    extra = np.zeros(width - 8)
+    sensed = getattr(rider, "sensed", lambda o: o)  # a rider with limited observation senses first
     out = {}
     for j, name in enumerate(LINEARISED_INPUTS):
         plus, minus = base.copy(), base.copy()
         plus[j] += step
         minus[j] -= step
-        rows = np.stack([np.concatenate([plus, extra]), np.concatenate([minus, extra])])
+        pm = sensed(np.stack([plus, minus]))
+        rows = np.stack([np.concatenate([pm[0], extra]), np.concatenate([pm[1], extra])])
         u = rider.command(rows)
         out[name] = float((u[0] - u[1]) / (2 * step))
     return out

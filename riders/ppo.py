@@ -59,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 from bikegym.files import atomic_path, read_npz
 
 from .base import OBS_DIM, Rider, needs_fresh_rows
+from .rl.constraints import check_constraints, delay_steps, is_identity, sense, sensing_arrays
 from .rl.lag import NeuromuscularLag
 
 __all__ = [
@@ -79,6 +80,8 @@ FORMAT = "bikegym-ppo-rider"
 FORMAT_VERSION = 1
 #: The committed pre-trained rider.
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+#: Named pre-trained riders besides the default (sub-folders of :data:`PRETRAINED_DIR`).
+PRETRAINED_VARIANTS = ("humanlike",)
 
 _ACTIVATIONS = {
     "tanh": np.tanh,
@@ -189,7 +192,31 @@ def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str
             raise bad(
                 f"array {k!r} must hold real numbers, got {what.get(kind, 'dtype')} ({arrays[k].dtype})"
             )
-    dim = OBS_DIM + (2 if observe_lag else 0)
+    constraints = meta.get("constraints")
+    n_pending = 0
+    if constraints is not None:
+        if not isinstance(constraints, dict):
+            raise bad("meta constraints must be a JSON object")
+        if isinstance(meta.get("config"), dict):
+            check_constraints(
+                constraints,
+                meta["config"],
+                f"{where} is not a valid PPO rider file",
+                "its own training config",
+            )
+        nm = constraints.get("neuromuscular")
+        if bool(nm) != bool(meta["neuromuscular"]) or bool(constraints.get("observe_lag")) != observe_lag:
+            raise bad("meta constraints disagree with meta neuromuscular / observe_lag")
+        try:
+            sensing_arrays(constraints)
+            nd = delay_steps(float(constraints.get("delay", 0.0)), float(meta["dt"]))
+        except (TypeError, ValueError) as exc:
+            raise bad(f"meta constraints: {exc}") from None
+        n_pending = nd if constraints.get("observe_delay") else 0
+        mt = constraints.get("max_torque")
+        if not (isinstance(mt, (int, float)) and math.isfinite(mt) and mt > 0):
+            raise bad(f"meta constraints max_torque must be a positive torque [N m], got {mt!r}")
+    dim = OBS_DIM + (2 if observe_lag else 0) + n_pending
     if arrays["obs_mean"].shape != (dim,) or arrays["obs_var"].shape != (dim,):
         raise bad(
             f"obs_mean and obs_var must have shape ({dim},), got {arrays['obs_mean'].shape}, {arrays['obs_var'].shape}"
@@ -261,6 +288,19 @@ def _hold_steps(train_dt: float, dt: float) -> int:
     return int(n)
 
 
+def _config_dict(config: Any) -> tuple[dict[str, Any], str]:
+    """A training config as a plain dict, and how to name it in messages."""
+    import dataclasses
+
+    from .rl.config import config_to_dict, load_config
+
+    if dataclasses.is_dataclass(config):
+        return config_to_dict(config), "the given config"
+    if isinstance(config, Mapping):
+        return dict(config), "the given config"
+    return config_to_dict(load_config(config)), f"the config {str(config)!r}"
+
+
 class PPORider(Rider):
     """A learned rider (module docstring): an exported PPO policy that answers ``predict``.
 
@@ -322,6 +362,15 @@ class PPORider(Rider):
         nm = meta["neuromuscular"]
         self.neuromuscular = None if not nm else {"wc": float(nm["wc"]), "zeta": float(nm["zeta"])}
         self.observe_lag = bool(meta.get("observe_lag", False))
+        self.constraints = dict(meta["constraints"]) if meta.get("constraints") is not None else None
+        c = self.constraints or {}
+        self.delay = float(c.get("delay", 0.0))
+        self.delay_steps = delay_steps(self.delay, self.dt) if self.delay else 0
+        self.observe_delay = bool(c.get("observe_delay", False))
+        self.max_torque = float(c["max_torque"]) if "max_torque" in c else None
+        self._sense_mask, self._sense_q = sensing_arrays(c)
+        self._senses_all = is_identity(self._sense_mask, self._sense_q)
+        self._pending: NDArray[np.float64] | None = None
         self._act_fn = _ACTIVATIONS[meta["activation"]]
         n = int(meta["n_layers"])
         self._layers = [
@@ -342,7 +391,12 @@ class PPORider(Rider):
     # -- construction --------------------------------------------------------------------------
     @classmethod
     def load(
-        cls, path: str | os.PathLike, dt: float | None = None, seed: int | None = None, name: str = "PPO"
+        cls,
+        path: str | os.PathLike,
+        dt: float | None = None,
+        seed: int | None = None,
+        name: str = "PPO",
+        config: Any = None,
     ) -> PPORider:
         """Load a rider from a run folder (its ``rider.npz``) or from a rider file.
 
@@ -357,8 +411,12 @@ class PPORider(Rider):
         ------
         FileNotFoundError
             if the folder has no rider file or the file does not exist.
+        config : TrainConfig, mapping or path-like, optional
+            a training config (a YAML file keyed by env id, a ``TrainConfig`` or its plain dict)
+            whose human constraints the rider file must have (:mod:`riders.rl.constraints`)
         ValueError
-            if the file is corrupt or inconsistent, or ``dt`` does not divide the training period.
+            if the file is corrupt or inconsistent, its constraints differ from ``config``'s, or
+            ``dt`` does not divide the training period.
         """
         path = Path(path)
         if not path.exists():
@@ -375,12 +433,40 @@ class PPORider(Rider):
                 )
             path = file
         meta, arrays = load_rider_file(path)
+        if config is not None:
+            cfg, against = _config_dict(config)
+            stored = meta.get("constraints")
+            if stored is None:
+                raise ValueError(
+                    f"{str(path)!r} records no human constraints (an older rider file), so it cannot be "
+                    f"checked against {against}"
+                )
+            check_constraints(stored, cfg, repr(str(path)), against)
         return cls(meta, arrays, dt=dt, seed=seed, name=name)
 
     @classmethod
-    def pretrained(cls, dt: float | None = None, seed: int | None = None) -> PPORider:
-        """The small pre-trained rider committed under ``riders/pretrained/`` (see ``docs/ppo.md``)."""
-        return cls.load(PRETRAINED_DIR, dt=dt, seed=seed, name="PPO (pretrained)")
+    def pretrained(cls, which: str = "default", dt: float | None = None, seed: int | None = None) -> PPORider:
+        """A pre-trained rider committed under ``riders/pretrained/`` (see ``docs/ppo.md``).
+
+        Parameters
+        ----------
+        which : str
+            ``"default"``: the shipped PPO rider (``riders/pretrained/rider.npz``);
+            ``"humanlike"``: the rider trained under human constraints by ``train/humanlike.yaml``
+            (``riders/pretrained/humanlike/``), checked against the config shipped beside it
+        dt, seed :
+            as :meth:`load`
+        """
+        if isinstance(which, (int, float)) and not isinstance(which, bool):  # the old pretrained(dt) call
+            which, dt = "default", float(which)
+        if which == "default":
+            return cls.load(PRETRAINED_DIR, dt=dt, seed=seed, name="PPO (pretrained)")
+        if which in PRETRAINED_VARIANTS:
+            folder = PRETRAINED_DIR / which
+            return cls.load(folder, dt=dt, seed=seed, name=f"PPO ({which})", config=folder / "config.yaml")
+        raise ValueError(
+            f"unknown pre-trained rider {which!r}: expected 'default' or one of {list(PRETRAINED_VARIANTS)}"
+        )
 
     def with_dt(self, dt: float) -> PPORider:
         """A copy of this rider that rides an env of control period ``dt`` [s]."""
@@ -440,10 +526,12 @@ class PPORider(Rider):
         self._lag = None
         self._count = None
         self._held = None
+        self._pending = None
 
     def _fresh(self, n: int) -> None:
         self._count = np.zeros(n, dtype=np.int64)
         self._held = np.zeros(n)
+        self._pending = np.zeros((n, self.delay_steps))
         self._lag = (
             NeuromuscularLag(n, self.dt, self.neuromuscular["wc"], self.neuromuscular["zeta"])
             if self.neuromuscular
@@ -452,18 +540,27 @@ class PPORider(Rider):
 
     def _act(self, obs, state, episode_start):
         n = obs.shape[0]
+        nd = self.delay_steps
         if state is not None:
-            if len(state) != 3:
+            size = 4 if nd else 3
+            if len(state) != size:
                 raise ValueError(
-                    "state must be the (count, held command, lag state) triple returned by predict"
+                    "state must be the (count, held command, lag state"
+                    + (", pending commands) tuple" if nd else ") triple")
+                    + " returned by predict"
                 )
-            count, held, z = (np.array(s) for s in state)
-            if count.shape != (n,) or held.shape != (n,) or z.shape != (n, 2):
+            count, held, z = (np.array(s) for s in state[:3])
+            pending = np.array(state[3]) if nd else np.zeros((n, 0))
+            if count.shape != (n,) or held.shape != (n,) or z.shape != (n, 2) or pending.shape != (n, nd):
                 raise ValueError(
-                    f"state must have shapes ({n},), ({n},), ({n}, 2); got {count.shape}, {held.shape}, {z.shape}"
+                    f"state must have shapes ({n},), ({n},), ({n}, 2)"
+                    + (f", ({n}, {nd})" if nd else "")
+                    + f"; got {count.shape}, {held.shape}, {z.shape}"
+                    + (f", {pending.shape}" if nd else "")
                 )
             self._fresh(n)
             self._count, self._held = count.astype(np.int64), held.astype(np.float64)
+            self._pending = pending.astype(np.float64)
             if self._lag is not None:
                 self._lag.z = z.astype(np.float64)
         elif self._count is None:
@@ -473,18 +570,47 @@ class PPORider(Rider):
         if episode_start is not None and episode_start.any():
             self._count[episode_start] = 0
             self._held[episode_start] = 0.0
+            self._pending[episode_start] = 0.0
             if self._lag is not None:
                 self._lag.reset(episode_start)
         due = self._count % self.hold == 0
-        inputs = np.concatenate([obs, self._lag.z], axis=1) if self.observe_lag else obs
-        if due.all():
-            self._held = self.command(inputs, deterministic=not self._sample)
-        elif due.any():
-            self._held[due] = self.command(inputs[due], deterministic=not self._sample)
+        if due.any():
+            inputs = self.policy_inputs(obs)
+            if due.all():
+                self._held = self.command(inputs, deterministic=not self._sample)
+            else:
+                self._held[due] = self.command(inputs[due], deterministic=not self._sample)
         self._count += 1
-        T = self._lag.step(self._held) if self._lag is not None else self._held.copy()
+        if nd:  # the delay line: the command of this step is applied nd steps later
+            applied = self._pending[:, 0].copy()
+            self._pending = np.concatenate([self._pending[:, 1:], self._held[:, None]], axis=1)
+        else:
+            applied = self._held.copy()
+        T = self._lag.step(applied) if self._lag is not None else applied
+        if self.max_torque is not None:  # the bound the training env applied
+            T = np.clip(T, -self.max_torque, self.max_torque)
         z = self._lag.z.copy() if self._lag is not None else np.zeros((n, 2))
-        return T, (self._count.copy(), self._held.copy(), z)
+        out = (self._count.copy(), self._held.copy(), z)
+        return T, (out + (self._pending.copy(),) if nd else out)
+
+    def sensed(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """Observations (n, 8) as this rider senses them (limited observation; unchanged if it senses all)."""
+        o = np.asarray(obs, dtype=np.float64)
+        return o if self._senses_all else sense(o, self._sense_mask, self._sense_q)
+
+    def policy_inputs(self, obs: ArrayLike) -> NDArray[np.float64]:
+        """The policy's raw inputs for observations (n, 8) in the rider's current state.
+
+        The observation as sensed (:func:`riders.rl.constraints.sense`), then the lag state (with
+        ``observe_lag``), then the pending commands at the training period, oldest first (with
+        ``observe_delay``): what the training env's wrappers fed the policy.
+        """
+        parts = [self.sensed(obs)]
+        if self.observe_lag:
+            parts.append(self._lag.z)
+        if self.delay_steps and self.observe_delay:
+            parts.append(self._pending[:, :: self.hold])
+        return np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
 
     def __repr__(self) -> str:
         arch = [w.shape[0] for w, _ in self._layers[:-1]]

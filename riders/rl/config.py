@@ -112,22 +112,28 @@ class LQRCostSection:
     The cost is on the LQR state of the paper's Table 4, ``x = [phi_dot, delta_dot, phi, delta,
     int delta]`` [rad/s, rad/s, rad, rad, rad s], and the applied steer torque ``u`` [N m]:
     ``c = x' Q x + u' R u``. Give ``Q`` (5 diagonal entries or a 5 x 5 matrix) and ``R``, or
-    ``run_id``: the weights that the inverse LQR found for that run of the paper (Table 4).
+    ``run_id``: the weights that the inverse LQR found for that run of the paper (Table 4), or
+    ``schedule: true``: Table 4's weights at each episode's speed (the median of each speed
+    group's three runs, interpolated linearly in speed; :func:`riders.rl.wrappers.table4_weights`).
+    ``keep_env_reward: true`` adds the cost to the env's own reward (its lateral and heading terms
+    keep the rider on the belt) instead of replacing it.
     """
 
     Q: list[Any] | None = None  # 5 diagonal weights or 5 x 5 [1/unit^2]
     R: float = 1.0  # [1/(N m)^2]
     run_id: int | None = None  # a run of Table 4 (then Q and R come from it)
+    schedule: bool = False  # Table 4's weights at each episode's speed (riders.rl.wrappers.table4_weights)
+    keep_env_reward: bool = False  # add the cost to the env's named reward terms instead of replacing them
     scale: float = 1.0  # the reward per second is -(x'Qx + u'Ru) / scale + alive_bonus
     alive_bonus: float = 1.0  # paid per second while riding, so that falling never pays [1/s]
     fall_penalty: float = 0.0  # paid once on termination
 
     def __post_init__(self) -> None:
         _require(
-            (self.Q is None) != (self.run_id is None),
+            (self.Q is not None) + (self.run_id is not None) + bool(self.schedule) == 1,
             "options.lqr_cost",
-            {"Q": self.Q, "run_id": self.run_id},
-            "exactly one of Q or run_id",
+            {"Q": self.Q, "run_id": self.run_id, "schedule": self.schedule},
+            "exactly one of Q or run_id (or schedule: true)",
         )
         _require(
             math.isfinite(self.R) and self.R > 0,
@@ -166,6 +172,10 @@ class OptionsSection:
     zeta: float = 1.0 / math.sqrt(2.0)  # neuromuscular damping ratio [-]
     sensor_noise: float | list[float] = 0.0  # observation noise std, one value or 8 [obs units]
     lqr_cost: LQRCostSection | None = None  # reward = -LQR cost (default: the env's named reward terms)
+    delay: float = 0.0  # sensing + transport delay [s], a whole number of control periods
+    observe_delay: bool = True  # with a delay: the policy also sees its pending commands
+    sensed: list[str] | None = None  # observation names the rider senses (others read 0); null: all
+    coarse: dict[str, Any] = field(default_factory=dict)  # name -> resolution [obs units] (rounded to it)
 
     def __post_init__(self) -> None:
         _require(
@@ -187,6 +197,30 @@ class OptionsSection:
             self.sensor_noise,
             "a non-negative standard deviation or 8 of them (one per observation)",
         )
+        _require(
+            math.isfinite(self.delay) and 0 <= self.delay <= 1.0,
+            "options.delay",
+            self.delay,
+            "a delay in [0, 1] s",
+        )
+        from .constraints import OBS_NAMES
+
+        if self.sensed is not None:
+            bad = [n for n in self.sensed if n not in OBS_NAMES]
+            _require(
+                not bad and len(set(self.sensed)) == len(self.sensed) and "v" in self.sensed,
+                "options.sensed",
+                self.sensed,
+                f"distinct names from {list(OBS_NAMES)}, 'v' included (the rider knows its speed)",
+            )
+        for name, q in self.coarse.items():
+            ok = name in OBS_NAMES and isinstance(q, (int, float)) and not isinstance(q, bool)
+            _require(
+                ok and math.isfinite(float(q)) and float(q) > 0,
+                f"options.coarse.{name}",
+                q,
+                f"a positive resolution of an observation named in {list(OBS_NAMES)}",
+            )
 
 
 @dataclass(frozen=True)
@@ -203,6 +237,8 @@ class NormalizeSection:
     obs_offset: list[float] | None = None  # fixed offsets [obs units] (default 0)
     # fixed scales of an observed lag state [N m, N m/s] (default 10 [torque_scale, torque_scale wc])
     lag_scale: list[float] | None = None
+    # fixed scale of observed pending (delayed) commands [N m] (default 10 torque_scale)
+    delay_scale: float | None = None
     reward: bool = True
     clip_obs: float = 10.0
     clip_reward: float = 10.0
@@ -338,6 +374,14 @@ class TrainConfig:
         _require(self.env_id == ENV_ID, "env_id", self.env_id, f"{ENV_ID!r}")
         _require(self.total_timesteps >= 1, "total_timesteps", self.total_timesteps, "an integer >= 1")
         _require(self.torch_threads >= 1, "torch_threads", self.torch_threads, "an integer >= 1")
+        from .constraints import delay_steps
+
+        try:
+            delay_steps(self.options.delay, self.env.dt)
+        except ValueError as exc:
+            raise ConfigError(
+                f"config key options.delay = {self.options.delay!r} is not valid: {exc}"
+            ) from None
         rollout = self.env.num_envs * self.ppo.n_steps
         _require(
             self.ppo.batch_size <= rollout,

@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from riders.ppo import RIDER_FILE, save_rider_file
 
 from .config import TrainConfig, config_to_dict
+from .constraints import constraints_of
 
 __all__ = ["MODEL_FILE", "VECNORM_FILE", "policy_arrays", "rider_meta", "export_rider", "export_run"]
 
@@ -94,6 +95,7 @@ def rider_meta(
         "obs_names": ["phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v"],
         "config": config_to_dict(config),
     }
+    meta["constraints"] = constraints_of(meta["config"])
     meta.update(extra)
     return meta
 

@@ -23,8 +23,8 @@ the last complete checkpoint; ``resume=True`` continues from ``model.zip`` and
 
 Env stack
 ---------
-``TreadmillVectorEnv(num_envs, SAME_STEP)`` -> [``NeuromuscularLagWrapper``] ->
-[``LQRCostReward``] -> ``ScaledAction`` -> :class:`~riders.rl.adapter.SB3VecEnvAdapter` ->
+``TreadmillVectorEnv(num_envs, SAME_STEP)`` -> [``SensedObservation``] -> [``NeuromuscularLagWrapper``]
+-> [``DelayWrapper``] -> [``LQRCostReward``] -> [``FixedObsNormalization``] -> ``ScaledAction`` -> :class:`~riders.rl.adapter.SB3VecEnvAdapter` ->
 ``VecMonitor`` -> ``VecNormalize``; see :mod:`riders.rl.wrappers`.
 """
 
@@ -64,9 +64,18 @@ from .config import (
     load_config,
     save_config,
 )
+from .constraints import delay_steps, is_identity, sensing_arrays
 from .evaluation import evaluate_rider
 from .export import MODEL_FILE, VECNORM_FILE, export_rider, policy_arrays, rider_meta
-from .wrappers import FixedObsNormalization, LQRCostReward, NeuromuscularLagWrapper, ScaledAction, lqr_weights
+from .wrappers import (
+    DelayWrapper,
+    FixedObsNormalization,
+    LQRCostReward,
+    NeuromuscularLagWrapper,
+    ScaledAction,
+    SensedObservation,
+    lqr_weights,
+)
 
 __all__ = [
     "CONFIG_FILE",
@@ -100,13 +109,28 @@ def make_vector_env(config: TrainConfig, num_envs: int | None = None):
         )
     except TypeError as exc:
         raise ConfigError(f"config key env.kwargs holds an argument the env does not take: {exc}") from None
+    mask, quantum = sensing_arrays({"sensed": opt.sensed, "coarse": opt.coarse})
+    if not is_identity(mask, quantum):
+        env = SensedObservation(env, opt.sensed, opt.coarse)
     observe_lag = opt.neuromuscular and opt.observe_lag
     if opt.neuromuscular:
         env = NeuromuscularLagWrapper(env, opt.wc, opt.zeta, observe=observe_lag)
+    nd = delay_steps(opt.delay, env_cfg.dt)
+    if nd:
+        env = DelayWrapper(env, nd, observe=opt.observe_delay)
     if opt.lqr_cost is not None:
-        Q, R = lqr_weights(opt.lqr_cost)
         c = opt.lqr_cost
-        env = LQRCostReward(env, Q, R, scale=c.scale, alive_bonus=c.alive_bonus, fall_penalty=c.fall_penalty)
+        Q, R = (None, c.R) if c.schedule else lqr_weights(c)
+        env = LQRCostReward(
+            env,
+            Q,
+            R,
+            scale=c.scale,
+            alive_bonus=c.alive_bonus,
+            fall_penalty=c.fall_penalty,
+            schedule=c.schedule,
+            keep_env_reward=c.keep_env_reward,
+        )
     nrm = config.normalize
     if nrm.obs_scale is not None:
         offset, scale = fixed_obs_scales(config)
@@ -130,7 +154,18 @@ def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
         offset += [0.0, 0.0]
         default = [10.0 * opt.torque_scale, 10.0 * opt.torque_scale * opt.wc]
         scale += list(nrm.lag_scale) if nrm.lag_scale is not None else default
+    nd = delay_steps(opt.delay, config.env.dt)
+    if nd and opt.observe_delay:
+        offset += [0.0] * nd
+        scale += [nrm.delay_scale if nrm.delay_scale is not None else 10.0 * opt.torque_scale] * nd
     return np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
+
+
+def policy_input_dim(config: TrainConfig) -> int:
+    """Width of the policy input: 8 observations, 2 observed lag states, the observed pending commands."""
+    opt = config.options
+    nd = delay_steps(opt.delay, config.env.dt)
+    return 8 + (2 if opt.neuromuscular and opt.observe_lag else 0) + (nd if opt.observe_delay else 0)
 
 
 def make_training_env(config: TrainConfig, monitor_file: str | os.PathLike | None = None) -> VecNormalize:
@@ -203,7 +238,7 @@ def obs_statistics(env: VecNormalize | None, config: TrainConfig) -> dict[str, n
     if nrm.obs_scale is not None:
         offset, scale = fixed_obs_scales(config)
         return {"obs_mean": offset, "obs_var": scale**2 - nrm.epsilon}
-    dim = 10 if config.options.neuromuscular and config.options.observe_lag else 8
+    dim = policy_input_dim(config)
     return {"obs_mean": np.zeros(dim), "obs_var": np.full(dim, 1.0 - nrm.epsilon)}
 
 

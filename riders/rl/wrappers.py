@@ -9,13 +9,18 @@ reset at that moment for exactly the sub-envs that ended.
 
 The training stack built by :func:`riders.rl.training.make_training_env`, from the env outwards:
 
+0. :class:`SensedObservation` (options ``sensed``, ``coarse``): the observation limited to what
+   the rider senses (unsensed components 0, coarse ones rounded; :func:`riders.rl.constraints.sense`).
 1. :class:`NeuromuscularLagWrapper` (option ``neuromuscular``): the action is the rider's
    command [N m]; the handlebar gets ``G_nm`` of it (:mod:`riders.rl.lag`).
-2. :class:`LQRCostReward` (option ``lqr_cost``): the reward is minus a quadratic LQR cost of the
-   true state and the applied torque, plus an alive bonus.
-3. :class:`ScaledAction`: the policy acts in ``[-1, 1]``; the command is ``torque_scale`` times it.
+2. :class:`DelayWrapper` (option ``delay``): the command of step ``k`` reaches the lag (or the
+   handlebar) at step ``k + n_d``, a sensing + transport delay of ``n_d`` control periods.
+3. :class:`LQRCostReward` (option ``lqr_cost``): the reward is minus a quadratic LQR cost of the
+   true state and the applied torque, plus an alive bonus (or plus the env's reward).
+4. :class:`ScaledAction`: the policy acts in ``[-1, 1]``; the command is ``torque_scale`` times it.
 
-Sensor noise is the env's own ``obs_noise`` (every rider sees the same noise model).
+Sensor noise is the env's own ``obs_noise`` (every rider sees the same noise model); the effort
+cost and the torque bound are the env's ``effort_reward`` and ``max_torque``.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from riders.controller import WC_DEFAULT, ZETA_DEFAULT
 
+from .constraints import sense, sensing_arrays
 from .lag import NeuromuscularLag
 
 if TYPE_CHECKING:
@@ -41,6 +47,9 @@ if TYPE_CHECKING:
 __all__ = [
     "ScaledAction",
     "FixedObsNormalization",
+    "SensedObservation",
+    "DelayWrapper",
+    "table4_weights",
     "NeuromuscularLagWrapper",
     "LQRCostReward",
     "LQR_STATE_KEYS",
@@ -81,6 +90,34 @@ def ended_values(info: Mapping[str, Any], key: str, done: NDArray[np.bool_]) -> 
     return value
 
 
+#: Speed groups of Table 4 (runs at about 2.2, 3.2, 4.3, 6.1, 7.3 m/s; three runs each).
+TABLE4_GROUPS = ((248, 249, 250), (184, 185, 186), (251, 252, 253), (190, 191, 192), (255, 256, 257))
+
+
+def table4_weights(speed: ArrayLike) -> NDArray[np.float64]:
+    """Table 4's LQR weights ``Q`` at each speed, shape (n, 5, 5) on ``[phi_dot, delta_dot, phi, delta, int delta]``.
+
+    Table 4's weights scatter by orders of magnitude between the three runs of a speed group
+    (its inverse LQR is ill-conditioned), so the schedule takes, per speed group and column, the
+    median of the three runs' ``log10 xhat`` (a robust centre), interpolates it linearly in speed
+    between the groups' mean speeds (constant beyond the first and last), and converts the heading
+    column to ``int delta`` at the episode's speed as :func:`lqr_weights` does (``R = 1``).
+    """
+    from riders.lqr import heading_to_intdelta
+    from riders.paper import RUN_SPEEDS, TABLE4
+
+    v = np.atleast_1d(np.asarray(speed, dtype=np.float64))
+    centres = np.array([np.mean([RUN_SPEEDS[r] for r in g]) for g in TABLE4_GROUPS])
+    med = np.array([np.median([TABLE4[r].log10_xhat for r in g], axis=0) for g in TABLE4_GROUPS])
+    out = np.zeros((v.size, 5, 5))
+    for i, vi in enumerate(v):
+        logx = np.array([np.interp(vi, centres, med[:, j]) for j in range(5)])
+        xhat = 10.0**logx
+        xhat[4] = float(heading_to_intdelta(xhat[4], None, float(vi), heading="paper"))
+        out[i] = np.diag(1.0 / xhat**2)
+    return out
+
+
 def lqr_weights(cost: LQRCostSection) -> tuple[np.ndarray, float]:
     """The weights ``(Q (5, 5), R)`` of an LQR-cost reward on ``[phi_dot, delta_dot, phi, delta, int delta]``.
 
@@ -89,6 +126,8 @@ def lqr_weights(cost: LQRCostSection) -> tuple[np.ndarray, float]:
     convention (:func:`riders.lqr.heading_to_intdelta` with ``heading="paper"``, at the run's
     speed), i.e. the cost whose LQR gains are that run's Table 5 gains.
     """
+    if cost.schedule:
+        raise ValueError("a scheduled LQR cost has weights per episode speed: use table4_weights(speed)")
     if cost.run_id is not None:
         from riders.lqr import heading_to_intdelta
         from riders.paper import RUN_SPEEDS, TABLE4, check_run_id
@@ -184,6 +223,112 @@ class FixedObsNormalization(VectorWrapper):
                 final[i] = self._t(final[i])
             info["final_obs"] = final
         return self._t(obs), reward, terminated, truncated, info
+
+
+class SensedObservation(VectorWrapper):
+    """The observation limited to what the rider senses (:func:`riders.rl.constraints.sense`).
+
+    Components not in ``sensed`` read 0; components in ``coarse`` are rounded to their resolution
+    (``q round(x / q)``). Applied after the env's sensor noise, to ``info["final_obs"]`` alike.
+    The shape of the observation is kept (8), so the rider file's layout does not change.
+
+    Parameters
+    ----------
+    env : VectorEnv
+    sensed : sequence of str, optional
+        observation names (:data:`riders.rl.constraints.OBS_NAMES`); None: all
+    coarse : mapping, optional
+        name -> resolution [obs units]
+    """
+
+    def __init__(self, env: VectorEnv, sensed=None, coarse: Mapping[str, float] | None = None) -> None:
+        super().__init__(env)
+        self.mask, self.quantum = sensing_arrays({"sensed": sensed, "coarse": dict(coarse or {})})
+
+    def _t(self, obs: ArrayLike) -> NDArray[np.float32]:
+        return sense(obs, self.mask, self.quantum).astype(np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._t(obs), info
+
+    def step(self, actions: ArrayLike):
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        if "final_obs" in info:
+            final = info["final_obs"].copy()
+            for i in np.flatnonzero(info["_final_obs"]):
+                final[i] = self._t(final[i])
+            info["final_obs"] = final
+        return self._t(obs), reward, terminated, truncated, info
+
+
+class DelayWrapper(VectorWrapper):
+    """A sensing + transport delay of ``steps`` control periods between the policy and the arms.
+
+    The command ``u_k`` [N m] of step ``k`` is applied at step ``k + steps`` (zero before: the
+    delay line is empty at each episode start). Delaying the command is the same closed loop as
+    delaying the observation (the policy is static), and it keeps the pending commands, the
+    delay's state, at hand: with ``observe=True`` the observation is extended by them, oldest
+    first, ``[u_{k-n}, ..., u_{k-1}]`` (shape (N, inner + steps)), so that the policy's problem is
+    Markov. The delay line is zeroed for every sub-env at ``reset`` and whenever its episode
+    ends; a final observation gets the pending commands of the ended episode.
+
+    Parameters
+    ----------
+    env : VectorEnv
+        ``SAME_STEP`` autoreset
+    steps : int
+        delay in control periods (``>= 1``)
+    observe : bool
+        append the pending commands to the observation
+    """
+
+    def __init__(self, env: VectorEnv, steps: int, observe: bool = False) -> None:
+        super().__init__(env)
+        require_same_step(env, "DelayWrapper")
+        if isinstance(steps, bool) or int(steps) != steps or steps < 1:
+            raise ValueError(f"steps must be a positive whole number of control periods, got {steps!r}")
+        self.steps = int(steps)
+        self.observe = bool(observe)
+        self.pending = np.zeros((self.num_envs, self.steps))
+        if self.observe:
+            inner = env.single_observation_space
+            self.single_observation_space = spaces.Box(
+                -np.inf, np.inf, shape=(inner.shape[0] + self.steps,), dtype=np.float32
+            )
+            self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+
+    def _with_pending(self, obs: ArrayLike) -> NDArray:
+        if not self.observe:
+            return obs
+        return np.concatenate([np.asarray(obs, dtype=np.float32), self.pending.astype(np.float32)], axis=1)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        if options and "reset_mask" in options:
+            self.pending[np.asarray(options["reset_mask"], dtype=bool)] = 0.0
+        else:
+            self.pending[:] = 0.0
+        return self._with_pending(obs), info
+
+    def step(self, actions: ArrayLike):
+        u = np.asarray(actions, dtype=np.float64)
+        if u.shape != (self.num_envs, 1):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, 1) (steer commands [N m]), got {u.shape}"
+            )
+        applied = self.pending[:, :1].copy()
+        self.pending = np.concatenate([self.pending[:, 1:], u], axis=1)
+        obs, reward, terminated, truncated, info = self.env.step(applied)
+        if self.observe and "final_obs" in info:
+            final = info["final_obs"].copy()
+            for i in np.flatnonzero(info["_final_obs"]):
+                final[i] = np.concatenate(
+                    [np.asarray(final[i], dtype=np.float32), self.pending[i].astype(np.float32)]
+                )
+            info["final_obs"] = final
+        self.pending[terminated | truncated] = 0.0
+        return self._with_pending(obs), reward, terminated, truncated, info
 
 
 class NeuromuscularLagWrapper(VectorWrapper):
@@ -291,19 +436,31 @@ class LQRCostReward(VectorWrapper):
         paid per second while riding [1/s]
     fall_penalty : float
         paid once on termination, non-negative
+    schedule : bool
+        ``Q`` is ignored: each sub-env uses Table 4's weights at its episode's speed
+        (:func:`table4_weights`, set at every episode start from ``info["v"]``)
+    keep_env_reward : bool
+        add the env's own reward to this one (its lateral and heading terms) instead of
+        replacing it
     """
 
     def __init__(
         self,
         env: VectorEnv,
-        Q: ArrayLike,
+        Q: ArrayLike | None,
         R: float,
         scale: float = 1.0,
         alive_bonus: float = 1.0,
         fall_penalty: float = 0.0,
+        schedule: bool = False,
+        keep_env_reward: bool = False,
     ) -> None:
         super().__init__(env)
         require_same_step(env, "LQRCostReward")
+        self.schedule = bool(schedule)
+        self.keep_env_reward = bool(keep_env_reward)
+        if self.schedule:
+            Q = table4_weights([4.75])[0]  # replaced at every episode start by the episode's speed
         Q = np.asarray(Q, dtype=np.float64)
         if Q.shape == (5,):
             Q = np.diag(Q)
@@ -335,22 +492,28 @@ class LQRCostReward(VectorWrapper):
         self.dt = float(env.unwrapped.dt)
         self._int_delta = np.zeros(self.num_envs)
         self._delta = np.zeros(self.num_envs)
+        self._Q = np.broadcast_to(self.Q, (self.num_envs, 5, 5)).copy()  # per sub-env weights
+
+    def _new_episodes(self, info: Mapping[str, Any], mask: NDArray[np.bool_]) -> None:
+        self._int_delta[mask] = 0.0
+        self._delta[mask] = np.asarray(info["delta"], dtype=np.float64)[mask]
+        if self.schedule and mask.any():
+            self._Q[mask] = table4_weights(np.asarray(info["v"], dtype=np.float64)[mask])
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
         mask = np.ones(self.num_envs, dtype=bool)
         if options and "reset_mask" in options:
             mask = np.asarray(options["reset_mask"], dtype=bool)
-        self._int_delta[mask] = 0.0
-        self._delta[mask] = np.asarray(info["delta"], dtype=np.float64)[mask]
+        self._new_episodes(info, mask)
         return obs, info
 
     def cost(self, x: NDArray, u: NDArray) -> NDArray[np.float64]:
-        """``x' Q x + u R u`` for states (N, 5) and torques (N,)."""
-        return np.einsum("ni,ij,nj->n", x, self.Q, x) + self.R * u * u
+        """``x' Q x + u R u`` for states (N, 5) and torques (N,) (each sub-env's own ``Q``)."""
+        return np.einsum("ni,nij,nj->n", x, self._Q, x) + self.R * u * u
 
     def step(self, actions: ArrayLike):
-        obs, _, terminated, truncated, info = self.env.step(actions)
+        obs, env_reward, terminated, truncated, info = self.env.step(actions)
         done = terminated | truncated
         delta = ended_values(info, "delta", done)
         self._int_delta = self._int_delta + 0.5 * self.dt * (self._delta + delta)
@@ -359,14 +522,15 @@ class LQRCostReward(VectorWrapper):
         cost = self.cost(x, u)
         alive = 1.0 - terminated
         reward = self.dt * (self.alive_bonus * alive - cost / self.scale) - self.fall_penalty * terminated
+        if self.keep_env_reward:
+            reward = reward + np.asarray(env_reward, dtype=np.float64)
         terms = info.setdefault("reward_terms", {})
         terms["lqr_cost"], terms["_lqr_cost"] = cost, np.ones(self.num_envs, dtype=bool)
         terms["alive_bonus"], terms["_alive_bonus"] = alive, np.ones(self.num_envs, dtype=bool)
         # new episodes start with int delta = 0 and their first steer angle
         self._delta = delta
         if done.any():
-            self._int_delta[done] = 0.0
-            self._delta[done] = np.asarray(info["delta"], dtype=np.float64)[done]
+            self._new_episodes(info, done)
         return obs, reward, terminated, truncated, info
 
 
