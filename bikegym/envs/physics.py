@@ -49,6 +49,9 @@ N_SUB = 1
 MAX_ROLL_NONLINEAR = math.radians(80.0)
 #: Largest steer [rad] the env steps the nonlinear model at (beyond it the bicycle counts as fallen).
 MAX_STEER = math.pi / 2
+#: Kernels the envs use (:func:`bikegym.nonlinear.kernels`): "auto" (numba if installed), "numba"
+#: or "numpy"; read when an env is made (the benchmark switches it to time both).
+BACKEND = "auto"
 #: Largest contact-constraint residual [m] accepted after a step.
 RESIDUAL_LIMIT = 1e-9
 
@@ -116,12 +119,12 @@ def _fail(where: str, res: float, phi: float) -> None:
 class NonlinearSingle:
     """One nonlinear bicycle for :class:`~bikegym.envs.TreadmillEnv` (floats, numba when installed)."""
 
-    def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str = "auto") -> None:
+    def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None = None) -> None:
         from ..nonlinear import kernels
 
         check_max_roll(max_roll)
         self.bicycle = bicycle
-        self.backend = kernels(backend)
+        self.backend = kernels(BACKEND if backend is None else backend)
         self.p = bicycle.p
         self.dt = float(physics_dt)
         self.max_roll = float(max_roll)
@@ -159,13 +162,13 @@ class NonlinearBatch:
     """N nonlinear bicycles for :class:`~bikegym.envs.TreadmillVectorEnv` (one kernel call per step)."""
 
     def __init__(
-        self, bicycle: Any, num_envs: int, physics_dt: float, max_roll: float, backend: str = "auto"
+        self, bicycle: Any, num_envs: int, physics_dt: float, max_roll: float, backend: str | None = None
     ) -> None:
         from ..nonlinear import kernels
 
         check_max_roll(max_roll)
         self.bicycle = bicycle
-        self.backend = kernels(backend)
+        self.backend = kernels(BACKEND if backend is None else backend)
         self.p = bicycle.p
         self.dt = float(physics_dt)
         self.max_roll = float(max_roll)
