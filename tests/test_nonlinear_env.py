@@ -124,3 +124,19 @@ def test_default_is_linear_and_gym_make_takes_the_model():
     assert env.unwrapped.nonlinear.name == "benchmark"
     vec = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", model="nonlinear")
     assert vec.unwrapped.physics_model == "nonlinear"
+
+
+def test_figure_script_writes_the_figure(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parent.parent / "eval" / "nonlinear.py"
+    spec = importlib.util.spec_from_file_location("eval_nonlinear", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "fig.png"
+    assert module.main(["--out", str(out), "--seconds", "1"]) == 0
+    assert out.stat().st_size > 10_000
+    with pytest.raises(SystemExit) as exc:
+        module.main(["--impulse", "-3"])
+    assert exc.value.code == 2
