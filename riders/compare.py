@@ -49,7 +49,7 @@ import numpy as np
 from bikegym.files import write_bytes_atomic
 
 from . import paper
-from .controller import GAIN_NAMES
+from .controller import GAIN_NAMES, GAIN_UNITS
 
 __all__ = [
     "RIDER_KINDS",
@@ -64,6 +64,8 @@ __all__ = [
     "run_comparison",
     "format_table",
     "write_outputs",
+    "compare_figure",
+    "gains_figure",
 ]
 
 #: The riders compared, in table order.
@@ -439,89 +441,118 @@ def format_table(result: CompareResult) -> str:
     return "\n".join(lines)
 
 
-def _pyplot():
+def _new_figure(figsize: tuple[float, float], nrows: int, ncols: int):
+    """A :class:`matplotlib.figure.Figure` of its own (Matplotlib's global backend is left alone), or None."""
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from matplotlib.figure import Figure
     except ImportError:  # the [plot] extra is optional
-        return None
-    return plt
+        return None, None
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(nrows, ncols, squeeze=False)
 
 
 def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
     write_bytes_atomic(path, buf.getvalue())
     return path
 
 
-def _figure(result: CompareResult, path: Path) -> Path | None:
-    """Survival and ride statistics against speed, one line per rider."""
-    plt = _pyplot()
-    if plt is None:
+#: Marker of each rider in the figures.
+_MARKERS = {"identified": "s", "scheduled": "D", "lqr": "o", "inverse_lqr": "x", "ppo": "^"}
+
+
+def compare_figure(result: CompareResult):
+    """Survival and ride statistics against speed: one marker per run and rider, no joining lines.
+
+    The riders are offset by a few cm/s so that runs at nearly equal speeds stay apart; RMS lateral
+    offset, torque and cost span decades between riders and are on log axes.
+    """
+    fig, axes = _new_figure((13, 7.5), 2, 3)
+    if fig is None:
         return None
-    panels = [("on_belt", "on belt [%]"), ("rms_phi", "RMS roll [deg]"), ("rms_delta", "RMS steer [deg]"),
-              ("rms_y", "RMS lateral offset y_P [m]"), ("rms_torque", "RMS steer torque [N m]"), ("cost", "Table 4 cost [1/s]")]  # fmt: skip
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5), constrained_layout=True)
-    for ax, (key, label) in zip(axes.flat, panels, strict=True):
-        for kind in result.settings.riders:
-            rows = sorted((r for r in result.rows if r["rider"] == kind), key=lambda r: r["speed"])
-            ax.plot([r["speed"] for r in rows], [r[key] for r in rows], "o-", ms=4, label=RIDER_LABELS[kind])
-        ax.set_xlabel("speed [m/s]")
+    panels = [("on_belt", "on belt [%]", "linear"), ("rms_phi", "RMS roll [deg]", "linear"),
+              ("rms_delta", "RMS steer [deg]", "linear"), ("rms_y", "RMS lateral offset y_P [m]", "log"),
+              ("rms_torque", "RMS steer torque [N m]", "log"), ("cost", "Table 4 cost [1/s]", "log")]  # fmt: skip
+    kinds = list(result.settings.riders)
+    for ax, (key, label, scale) in zip(axes.flat, panels, strict=True):
+        for j, kind in enumerate(kinds):
+            rows = [r for r in result.rows if r["rider"] == kind]
+            offset = 0.05 * (j - (len(kinds) - 1) / 2)
+            ax.plot([r["speed"] + offset for r in rows], [r[key] for r in rows], _MARKERS.get(kind, "o"),
+                    ms=5, mfc="none" if kind != "inverse_lqr" else None, label=RIDER_LABELS[kind])  # fmt: skip
+        ax.set_xlabel("speed [m/s] (riders offset by 5 cm/s)")
         ax.set_ylabel(label)
-        if key == "cost":
+        if scale == "log":
+            from matplotlib.ticker import FuncFormatter
+
             ax.set_yscale("log")
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=8)
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+        if key == "on_belt":
+            ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3, which="both")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(kinds), fontsize=9)
     fig.suptitle(
-        f"riders on the same perturbations ({result.settings.episodes} episodes of {result.settings.duration:g} s per run)"
+        f"riders on the same perturbations ({result.settings.episodes} episodes of "
+        f"{result.settings.duration:g} s per run; one marker per run)"
     )
-    return _save(fig, path)
+    return fig
+
+
+def gains_figure(result: CompareResult):
+    """The learned rider's identified gains against speed, beside Table 3's, in their units.
+
+    Only gains a model keeps are drawn: a gain that the reduction removed (or that Table 3's reduced
+    riders do not have) is not a measured zero; each panel says how many were removed.
+    """
+    if not result.identification:
+        return None
+    fig, axes = _new_figure((16, 7.4), 2, 4)
+    if fig is None:
+        return None
+    ident = result.identification
+    runs = paper.RUN_IDS
+    for ax, gain in zip(axes.flat, GAIN_NAMES, strict=True):
+        series = (
+            ("human (Table 3)", "ks", 4, None, [(paper.RUN_SPEEDS[r], paper.table3_gains(r).get(gain)) for r in runs]),
+            ("PPO (identified, reduced)", "r^", 7, None, [(e["speed"], e["ppo_reduced"].get(gain)) for e in ident]),
+            ("PPO (identified, full)", "bv", 5, "none", [(e["speed"], e["ppo_full"].get(gain)) for e in ident]),
+        )  # fmt: skip
+        notes = []
+        for label, style, ms, mfc, points in series:
+            kept = [(v, k) for v, k in points if k is not None]
+            ax.plot([v for v, _ in kept], [k for _, k in kept], style, ms=ms, mfc=mfc, label=label)
+            if len(kept) < len(points):
+                short = label.replace("identified, ", "").replace(" (Table 3)", "")
+                notes.append(f"{short}: removed in {len(points) - len(kept)} of {len(points)} runs")
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_xlabel("speed [m/s]")
+        ax.set_ylabel(f"{gain} [{GAIN_UNITS[gain]}]")
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_xlim(1.8, 7.8)
+        ax.margins(y=0.25)
+        ax.grid(alpha=0.3)
+        if notes:
+            ax.text(0.98, 0.97, "\n".join(notes), transform=ax.transAxes, fontsize=7, va="top", ha="right",
+                    color="0.25", bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})  # fmt: skip
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=9)
+    fig.suptitle(
+        "which feedback does the learned rider use? (the paper's identification on its 200 Hz runs; "
+        "removed gains are not drawn; symmetric log axis, linear within +-1)"
+    )
+    return fig
+
+
+def _figure(result: CompareResult, path: Path) -> Path | None:
+    fig = compare_figure(result)
+    return None if fig is None else _save(fig, path)
 
 
 def _gains_figure(result: CompareResult, path: Path) -> Path | None:
-    """The learned rider's identified gains against speed, beside Table 3's (0 = removed by the reduction)."""
-    plt = _pyplot()
-    if plt is None or not result.identification:
-        return None
-    fig, axes = plt.subplots(2, 4, figsize=(16, 7.2), constrained_layout=True)
-    ident = result.identification
-    for ax, gain in zip(axes.flat, GAIN_NAMES, strict=True):
-        runs = paper.RUN_IDS
-        ax.plot(
-            [paper.RUN_SPEEDS[r] for r in runs],
-            [paper.table3_gains(r).get(gain, 0.0) for r in runs],
-            "ks",
-            ms=4,
-            label="human (Table 3)",
-        )
-        ax.plot(
-            [e["speed"] for e in ident],
-            [e["ppo_reduced"].get(gain, 0.0) for e in ident],
-            "r^",
-            ms=7,
-            label="PPO (identified, reduced)",
-        )
-        ax.plot(
-            [e["speed"] for e in ident],
-            [e["ppo_full"].get(gain, 0.0) for e in ident],
-            "bv",
-            ms=5,
-            mfc="none",
-            label="PPO (identified, full)",
-        )
-        ax.set_xlabel("speed [m/s]")
-        ax.set_ylabel(f"{gain} [SI]")
-        ax.set_yscale("symlog", linthresh=1.0)
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=8)
-    fig.suptitle("which feedback does the learned rider use? (the paper's identification on its 200 Hz runs)")
-    return _save(fig, path)
+    fig = gains_figure(result)
+    return None if fig is None else _save(fig, path)
 
 
 def write_outputs(result: CompareResult, out: str | os.PathLike) -> dict[str, Path]:
