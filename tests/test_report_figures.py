@@ -63,3 +63,64 @@ def test_gains_figure_draws_only_kept_gains_in_their_units(result):
         assert list(human.get_ydata()) == expected  # no zeros for the gains Table 3 does not have
         reduced = [ln for ln in ax.lines if ln.get_label() == "PPO (identified, reduced)"][0]
         assert len(reduced.get_ydata()) == (gain in ("kphi_d", "kdelta_d"))
+
+
+def test_fir_display_smoothing_pads_with_zeros_not_a_reflection():
+    """Fig. 7: noisy first taps must not turn into a smooth response at lag 0 (the reflection did)."""
+    from types import SimpleNamespace
+
+    from scipy.signal import butter, sosfiltfilt
+
+    from riders.identification.figures import fir_figure, smoothed_fir
+
+    dt, taps = 0.005, 768
+    t = dt * np.arange(1, taps + 1)
+    true = np.exp(-1.2 * t) * np.sin(4.2 * t) * 0.01  # a response that starts at zero
+    g = np.column_stack([true, true]).copy()
+    g[0], g[1] = 0.05, -0.06  # the high-frequency noise the pulses cannot excite, at the first taps
+    model = SimpleNamespace(coefficients=g * dt, dt=dt, times=t, taps=taps)
+    result = SimpleNamespace(
+        fir=SimpleNamespace(model=model),
+        settings=SimpleNamespace(filter_cutoff=10.0, filter_order=8),
+        speed=4.25,
+    )
+    smooth = smoothed_fir(result)
+    reflected = sosfiltfilt(butter(8, 10.0, fs=1 / dt, output="sos"), g, axis=0)
+    assert abs(reflected[0, 0]) > 0.01  # the old display: a lag-0 "response" as large as the true peak
+    assert abs(smooth[0, 0]) < 0.2 * np.max(np.abs(true))
+    assert np.max(np.abs(smooth[50:, 0] - true[50:])) < 0.05 * np.max(np.abs(true))
+    fig = fir_figure(result, true=np.column_stack([true, true]))
+    assert any(line.get_label().startswith("true") for line in fig.axes[0].lines)
+
+
+def test_lqr_riders_without_heading_feedback_have_a_free_heading_mode():
+    """The report's explanation of the LQR riders' drift: Table 5's kdelta_i = 0 leaves a mode at 0."""
+    from riders.report.compare_section import _slowest_mode
+
+    for run in (248, 250):
+        assert paper.table5_gains(run)["kdelta_i"] == 0.0
+        assert abs(_slowest_mode(paper.table5_gains(run), paper.RUN_SPEEDS[run])) < 1e-9
+    for run in (184, 252, 256):  # heading fed back: every mode decays faster than exp(-t)
+        assert _slowest_mode(paper.table5_gains(run), paper.RUN_SPEEDS[run]) < -1.0
+
+
+def test_failed_validation_runs_are_diagnosed_from_their_records():
+    from riders.report.identification_section import _diagnose
+
+    true = {g: 0.0 for g in GAIN_UNITS} | {"kphi_p": 5.17, "kphi_d": 27.2, "kdelta_i": 14.4, "kdelta_d": -1.9}
+    true_kept = ["kphi_p", "kphi_d", "kdelta_i", "kdelta_d"]
+    steps = [
+        {"kept": list(GAIN_UNITS), "vaf": 99.3, "removed": None},
+        {"kept": [g for g in GAIN_UNITS if g != "kphi_p"], "vaf": 99.29, "removed": "kphi_p"},
+    ]
+    rec = {"true_gains": true, "true_kept": true_kept, "reduction": steps, "true_vaf": 98.2,
+           "reduced": {"kept": ["kphi_d", "kdelta_i", "kdelta_d"], "vaf": 97.3},
+           "relative_errors": {"kphi_p": -1.0, "kphi_d": -0.02, "kdelta_i": -0.22, "kdelta_d": 0.0}}  # fmt: skip
+    kind, how, why = _diagnose(rec)
+    assert kind == "structure" and "removed kphi_p" in how and "kdelta_i -22.0 %" in how
+    assert why.startswith("wrong branch") and "0.01 VAF points" in why
+    rec |= {"reduced": {"kept": true_kept, "vaf": 99.2},
+            "relative_errors": {"kphi_p": -0.117, "kphi_d": 0.0, "kdelta_i": -0.09, "kdelta_d": 0.0}}  # fmt: skip
+    kind, how, why = _diagnose(rec)
+    assert kind == "gains" and how == "kphi_p -11.7 % (tolerance 10 %)"
+    assert "at least as well as the true ones" in why  # 99.2 % >= the true gains' 98.2 %

@@ -21,7 +21,14 @@ import numpy as np
 
 from .filtering import lowpass_zero_phase
 
-__all__ = ["fir_figure", "decomposition_figure", "graybox_figure", "reduction_figure", "validation_figure"]
+__all__ = [
+    "fir_figure",
+    "smoothed_fir",
+    "decomposition_figure",
+    "graybox_figure",
+    "reduction_figure",
+    "validation_figure",
+]
 
 _LABELS = {
     "kphi_p": r"$k_{\phi p}$",
@@ -43,18 +50,35 @@ def _figure(figsize: tuple[float, float], nrows: int = 1, ncols: int = 1, **kw: 
     return fig, axes
 
 
-def fir_figure(result: Any, title: str | None = None):
+def smoothed_fir(result: Any, pad: float = 1.0) -> np.ndarray:
+    """The FIR coefficients [rad/(N s)] smoothed for display, zero-padded ``pad`` [s] at both ends.
+
+    The zero-phase filter needs values beyond the ends; :func:`scipy.signal.sosfiltfilt` would
+    reflect the series about its end points, which turns the noisy first and last taps into a
+    smooth-looking response at lag 0. The FIR model itself takes the response as zero outside its
+    lags, so the series is padded with zeros instead.
+    """
+    model, st = result.fir.model, result.settings
+    g = model.coefficients / model.dt
+    n = int(round(pad / model.dt))
+    padded = np.concatenate([np.zeros((n, g.shape[1])), g, np.zeros((n, g.shape[1]))])
+    return lowpass_zero_phase(padded, model.dt, st.filter_cutoff, st.filter_order)[n : n + g.shape[0]]
+
+
+def fir_figure(result: Any, title: str | None = None, true: np.ndarray | None = None,
+               true_label: str = "true (the simulated rider's loop)"):  # fmt: skip
     """Fig. 7: FIR coefficients from ``w`` to roll and steer [rad/(N s)], raw and smoothed.
 
     The coefficients are divided by the sample period so that they read as an impulse response
     per N s; "smoothed" applies the run's smoothing filter (default 8th order, 10 Hz, zero phase)
-    to the coefficients for display.
+    to the coefficients for display (:func:`smoothed_fir`). ``true``, shape (taps, 2), is the
+    known impulse response at the same lags (a simulated run), drawn for comparison.
     """
     model, st = result.fir.model, result.settings
     t = model.times
     g = model.coefficients / model.dt
-    smooth = lowpass_zero_phase(g, model.dt, st.filter_cutoff, st.filter_order)
-    fig, axes = _figure((7.0, 5.0), 2, 1, sharex=True)
+    smooth = smoothed_fir(result)
+    fig, axes = _figure((7.0, 5.4), 2, 1, sharex=True)
     for ax, i, name, unit in (
         (axes[0, 0], 0, r"roll $\phi$", "rad/(N s)"),
         (axes[1, 0], 1, r"steer $\delta$", "rad/(N s)"),
@@ -67,8 +91,15 @@ def fir_figure(result: Any, title: str | None = None):
             lw=1.5,
             label=f"smoothed ({st.filter_order}th order, {st.filter_cutoff:g} Hz)",
         )
+        if true is not None:
+            ax.plot(t, np.asarray(true)[:, i], color="C3", lw=1.0, ls="--", label=true_label)
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(f"{name} [{unit}]")
+        # the axis shows the response; the few raw taps beyond it (the ends) are clipped
+        core = np.abs(np.concatenate([smooth[:, i], np.asarray(true)[:, i] if true is not None else []]))
+        lim = 1.3 * float(np.max(core)) if core.size and np.max(core) > 0 else None
+        if lim:
+            ax.set_ylim(-lim, lim)
         ax.legend(loc="upper right", fontsize=8)
     axes[1, 0].set_xlabel("lag [s]")
     fig.suptitle(title or f"FIR models at {result.speed:.2f} m/s ({model.taps} taps)")

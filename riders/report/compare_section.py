@@ -4,8 +4,76 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import paper
 from ..compare import RIDER_KINDS, RIDER_LABELS, CompareSettings, format_table, run_comparison, write_outputs
 from .core import Context, Section, markdown_table
+
+
+def _slowest_mode(gains, speed: float) -> float:
+    """Real part [1/s] of the slowest eigenvalue of the LQR rider's 5-state loop (Table 4's state)."""
+    from ..lqr import LQR_GAIN_ORDER, lqr_plant
+
+    A, B = lqr_plant(None, speed)
+    k = np.array([gains.get(name, 0.0) for name in LQR_GAIN_ORDER])
+    return float(np.max(np.linalg.eigvals(A + B @ k[None, :]).real))  # u = +k x (the rider's signs)
+
+
+def _drift_text(result) -> str:
+    """Why the LQR riders drift where they do: the heading feedback of each run's gains."""
+    rows = []
+    for kind in ("lqr", "inverse_lqr"):
+        if kind not in result.settings.riders:
+            continue
+        for r in result.rows:
+            if r["rider"] != kind:
+                continue
+            run = r["run"]
+            gains = paper.table5_gains(run) if kind == "lqr" else result.inverse_lqr[run]["gains"]
+            rows.append((RIDER_LABELS[kind], run, r["speed"], gains.get("kdelta_i", 0.0),
+                         _slowest_mode(gains, r["speed"]), r["rms_y"],
+                         paper.TABLE4[run].log10_xhat[4] if kind == "lqr"
+                         else result.inverse_lqr[run]["log10_xhat_paper"][4]))  # fmt: skip
+    if not rows:
+        return ""
+    far = [x for x in rows if x[5] > 1.0]
+    if not far:
+        return ""
+    free = [x for x in far if x[4] > -0.05]
+    zero = [r for r in paper.RUN_IDS if paper.table5_gains(r).get("kdelta_i", 0.0) == 0.0]
+    psi = [paper.TABLE4[r].log10_xhat[4] for r in zero]
+    human = [paper.table3_gains(r)["kdelta_i"] for r in zero]
+    runs = " and ".join(str(r) for r in zero)
+    return (
+        "**Why the LQR riders drift off at low speed.** RMS lateral offsets above 1 m, with the heading "
+        "feedback of the same riders (`kdelta_i`, the gain on the integral of the steer angle, which "
+        "sets the heading) and the slowest eigenvalue of their loop (bicycle without `G_nm`, the "
+        "5-state LQR loop):\n\n"
+        + markdown_table(
+            [
+                "rider",
+                "run",
+                "v [m/s]",
+                "kdelta_i [N m/(rad s)]",
+                "slowest eigenvalue [1/s]",
+                "RMS y_P [m]",
+                "log10 psi_hat (Table 4 or ours)",
+            ],
+            far,
+        )
+        + f"\n\n{len(free)} of these {len(far)} riders have a loop mode at (or within 0.05 1/s of) zero: "
+        "the heading is not fed back, so every pulse leaves a heading error that is never taken back "
+        "and the bicycle rides off along it (a heading error of 0.1 rad at 2.2 m/s is 13 m in a minute). "
+        "This is what the paper's weights say, not a sign or convention error here: Table 5 prints "
+        f"`kdelta_i` = 0.00 for runs {runs}, whose Table 4 heading weights (log10 psi_hat "
+        f"{', '.join(f'{x:g}' for x in psi)}, a heading of {min(10**x for x in psi):.0f} rad or more "
+        "allowed) leave the heading unweighted; the human riders' `kdelta_i` there "
+        f"({', '.join(f'{x:g}' for x in human)} N m/(rad s)) is small beside their roll gains, so it barely "
+        "moves the gain distance J that the inverse LQR minimises. The heading convention of Table 4 "
+        "(`docs/reference.md`) only turns a weight into a heading bound; the LQR riders use Table 5's "
+        "gains (or our inverse LQR's) directly. The identified riders keep their `kdelta_i` and drift "
+        "far less; only a rider with lateral-position feedback (the PPO rider, or the identified rider "
+        "with its outer loop) stays on the belt."
+    )
 
 
 def compare_settings(ctx: Context) -> CompareSettings:
@@ -52,6 +120,8 @@ Per run:
 {format_table(result)}
 
 Files: [`compare.csv`]({rel["csv"]}), [`compare.json`]({rel["json"]}).
+
+{_drift_text(result)}
 """ + "".join(f"\n![comparison]({f})\n" for f in figs)
     ppo_rows = [r for r in result.rows if r["rider"] == "ppo"]
     summary = [f"{label}: upright {up:.0f} %, on belt {ob:.0f} %" for label, up, ob, *_ in overall]

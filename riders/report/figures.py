@@ -15,13 +15,40 @@ _REDUCED = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 _UNITS = {"kphi_p": "N m/rad", "kphi_d": "N m s/rad", "kdelta_i": "N m/(rad s)", "kdelta_d": "N m s/rad"}
 
 
+def format_polynomial(coefficients, variable: str = "v", digits: int = 4) -> str:
+    """``c0 + c1 v + c2 v^2 ...`` (lowest power first) as text: signs joined, ``v`` for ``v^1``, zeros left out.
+
+    >>> format_polynomial([12.3, -0.9535, 0.0, 2.0])
+    '12.3 - 0.9535 v + 2 v^3'
+    """
+    terms = []
+    for power, c in enumerate(np.asarray(coefficients, dtype=float)):
+        if c == 0.0:
+            continue
+        mag = f"{abs(c):.{digits}g}"
+        body = mag if power == 0 else f"{mag} {variable}" + (f"^{power}" if power > 1 else "")
+        if not terms:
+            terms.append(("-" if c < 0 else "") + body)
+        else:
+            terms.append(("- " if c < 0 else "+ ") + body)
+    return " ".join(terms) if terms else "0"
+
+
+def _figure(figsize, nrows: int = 1, ncols: int = 1, **kw):
+    """A :class:`matplotlib.figure.Figure` of its own: no pyplot, the global backend left alone."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(nrows, ncols, squeeze=False, **kw)
+
+
 def schedule_table() -> tuple[str, list[str]]:
     """Markdown of the speed schedule's fit (polynomial, RMS residual, R^2) and summary lines."""
     s = default_schedule()
     rows = []
     for name in _REDUCED:
         c = s.coefficients[name]
-        poly = " + ".join(f"{x:.4g} v^{i}" if i else f"{x:.4g}" for i, x in enumerate(c))
+        poly = format_polynomial(c)
         rows.append((name, _UNITS[name], poly, s.residual_rms[name], s.r_squared[name]))
     text = (
         "Least-squares polynomial fit of each reduced gain of the 15 runs against the exact run "
@@ -37,13 +64,11 @@ def gain_schedule_figure(lqr_gains: Mapping[int, Mapping[str, float]] | None = N
     ``lqr_gains`` (run id -> gains) defaults to Table 5; pass the inverse-LQR gains computed in
     the report to plot those instead.
     """
-    import matplotlib.pyplot as plt
-
     s = default_schedule()
     lqr = {rid: dict(TABLE5[rid].gains) for rid in RUN_IDS} if lqr_gains is None else lqr_gains
     v = np.array([RUN_SPEEDS[r] for r in RUN_IDS])
     grid = np.linspace(*s.speed_range, 200)
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6.5), sharex=True)
+    fig, axes = _figure((9, 6.8), 2, 2, sharex=True)
     for ax, name in zip(axes.ravel(), _REDUCED):
         ax.plot(v, [TABLE3[r].gains[name] for r in RUN_IDS], "o", color="C0", label="Table 3 (identified)")
         ax.plot(grid, P.polyval(grid, s.coefficients[name]), "-", color="C0", label="speed schedule")
@@ -59,8 +84,8 @@ def gain_schedule_figure(lqr_gains: Mapping[int, Mapping[str, float]] | None = N
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("forward speed v [m/s]")
-    axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=8)
     return fig
 
 
@@ -70,21 +95,30 @@ def lqr_weights_figure(weights: Mapping[int, np.ndarray], paper: Mapping[int, tu
     ``weights``: run id -> log10 xhat in Table 4's column order (phi_dot, delta_dot, phi, delta,
     psi), ``tauhat = 1``; ``paper``: the same from Table 4 (drawn hollow).
     """
-    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     names = ("phi_dot", "delta_dot", "phi", "delta", "psi")
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, axes = _figure((9.5, 4.8))
+    ax = axes[0, 0]
     v = np.array([RUN_SPEEDS[r] for r in weights])
     w = np.array([weights[r] for r in weights])
+    units = {"phi_dot": "rad/s", "delta_dot": "rad/s", "phi": "rad", "delta": "rad", "psi": "rad"}
     for j, name in enumerate(names):
-        ax.plot(v, w[:, j], "o", color=f"C{j}", label=f"log10 {name}-hat (bikegym)")
+        ax.plot(v, w[:, j], "o", color=f"C{j}", label=f"log10 {name}-hat [{units[name]}]")
         if paper is not None:
             ax.plot(v, [paper[r][j] for r in weights], "s", mfc="none", color=f"C{j}", ms=8)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("forward speed v [m/s]")
     ax.set_ylabel("log10 of maximum allowable value")
-    ax.set_title("Inverse LQR weights (filled: bikegym; hollow squares: Table 4)")
-    ax.legend(fontsize=7, ncol=2)
+    fig.suptitle("Inverse LQR weights, normalised to tauhat = 1 (heading in the paper code's convention)")
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(Line2D([], [], ls="none", marker="o", color="0.3", label="bikegym's inverse LQR (filled)"))
+    if paper is not None:
+        handles.append(
+            Line2D(
+                [], [], ls="none", marker="s", mfc="none", ms=8, color="0.3", label="Table 4 (hollow squares)"
+            )
+        )
+    fig.legend(handles=handles, fontsize=8, loc="outside right upper")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     return fig

@@ -38,20 +38,50 @@ def filmstrip(run_id: int = FILM_RUN, times=(0.9, 1.2, 1.5, 1.9, 2.4, 3.0, 3.8, 
     return frames, list(times[: len(frames)])
 
 
+def _legend_handles():
+    """What the env's frames draw (``bikegym.envs.render``), in its colours."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from bikegym.envs import render
+
+    def rgb(c):
+        return tuple(x / 255 for x in c)
+
+    env = gym.make("bikegym/Treadmill-v0")
+    max_torque, max_roll = env.unwrapped.config.max_torque, env.unwrapped.config.max_roll
+    env.close()
+    return [
+        Line2D([], [], color=rgb(render._WHEEL), lw=4, label="wheels (red once a contact is off the belt)"),
+        Line2D([], [], color=rgb(render._FRAME), lw=2, label="frame, rear to front contact (top view)"),
+        Line2D(
+            [], [], color=rgb(render._FORCE), lw=2, marker=">", label="seat-post force w (0.4 m per 280 N)"
+        ),
+        Patch(color=rgb(render._BELT), label="belt, 1 m wide (top view, left; section, right)"),
+        Line2D(
+            [], [], color=rgb(render._RIDER), lw=3, label="bicycle and rider from behind, leaning by roll"
+        ),
+        Line2D([], [], color=rgb(render._LIMIT), lw=1, label=f"roll limit +-{np.degrees(max_roll):.0f} deg"),
+        Patch(color=rgb(render._STEER), label="bar: steer angle (full width +-0.3 rad)"),
+        Patch(color=rgb(render._TORQUE), label=f"bar: steer torque (full width +-{max_torque:g} N m)"),
+    ]
+
+
 def filmstrip_section(ctx: Context) -> Section:
     """Section 6: eight frames of run 252's identified rider recovering from one seat-post pull."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     frames, times = filmstrip()
     cols = 4
     rows = int(np.ceil(len(frames) / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.9 * rows))
+    fig = Figure(figsize=(4 * cols, 2.9 * rows + 0.9), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False)
     for ax in np.ravel(axes):
         ax.axis("off")
     for ax, frame, t in zip(np.ravel(axes), frames, times):
         ax.imshow(frame)
         ax.set_title(f"t = {t:.1f} s", fontsize=10)
-    fig.tight_layout()
+    fig.legend(handles=_legend_handles(), loc="outside lower center", ncols=4, fontsize=9, frameon=False)
     path = ctx.save_figure(fig, "filmstrip_run252")
     start, dur, peak = FILM_PULSE
     body = f"""

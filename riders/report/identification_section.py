@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from ..controller import GAIN_NAMES
 from ..identification.figures import (
     decomposition_figure,
     fir_figure,
@@ -9,9 +12,17 @@ from ..identification.figures import (
     reduction_figure,
     validation_figure,
 )
+from ..identification.fir import estimate_fir, fir_simulate
+from ..identification.graybox import SampledLoop
 from ..identification.pipeline import IdentificationSettings, identify
-from ..identification.validation import ValidationCase, paper_cases, simulate_experiment, validate_runs
-from ..paper import RUN_SPEEDS, TABLE2
+from ..identification.validation import (
+    TRUE_GAIN_TOLERANCE,
+    ValidationCase,
+    paper_cases,
+    simulate_experiment,
+    validate_runs,
+)
+from ..paper import RUN_SPEEDS, TABLE2, TABLE3
 from .core import Context, Section, fmt, markdown_table
 
 #: The run of the paper's Figs. 7, 8, 10, 11, 12.
@@ -28,13 +39,140 @@ def _cases(quick: bool) -> list[ValidationCase]:
     return cases
 
 
+#: Taps counted as the FIR's ends in the Fig. 7 check: the first 3 and the last 5 % of the lags.
+_EDGE_FIRST, _EDGE_LAST = 3, 0.05
+
+
 def _figure_run(job: tuple[int, float, int]):
-    """Simulate run ``FIGURE_RUN``'s rider with the paper-like remnant and identify it (whole path)."""
+    """Simulate run ``FIGURE_RUN``'s rider with the paper-like remnant and identify it (whole path).
+
+    Also returns what Fig. 7 is checked against: the true impulse response of the simulated loop at
+    the FIR's lags, and the FIR of a noise-free run on the same pulses.
+    """
     run_id, duration, seed = job
     case = ValidationCase(f"table3-{run_id}", "table3", RUN_SPEEDS[run_id], run_id)
     log, info = simulate_experiment(case, seed, duration)
-    result = identify(log, speed=case.speed, settings=IdentificationSettings(continue_below=True))
+    settings = IdentificationSettings(continue_below=True)
+    result = identify(log, speed=case.speed, settings=settings)
+    model = result.fir.model
+    loop = SampledLoop(result.bicycle, case.speed, model.dt, settings.wc, settings.zeta)
+    impulse = np.zeros(int(model.lags.max()) + 1)
+    impulse[0] = 1.0  # a unit force held over the first step: y[l] is the coefficient of lag l
+    info["true_fir"] = loop.simulate(info["true_gains"], impulse)[model.lags] / model.dt
+    clean, _ = simulate_experiment(case, seed, duration, remnant_rms=0.0)
+    w = np.asarray(clean.w)
+    info["clean_fir"] = estimate_fir(w, np.column_stack([clean.phi, clean.delta]), taps=model.taps,
+                                     first_lag=model.lags[0], dt=model.dt).coefficients / model.dt  # fmt: skip
     return result, info
+
+
+def _fir_check(result, info) -> dict[str, float]:
+    """Fig. 7's ends in numbers: raw-tap errors against the true response, noisy and noise-free runs."""
+    model = result.fir.model
+    g = model.coefficients / model.dt
+    true, clean = info["true_fir"], info["clean_fir"]
+    n_last = max(1, int(round(_EDGE_LAST * model.taps)))
+    first, last, mid = (
+        slice(0, _EDGE_FIRST),
+        slice(model.taps - n_last, model.taps),
+        slice(_EDGE_FIRST, -n_last),
+    )
+    peak = float(np.max(np.abs(true[:, 1])))
+    edge = model.coefficients.copy()
+    edge[mid] = 0.0  # the output of the end taps alone
+    w = result.prepared.w
+    share = np.sqrt(np.mean(fir_simulate(edge, w, model.lags[0]) ** 2, axis=0)) / np.sqrt(
+        np.mean(result.fir.output**2, axis=0)
+    )
+    return {
+        "peak": peak,
+        "first": float(np.max(np.abs(g[first, 1] - true[first, 1]))) / peak,
+        "last": float(np.max(np.abs(g[last, 1] - true[last, 1]))) / peak,
+        "mid": float(np.sqrt(np.mean((g[mid, 1] - true[mid, 1]) ** 2))) / peak,
+        "clean_first": float(np.max(np.abs(clean[first, 1] - true[first, 1]))) / peak,
+        "clean_last": float(np.max(np.abs(clean[last, 1] - true[last, 1]))) / peak,
+        "clean_mid": float(np.sqrt(np.mean((clean[mid, 1] - true[mid, 1]) ** 2))) / peak,
+        "tail": float(np.abs(true[-1, 1])) / peak,
+        "share_phi": float(share[0]),
+        "share_delta": float(share[1]),
+        "n_last": n_last,
+    }
+
+
+def _steps(rec) -> list[dict]:
+    return rec["reduction"]["steps"] if isinstance(rec["reduction"], dict) else rec["reduction"]
+
+
+def _tolerance(gain: str) -> float:
+    return TRUE_GAIN_TOLERANCE.get(gain, TRUE_GAIN_TOLERANCE["default"])
+
+
+def _diagnose(rec) -> tuple[str, str, str]:
+    """How a Table 3 run failed (kind, what) and why, read from its validation record."""
+    true_kept = set(rec["true_kept"])
+    kept = set(rec["reduced"]["kept"])
+    missing = [g for g in GAIN_NAMES if g in true_kept - kept]
+    extra = [g for g in GAIN_NAMES if g in kept - true_kept]
+    steps = _steps(rec)
+    how, why = [], []
+    for g in missing:
+        k = next((i for i, st in enumerate(steps) if st.get("removed") == g), None)
+        true = rec["true_gains"][g]
+        typical = float(np.median([abs(row.gains[g]) for row in TABLE3.values() if g in row.gains]))
+        how.append(f"removed {g} (true {true:.3g}, against a median {typical:.3g} over Table 3's riders)")
+        if k is None or k == 0:
+            continue
+        before, after = steps[k - 1]["vaf"], steps[k]["vaf"]
+        cost = f"removing it cost only {before - after:.2f} VAF points ({before:.2f} -> {after:.2f} %)"
+        still = [x for x in steps[k - 1]["kept"] if x not in true_kept]
+        if still:
+            why.append(f"wrong branch: step {k} removed {g} while {', '.join(still)} (not in the true rider) "
+                       f"{'were' if len(still) > 1 else 'was'} still in the model; {cost}")  # fmt: skip
+        else:
+            why.append(
+                f"below the noise: {cost}, above the 90 % threshold, so the fit cannot tell it from zero"
+            )
+    if extra:
+        how.append("kept " + ", ".join(extra))
+        nxt = next((st for st in steps if len(st["kept"]) == len(kept) - 1), None)
+        if nxt is not None and nxt.get("vaf") is not None:
+            why.append(f"the next removal ({nxt.get('removed')}) dropped the VAF to {nxt['vaf']:.1f} %, below "
+                       f"90 %, so the reduction stopped with the extra gain in")  # fmt: skip
+    kind = "structure"
+    bad = {g: e for g, e in rec["relative_errors"].items() if abs(e) > _tolerance(g)}
+    if (missing or extra) and any(g not in missing for g in bad):
+        how.append("and " + ", ".join(f"{g} {100 * e:+.1f} %" for g, e in bad.items() if g not in missing))
+    if not missing and not extra and bad:
+        kind = "gains"
+        how.append(
+            ", ".join(f"{g} {100 * e:+.1f} % (tolerance {100 * _tolerance(g):.0f} %)" for g, e in bad.items())
+        )
+        tv, rv = rec.get("true_vaf"), rec["reduced"]["vaf"]
+        if tv is not None and rv >= tv - 0.05:
+            why.append(f"the identified gains fit the FIR output at least as well as the true ones (VAF {rv:.2f} % "
+                       f"against {tv:.2f} %): the error is in the data (the remnant's imprint on the record), "
+                       f"not in the search")  # fmt: skip
+        elif tv is not None:
+            why.append(
+                f"the fit ended below the true gains' VAF ({rv:.2f} % against {tv:.2f} %): a local minimum"
+            )
+    if rec["reduced"]["vaf"] < 90:
+        kind = "VAF" if not (missing or extra or bad) else kind
+        how.append(f"reduced-model VAF {rec['reduced']['vaf']:.1f} % < 90 %")
+    return kind, "; ".join(h for h in how if h), "; ".join(why) or "—"
+
+
+def _failures_text(rows, by_kind, speeds) -> str:
+    if not rows:
+        return "Every run passes."
+    return (
+        f"**Why {len(rows)} runs fail** (read from each run's record: its reduction path, its gains and "
+        f"the VAF of the true gains against the same FIR output): {by_kind['structure']} with a wrong "
+        f"structure, {by_kind['gains']} with the right structure but a gain outside the tolerance "
+        f"(scatter), {by_kind['VAF']} below 90 % VAF; at speeds "
+        f"{', '.join(f'{v:g}' for v in speeds)} m/s.\n\n"
+        + markdown_table(["run", "seed", "v [m/s]", "FIR VAF steer [%]", "failure", "how", "why"], rows)
+    )
 
 
 def _gain_cell(true: float, found: float, kept: bool) -> str:
@@ -64,10 +202,23 @@ def identification_section(ctx: Context) -> Section:
         extra = sorted(kept - set(_REDUCED))
         rows.append((r["case"].split("-")[1], r["seed"], r["speed"], r["fir_vaf"]["delta"], *cells,
                      ", ".join(extra) or "none", r["reduced"]["vaf"], "yes" if r["structure_correct"] and r["within_tolerance"] else "NO"))  # fmt: skip
-    n_ok = sum(
-        bool(r["structure_correct"] and r["within_tolerance"] and r["reduced"]["vaf"] >= 90) for r in t3
+
+    def passed(r) -> bool:
+        return bool(r["structure_correct"] and r["within_tolerance"] and r["reduced"]["vaf"] >= 90)
+
+    n_ok = sum(passed(r) for r in t3)
+    # gain errors only where the structure is right: a removed gain is a structure error, not a -100 % one
+    right = [r for r in t3 if r["structure_correct"]]
+    worst = {g: max((abs(r["relative_errors"][g]) for r in right), default=float("nan")) for g in _REDUCED}
+    wrong = [r for r in t3 if not r["structure_correct"]]
+    structure_text = "; ".join(
+        f"{r['case'].split('-')[1]} (seed {r['seed']}): {_diagnose(r)[1]}" for r in wrong
     )
-    worst = {g: max((abs(r["relative_errors"][g]) for r in t3), default=float("nan")) for g in _REDUCED}
+    fails = [(r, *_diagnose(r)) for r in t3 if not passed(r)]
+    fail_rows = [(r["case"].split("-")[1], r["seed"], r["speed"], r["fir_vaf"]["delta"], kind, how, why)
+                 for r, kind, how, why in fails]  # fmt: skip
+    by_kind = {k: sum(1 for _, kk, *_ in fails if kk == k) for k in ("structure", "gains", "VAF")}
+    fail_speeds = sorted({r["speed"] for r, *_ in fails})
     fir_range = (
         (min(r["fir_vaf"]["delta"] for r in t3), max(r["fir_vaf"]["delta"] for r in t3)) if t3 else (0, 0)
     )
@@ -119,7 +270,7 @@ def identification_section(ctx: Context) -> Section:
     # --- Figs. 7, 8, 10, 11, 12 for run 252
     (result, info), = ctx.map(_figure_run, [(FIGURE_RUN, duration, seeds[0])], "identify run 252")  # fmt: skip
     figs = {
-        "fig07": ctx.save_figure(fir_figure(result), "fig07_fir_run252"),
+        "fig07": ctx.save_figure(fir_figure(result, true=info["true_fir"]), "fig07_fir_run252"),
         "fig08": ctx.save_figure(decomposition_figure(result), "fig08_decomposition_run252"),
         "fig10": ctx.save_figure(
             graybox_figure(result, start=0.0, length=float("inf")), "fig10_graybox_run252"
@@ -129,6 +280,8 @@ def identification_section(ctx: Context) -> Section:
         "valid": ctx.save_figure(validation_figure(report), "identified_vs_true"),
     }
     ctx.cache["validation"] = report
+    fc = _fir_check(result, info)
+    model_span = float(result.fir.model.times[-1])
 
     worst_text = ", ".join(f"{g} {100 * e:.1f} %" for g, e in worst.items())
     body = f"""
@@ -154,8 +307,12 @@ true rider's gains, each within 10 % (`kdelta_d` 20 %), with VAF >= 90 %.
 
 {markdown_table(["run", "seed", "v [m/s]", "FIR VAF steer [%]", *_REDUCED, "extra", "VAF [%]", "pass"], rows)}
 
-**{n_ok} of {len(t3)} runs pass.** Steer FIR VAF {fir_range[0]:.0f}-{fir_range[1]:.0f} %. Largest
-relative errors: {worst_text}.{f" Failed runs: {[(e['case'], e['seed'], e['error']) for e in failed]}." if failed else ""}
+**{n_ok} of {len(t3)} runs pass.** Steer FIR VAF {fir_range[0]:.0f}-{fir_range[1]:.0f} %.
+Structure: {len(right)} of {len(t3)} reduced models keep exactly the true gains{f"; wrong in {structure_text}" if wrong else ""}.
+Gain errors, over the {len(right)} runs with the right structure (a removed gain counts as a structure
+error, not as a gain error of -100 %), largest relative error per gain: {worst_text}.{f" Runs that did not run: {[(e['case'], e['seed'], e['error']) for e in failed]}." if failed else ""}
+
+{_failures_text(fail_rows, by_kind, fail_speeds)}
 
 ![identified against true]({figs["valid"]})
 
@@ -184,7 +341,31 @@ FIR VAF: roll {result.fir.vaf["phi"]:.1f} %, steer {result.fir.vaf["delta"]:.1f}
 
 ![Fig. 7]({figs["fig07"]})
 
-*Fig. 7 equivalent: FIR impulse responses from `w` to roll and steer, raw and smoothed.*
+*Fig. 7 equivalent: FIR impulse responses from `w` to roll and steer, raw and smoothed, with the
+simulated rider's true impulse response (dashed). The axis shows the response; the raw taps at the
+two ends reach beyond it.*
+
+**The ends of the FIR.** The raw coefficients jump at the first lags and at the last ones, and a
+response at lag 0 from force to roll angle is not physical (the true one is
+{1e3 * float(np.abs(info["true_fir"][0, 0])):.2g} mrad/(N s) at the first lag). Against the true
+response (steer, as a fraction of its peak {fc["peak"]:.3g} rad/(N s)): the raw taps are off by up
+to {100 * fc["first"]:.0f} % at the first {_EDGE_FIRST} lags and {100 * fc["last"]:.0f} % in the
+last {fc["n_last"]} ({100 * _EDGE_LAST:.0f} %), against {100 * fc["mid"]:.1f} % RMS in between. A
+noise-free run on the same pulses gives {100 * fc["clean_first"]:.2g} % at the first lags and
+{100 * fc["clean_last"]:.0f} % at the last ones. {"So the two ends have two causes." if fc["clean_first"] < 0.3 * fc["first"] and fc["clean_last"] > 3 * fc["clean_mid"] else "(This run does not separate the two causes below as cleanly as run 252 did when this text was written; the numbers above are this run's.)"} *The last lags*:
+truncation. The true response has not quite died out at {model_span:.2f} s ({100 * fc["tail"]:.1f} %
+of its peak), and least squares folds the missing tail into the last taps, noise or not. *The first
+lags*: noise. The half-sine pulses carry almost no energy above about 10 Hz, so the fit cannot pin
+down the high-frequency part of the coefficients; the remnant's share of it goes into the taps
+least held by neighbours on both sides, the first ones. (The paper's code estimated lags -256 to
+768, which makes lag 1 an interior tap, and then zeroed lags <= 0 and tapered the last ones with a
+window, which is why its Fig. 7 shows neither end.) These end taps carry little of the FIR
+*output* the gray box is fitted to ({100 * fc["share_phi"]:.1f} % of its RMS on roll,
+{100 * fc["share_delta"]:.1f} % on steer), and the default criterion passes the model's response
+through the same FIR fit, so both sides carry them alike. The smoothed curve is drawn with the
+series padded by zeros, the FIR's own assumption outside its lags
+(`riders.identification.figures.smoothed_fir`): the zero-phase filter's default, reflecting the
+series about its first tap, would draw the noisy first taps as a smooth response at lag 0.
 
 ![Fig. 8]({figs["fig08"]})
 
