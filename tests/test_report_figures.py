@@ -124,3 +124,13 @@ def test_failed_validation_runs_are_diagnosed_from_their_records():
     kind, how, why = _diagnose(rec)
     assert kind == "gains" and how == "kphi_p -11.7 % (tolerance 10 %)"
     assert "at least as well as the true ones" in why  # 99.2 % >= the true gains' 98.2 %
+
+
+def test_fit_formulas_read_as_polynomials():
+    from riders.report.figures import format_polynomial, schedule_table
+
+    assert format_polynomial([32.21, -0.9535]) == "32.21 - 0.9535 v"
+    assert format_polynomial([-1.147, 0.0, 13.96]) == "-1.147 + 13.96 v^2"
+    assert format_polynomial([0.0, 2.0]) == "2 v" and format_polynomial([0.0]) == "0"
+    text = schedule_table()[0]
+    assert "+ -" not in text and "v^1" not in text
