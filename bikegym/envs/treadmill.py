@@ -239,9 +239,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         render_mode: str | None = None,
         model: str = "linear",
     ) -> None:
-        bicycle, nonlinear = resolve_model(model, bicycle)
+        config_bicycle, nonlinear = resolve_model(model, bicycle)
         self.config = cfg = TreadmillConfig.from_kwargs(
-            bicycle=bicycle, speed=speed, dt=dt, belt_width=belt_width, max_torque=max_torque,
+            bicycle=config_bicycle, speed=speed, dt=dt, belt_width=belt_width, max_torque=max_torque,
             max_roll=max_roll, terminate_off_belt=terminate_off_belt, pulses=pulses,
             pulse_peak=pulse_peak, pulse_duration=pulse_duration, pulse_interval=pulse_interval,
             initial_noise=initial_noise, obs_noise=obs_noise, alive_reward=alive_reward,
@@ -377,8 +377,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _front(self) -> float:
         x = self._x
         if self._nl is not None:
-            return self._nl.front(x)
-        return x[5] + self._k_psi * x[4] + self._k_delta * x[1]
+            return self._nl.front(x)  # type: ignore[arg-type]
+        return x[5] + self._k_psi * x[4] + self._k_delta * x[1]  # type: ignore[index]
 
     def _observe(self, y_Q: float | None = None) -> NDArray[np.float32]:
         y_Q = self._front() if y_Q is None else y_Q
@@ -463,7 +463,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "y_Q": (
                 y_P + self._k_psi * psi + self._k_delta * delta
                 if self._nl is None
-                else np.array(self._yq_rows)
+                else np.asarray(self._yq_rows, dtype=np.float64)
             ),
             "w": data[:, 7],
             "T_delta": data[:, 8],

@@ -156,8 +156,8 @@ class TreadmillVectorEnv(VectorEnv):
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
-        bicycle, nonlinear = resolve_model(model, bicycle)
-        self.config = cfg = TreadmillConfig.from_kwargs(bicycle=bicycle, **kwargs)
+        config_bicycle, nonlinear = resolve_model(model, bicycle)
+        self.config = cfg = TreadmillConfig.from_kwargs(bicycle=config_bicycle, **kwargs)
         self.num_envs = n = int(num_envs)
         self.physics_model = model
         self._nl = None if nonlinear is None else NonlinearBatch(nonlinear, n, cfg.physics_dt, cfg.max_roll)
