@@ -21,6 +21,8 @@ WRAPPERS = {
     "eval/compare.py": "bikegym-compare",
     "eval/reproduce.py": "bikegym-reproduce",
     "train/ppo.py": "bikegym-train-ppo",
+    "eval/nonlinear.py": "bikegym-nonlinear",
+    "eval/humanlike_study.py": "bikegym-humanlike-study",
     "train/tune.py": "bikegym-tune-ppo",
 }
 

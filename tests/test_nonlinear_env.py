@@ -127,13 +127,8 @@ def test_default_is_linear_and_gym_make_takes_the_model():
 
 
 def test_figure_script_writes_the_figure(tmp_path):
-    import importlib.util
-    from pathlib import Path
+    from riders.cli import nonlinear as module
 
-    path = Path(__file__).parent.parent / "eval" / "nonlinear.py"
-    spec = importlib.util.spec_from_file_location("eval_nonlinear", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
     out = tmp_path / "fig.png"
     assert module.main(["--out", str(out), "--seconds", "1"]) == 0
     assert out.stat().st_size > 10_000

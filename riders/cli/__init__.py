@@ -1,17 +1,17 @@
 """The project's commands, one module each, with a ``main(argv=None) -> int`` (the exit status).
 
-========================  =================================  ==========================
-command (entry point)     module                             script in the repository
-========================  =================================  ==========================
-``bikegym-identify``      :mod:`riders.cli.identify`         ``eval/identify.py``
-``bikegym-validate``      :mod:`riders.cli.validate`         ``eval/validate.py``
-``bikegym-compare``       :mod:`riders.cli.compare`          ``eval/compare.py``
-``bikegym-reproduce``     :mod:`riders.cli.reproduce`        ``eval/reproduce.py``
-``bikegym-train-ppo``     :mod:`riders.cli.train_ppo`        ``train/ppo.py``
-``bikegym-evaluate-ppo``  :mod:`riders.rl.evaluation`        ``python -m riders.rl.evaluation``
-``bikegym-tune-ppo``      :mod:`riders.rl.tune`              ``train/tune.py``
-``bikegym-export-zoo``    :mod:`riders.rl.zoo`               ``python -m riders.rl.zoo export``
-========================  =================================  ==========================
+Entry point (``[project.scripts]``), module and script in the repository:
+
+* ``bikegym-identify``: :mod:`riders.cli.identify`, ``eval/identify.py``
+* ``bikegym-validate``: :mod:`riders.cli.validate`, ``eval/validate.py``
+* ``bikegym-compare``: :mod:`riders.cli.compare`, ``eval/compare.py``
+* ``bikegym-reproduce``: :mod:`riders.cli.reproduce`, ``eval/reproduce.py``
+* ``bikegym-nonlinear``: :mod:`riders.cli.nonlinear`, ``eval/nonlinear.py``
+* ``bikegym-humanlike-study``: :mod:`riders.cli.humanlike_study`, ``eval/humanlike_study.py``
+* ``bikegym-train-ppo``: :mod:`riders.cli.train_ppo`, ``train/ppo.py``
+* ``bikegym-tune-ppo``: :mod:`riders.rl.tune`, ``train/tune.py``
+* ``bikegym-evaluate-ppo``: :mod:`riders.rl.evaluation`, ``python -m riders.rl.evaluation``
+* ``bikegym-export-zoo``: :mod:`riders.rl.zoo`, ``python -m riders.rl.zoo export``
 
 The scripts in ``eval/`` and ``train/`` are thin wrappers of these modules, so
 ``python eval/identify.py ...`` and ``bikegym-identify ...`` are the same command. Each module

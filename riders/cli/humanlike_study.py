@@ -1,0 +1,238 @@
+"""Measure trained PPO riders as models of a person: survival, identified gains, linearised gains.
+
+For each rider (a run folder or a rider file):
+
+1. held-out survival: :func:`riders.rl.evaluation.evaluate_rider`, 100 episodes of 60 s (``--episodes``)
+   at 2.2, 3.2, 4.3, 6.1, 7.3 m/s, seeds 2 000 000 + i, deterministic policy, plain env, at the
+   rider's training period; RMS and peak applied torque of the same episodes;
+2. the paper's identification at the speeds of ``--runs`` (default one Table 3 run per speed
+   group; ``--runs all``: the 15 runs), as the validation harness does for simulated riders: a
+   90 s run at 200 Hz in the plain env (no off-belt end) with the env's pulses, the rider plus the
+   validation's paper-like remnant (coloured noise at the neural command, its level calibrated
+   to a steer FIR VAF of 70 %, :func:`riders.identification.validation.calibrate_remnant`), then
+   :func:`riders.identification.pipeline.identify` (default settings);
+3. against the speed-scheduled human fit (:class:`riders.schedule.GainSchedule`): the reduced
+   model passes at a speed if it keeps exactly ``kphi_p, kphi_d, kdelta_i, kdelta_d``, each within
+   a factor 1.5 of the fit at that speed, with VAF >= 90 %;
+4. the policy linearised at upright riding (:func:`riders.compare.linearised_policy`);
+5. training steps and wall time (the run's ``state.json``).
+
+``python eval/humanlike_study.py runs/study/*_s0 --out report/humanlike`` writes ``study.json``
+and ``study.md``; a run's result is cached in ``<out>/<name>.json`` and reused unless ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HUMAN = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
+FACTOR = 1.5
+
+
+#: Lighter identification settings than the paper pipeline's defaults (fewer random starts and
+#: evaluations; ``--light``), for a study of many riders on a shared 2-core machine.
+LIGHT = {"n_walk": 60, "n_score": 12, "n_polish": 1, "max_nfev": 40, "refit_walk": 30, "refit_polish": 1}
+
+
+def identify_rider(
+    rider: Any,
+    run: int,
+    seed: int,
+    duration: float = 90.0,
+    target_vaf: float = 0.70,
+    settings: dict | None = None,
+) -> dict:
+    """Item 2 and 3 of the module docstring at one Table 3 run's speed."""
+    import gymnasium as gym
+
+    import bikegym  # noqa: F401
+    from bikegym.envs import PHYSICS_DT, max_episode_steps
+    from riders import paper
+    from riders.base import rollout
+    from riders.identification.pipeline import identify
+    from riders.identification.remnant import RemnantRider, remnant_torque
+    from riders.identification.validation import calibrate_remnant
+    from riders.schedule import GainSchedule
+
+    v = paper.RUN_SPEEDS[run]
+    rider = rider.with_dt(PHYSICS_DT)
+    env = gym.make(
+        "bikegym/Treadmill-v0",
+        speed=v,
+        dt=PHYSICS_DT,
+        terminate_off_belt=False,
+        max_episode_steps=max_episode_steps(PHYSICS_DT, duration),
+    )
+    steps = int(round(duration / PHYSICS_DT))
+    unit = remnant_torque(steps, PHYSICS_DT, 1.0, np.random.default_rng([seed, run]))
+    note = "remnant calibrated to a steer FIR VAF of 70 %"
+    try:
+        try:
+            rms, log0 = calibrate_remnant(env, rider, seed, duration, target_vaf, unit)
+            log = rollout(env, RemnantRider(rider, rms * unit), seed=seed, duration=duration)
+            fell = bool(log.metadata.get("fallen", False))
+        except ValueError:  # the calibration's unit remnant made the rider fall (runs of unequal length)
+            fell = True
+        if fell:  # the rider cannot ride with that remnant: identify its noise-free run
+            rms, note = 0.0, "fell with the remnant; identified without one"
+            log = rollout(env, rider, seed=seed, duration=duration)
+    finally:
+        env.close()
+    t0 = time.perf_counter()
+    res = identify(log, speed=v, **dict(settings or {}))
+    red = res.reduced
+    fit = GainSchedule.fit()(v)
+    gains = {k: float(red.gains[k]) for k in red.free}
+    ratio = {k: (gains[k] / fit[k] if k in gains and fit[k] else math.nan) for k in HUMAN}
+    structure = set(red.free) == set(HUMAN)
+    within = all(math.isfinite(r) and 1 / FACTOR <= r <= FACTOR for r in ratio.values())
+    return {
+        "run": run,
+        "speed": v,
+        "fell": bool(log.metadata.get("fallen", False)),
+        "remnant_rms": float(rms),
+        "remnant": note,
+        "reduced": gains,
+        "reduced_vaf": float(red.vaf),
+        "full": {k: float(res.full.gains[k]) for k in res.full.free},
+        "full_vaf": float(res.full.vaf),
+        "human_fit": {k: float(fit[k]) for k in HUMAN},
+        "human_table3": dict(paper.table3_gains(run)),
+        "ratio_to_fit": ratio,
+        "human_structure": structure,
+        "within_factor": within,
+        "pass": bool(structure and within and red.vaf >= 90.0),
+        "identify_s": round(time.perf_counter() - t0, 1),
+    }
+
+
+def measure(
+    path: Path, runs: tuple[int, ...], episodes: int, which: str, settings: dict | None = None
+) -> dict[str, Any]:
+    from riders import paper
+    from riders.compare import linearised_policy
+    from riders.ppo import PPORider
+    from riders.rl.evaluation import evaluate_rider
+
+    file = path if path.suffix == ".npz" else path / ("rider_best.npz" if which == "best" else "rider.npz")
+    rider = PPORider.load(file)
+    t0 = time.perf_counter()
+    ev = evaluate_rider(rider, episodes=episodes)
+    out: dict[str, Any] = {
+        "rider": str(file),
+        "constraints": rider.constraints,
+        "heldout": {"survival": ev.survival(), "summary": ev.summary(), "episodes_per_speed": episodes},
+        "heldout_s": round(time.perf_counter() - t0, 1),
+    }
+    state = path / "state.json" if path.is_dir() else None
+    if state is not None and state.is_file():
+        out["training"] = json.loads(state.read_text())
+    out["linearised"] = {
+        str(paper.RUN_SPEEDS[r]): linearised_policy(rider, paper.RUN_SPEEDS[r]) for r in runs
+    }
+    out["identified"] = [
+        identify_rider(rider, r, 5_000_000 + paper.RUN_IDS.index(r), settings=settings) for r in runs
+    ]
+    out["identification_settings"] = dict(settings or {})
+    return out
+
+
+def _fmt(x: float) -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"
+
+
+def table(results: dict[str, dict[str, Any]]) -> str:
+    """The study table (Markdown): one row per rider and speed."""
+    head = (
+        "| rider | held-out survival [%] | speed [m/s] | reduced structure | kphi_p | kphi_d | kdelta_i | kdelta_d "
+        "| ratio to human fit (kphi_p, kphi_d, kdelta_i, kdelta_d) | VAF [%] | pass | dT/dphi | dT/dphi_dot "
+        "| dT/ddelta | dT/ddelta_dot | dT/dpsi | dT/dy_P | RMS T [N m] | steps | wall [s] |"
+    )
+    lines = [head, "|" + "---|" * 20]
+    for name, r in results.items():
+        summ = {round(s["speed"], 1): s for s in r["heldout"]["summary"]}
+        for e in r["identified"]:
+            lin = r["linearised"][str(e["speed"])]
+            s = summ.get(round(e["speed"], 1)) or min(
+                summ.values(), key=lambda x: abs(x["speed"] - e["speed"])
+            )
+            g = e["reduced"]
+            extra = sorted(set(g) - set(HUMAN))
+            struct = "human" if e["human_structure"] else "+".join(k for k in g) or "-"
+            ratios = ", ".join(_fmt(e["ratio_to_fit"][k]) or "-" for k in HUMAN)
+            tr = r.get("training", {})
+            lines.append(
+                f"| {name} | {100 * r['heldout']['survival']:.1f} | {e['speed']:.2f} | {struct}"
+                + (f" (+{','.join(extra)})" if extra and e["human_structure"] else "")
+                + " | "
+                + " | ".join(_fmt(g.get(k, math.nan)) for k in HUMAN)
+                + f" | {ratios} | {e['reduced_vaf']:.1f} | {'yes' if e['pass'] else 'no'} | "
+                + " | ".join(f"{lin[k]:.0f}" for k in ("phi", "phi_dot", "delta", "delta_dot", "psi", "y_P"))
+                + f" | {s['rms_torque']:.2f} | {tr.get('num_timesteps', '')} | {tr.get('wall_s', '')} |"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("riders", nargs="+", help="run folders or rider .npz files")
+    parser.add_argument("--out", default="report/humanlike", help="output folder (default report/humanlike)")
+    parser.add_argument(
+        "--runs",
+        default="250,184,252,191,255",
+        help="Table 3 runs to identify at, or 'all' (default: 250,184,252,191,255)",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=100, help="held-out episodes per speed (default: 100)"
+    )
+    parser.add_argument(
+        "--which", choices=("final", "best"), default="final", help="a run folder's rider (default: final)"
+    )
+    parser.add_argument("--force", action="store_true", help="recompute cached results")
+    parser.add_argument("--light", action="store_true", help="lighter identification settings (LIGHT)")
+    args = parser.parse_args(argv)
+    from bikegym.threads import single_threaded_blas
+    from riders import paper
+
+    single_threaded_blas()
+    runs = paper.RUN_IDS if args.runs == "all" else tuple(int(r) for r in args.runs.split(","))
+    for r in runs:
+        paper.check_run_id(r)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for p in map(Path, args.riders):
+        if not p.exists():
+            print(f"error: {str(p)!r} does not exist", file=sys.stderr)
+            return 2
+        name = p.stem if p.suffix == ".npz" else p.name
+        cache = out / f"{name}.json"
+        if cache.is_file() and not args.force:
+            results[name] = json.loads(cache.read_text())
+            continue
+        t0 = time.perf_counter()
+        results[name] = measure(p, runs, args.episodes, args.which, LIGHT if args.light else None)
+        results[name]["measure_s"] = round(time.perf_counter() - t0, 1)
+        cache.write_text(json.dumps(results[name], indent=2))
+        r = results[name]
+        print(
+            f"{name}: survival {100 * r['heldout']['survival']:.1f} %, pass "
+            f"{sum(e['pass'] for e in r['identified'])}/{len(runs)} ({r['measure_s']:.0f} s)",
+            flush=True,
+        )
+    (out / "study.json").write_text(json.dumps(results, indent=2))
+    (out / "study.md").write_text(table(results) + "\n")
+    print(table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
