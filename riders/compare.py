@@ -488,6 +488,12 @@ def compare_figure(result: CompareResult):
 
             ax.set_yscale("log")
             ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+            # minor ticks: label 2 and 5 of each decade, so that a short log axis still reads
+            ax.yaxis.set_minor_formatter(
+                FuncFormatter(
+                    lambda y, _: f"{y:g}" if round(y / 10 ** math.floor(math.log10(y))) in (2, 5) else ""
+                )
+            )
         if key == "on_belt":
             ax.set_ylim(-5, 105)
         ax.grid(alpha=0.3, which="both")
