@@ -63,6 +63,8 @@ class LogBar(std.tqdm):
 
     def refresh(self, nolock: bool = False, lock_args: Any = None) -> bool:
         # set_postfix_str and friends refresh at once: in a log, only every mininterval
+        if self.disable:  # a disabled bar is never set up (no _time), and draws nothing
+            return False
         if self._time() - self._last_line < self.mininterval:
             return False
         return super().refresh(nolock=nolock, lock_args=lock_args)

@@ -81,3 +81,14 @@ def test_a_terminal_gets_the_usual_tqdm_bar():
     bar.update(3)
     bar.close()
     assert "\r" in tty.getvalue()
+
+
+def test_a_disabled_bar_in_a_log_takes_postfixes_and_writes_nothing():
+    """``--no-progress`` in a log: the validation sets a postfix on its (disabled) bar."""
+    from bikegym import progress
+
+    log = io.StringIO()
+    with progress.progress_bar(total=2, desc="validate", file=log, disable=True) as bar:
+        bar.set_postfix_str("table3-252")
+        bar.update(2)
+    assert log.getvalue() == ""
