@@ -59,6 +59,11 @@ def test_a_log_gets_a_few_whole_lines_with_an_eta_not_hundreds_of_redraws(monkey
             bar.set_postfix_str(f"step {k}")
         bar.update(3)
     assert len(log.getvalue().splitlines()) == 2
+    log = io.StringIO()
+    with progress.progress_bar(total=3, file=log, disable=True) as bar:  # a hidden bar stays hidden
+        bar.set_postfix_str("x")
+        bar.update(3)
+    assert log.getvalue() == ""
     # a long stage: one line per LOG_INTERVAL, each with the ETA
     monkeypatch.setattr(progress, "LOG_INTERVAL", 0.0)
     log = io.StringIO()
