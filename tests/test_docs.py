@@ -6,6 +6,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -98,3 +99,19 @@ def test_compare_writes_outside_the_report_folder_by_default(capsys):
     assert exc.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "default out/compare" in text and "default report" not in text
+
+
+def test_readme_quick_look_python_runs_as_written(texts, tmp_path):
+    """The Quick look's Python lines run in a fresh interpreter and write only under out/."""
+    readme = texts["README.md"]
+    block = re.search(r"```python\n(.*?)```", readme[readme.index("## Quick look") :], flags=re.S).group(1)
+    proc = subprocess.run(
+        [sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+        env={**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert abs(float(proc.stdout.split()[0]) - 5.8267) < 5e-5  # the weave speed the comment promises
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == [
+        "out",
+        "out/run252.csv",
+    ]
