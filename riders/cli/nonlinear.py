@@ -9,9 +9,25 @@ for every run of Table 3, the peak of each signal on both models at ``--impulse`
 ``--large`` N s (default 40 N s, near the largest pulse of the old default distribution), as
 a Markdown table.
 
+With ``--divergence SEEDS`` it rides every Table 3 run's identified rider with the outer loop
+(``IdentifiedRider.from_paper(run, outer_loop=True)``) for ``--episode`` s under the env's
+default random pulses, ``SEEDS`` episodes per run (seeds 0 .. SEEDS-1, the same pulses on every
+model), on three models: the default linear env (Table 7 matrices), the linear model of the
+Table 6 parameters, and the nonlinear model of the Table 6 parameters; it prints the medians
+over the episodes of the peaks of roll, steer, heading and lateral position (both contacts),
+and the episodes that fell or left the 1 m belt (off-belt does not end an episode).
+
+With ``--bias SEEDS`` it simulates the paper's validation experiment (90 s, the env's default
+random pulses, the Table 3 rider plus a coloured remnant calibrated to a 70 % steer FIR VAF,
+:mod:`riders.identification.validation`) on the linear and on the nonlinear model of the
+Table 6 parameters, with the same pulses and remnant, identifies both logs with the linear
+model of those parameters, and prints each gain's relative error (full model) per run: the bias
+that the nonlinearity alone puts on the identified gains.
+
 Usage::
 
     python eval/nonlinear.py [--out docs/nonlinear_pulse.png] [--impulse 20] [--table]
+                             [--divergence 20] [--bias 1]
 """
 
 from __future__ import annotations
@@ -24,9 +40,11 @@ from pathlib import Path
 import numpy as np
 
 from bikegym import Bicycle, BicycleParameters
-from bikegym.envs import TreadmillEnv
+from bikegym.envs import TreadmillEnv, TreadmillVectorEnv
 from bikegym.nonlinear import ConstraintError
+from bikegym.progress import progress_bar
 from riders import IdentifiedRider
+from riders.base import LinearRider
 from riders.paper import RUN_IDS
 
 SIGNALS = (
@@ -124,6 +142,120 @@ def table(impulses: tuple[float, ...], duration: float, seconds: float) -> str:
     return "\n".join(lines)
 
 
+MODELS = (
+    ("linear, Table 7", dict(bicycle="schwab2013")),
+    ("linear, Table 6", dict(bicycle=Bicycle.from_parameters(BicycleParameters.schwab2013(), name="table6"))),
+    ("nonlinear, Table 6", dict(model="nonlinear", bicycle=BicycleParameters.schwab2013())),
+)
+
+
+def divergence(seeds: int, episode: float) -> str:
+    """Markdown table of the episode peaks per Table 3 run and model (see the module docstring)."""
+    runs = [run for run in RUN_IDS for _ in range(seeds)]
+    seed_list = [i for _ in RUN_IDS for i in range(seeds)]
+    results = {}
+    for label, kwargs in MODELS:
+        riders = [IdentifiedRider.from_paper(run, outer_loop=True) for run in runs]
+        speeds = np.array([r.speed for r in riders])
+        rider = LinearRider.stack(riders)
+        n = len(runs)
+        env = TreadmillVectorEnv(
+            n, max_episode_steps=None, autoreset_mode="Disabled", terminate_off_belt=False, **kwargs
+        )
+        obs, info = env.reset(seed=seed_list, options={"speed": speeds})
+        half = env.config.belt_width / 2
+        alive = np.ones(n, dtype=bool)
+        peaks = {k: np.zeros(n) for k in ("phi", "delta", "psi", "y")}
+        off = np.zeros(n, dtype=bool)
+        start = np.ones(n, dtype=bool)
+        for _ in progress_bar(range(int(round(episode / env.dt))), desc=label, unit="step"):
+            action, _ = rider.predict(obs, episode_start=start)
+            start[:] = False
+            obs, _, terminated, _, info = env.step(np.where(alive[:, None], action, 0.0).astype(np.float32))
+            y = np.maximum(np.abs(info["y_P"]), np.abs(info["y_Q"]))
+            for key, value in (
+                ("phi", info["phi"]),
+                ("delta", info["delta"]),
+                ("psi", info["psi"]),
+                ("y", y),
+            ):
+                peaks[key] = np.where(alive, np.maximum(peaks[key], np.abs(value)), peaks[key])
+            off |= alive & (y > half)
+            newly = alive & terminated
+            alive &= ~newly
+            if not alive.any():
+                break
+            if newly.any():  # park the fallen ones
+                obs, info = env.reset(options={"reset_mask": newly, "pulses": []})
+        results[label] = (peaks, ~alive, off)
+    head = (
+        "| run | v [m/s] | model | roll [rad] | steer [rad] | heading [rad] | max(|y_P|, |y_Q|) [m] "
+        f"| fell / {seeds} | off belt / {seeds} |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|---|---|"]
+    runs_arr = np.array(runs)
+    for run in RUN_IDS:
+        rows = runs_arr == run
+        speed = IdentifiedRider.from_paper(run).speed
+        for label, _ in MODELS:
+            peaks, fell, off = results[label]
+            cells = [f"{np.median(peaks[k][rows]):.3f}" for k in ("phi", "delta", "psi", "y")]
+            lines.append(
+                f"| {run} | {speed:.2f} | {label} | "
+                + " | ".join(cells)
+                + f" | {int(fell[rows].sum())} | {int(off[rows].sum())} |"
+            )
+    return "\n".join(lines)
+
+
+def identification_bias(seeds: int, duration: float = 90.0, target_fir_vaf: float = 0.70) -> str:
+    """Markdown table of the relative gain errors, linear vs nonlinear simulation (see the module docstring)."""
+    import gymnasium as gym
+
+    from riders.base import rollout
+    from riders.controller import GAIN_NAMES
+    from riders.identification import validation as val
+
+    table6 = Bicycle.from_parameters(BicycleParameters.schwab2013(), name="table6")
+    dt = 0.005
+    steps = int(round(duration / dt))
+    cases = [c for c in val.paper_cases(table2=False, scheduled_speeds=(), lqr_runs=(), delay_case=False)]
+    header = "| run | v [m/s] | seed | model | " + " | ".join(GAIN_NAMES) + " |"
+    lines = [header, "|---|---|---|---|" + "---|" * len(GAIN_NAMES)]
+    for case in progress_bar(cases, desc="identification bias", unit="run"):
+        for seed in range(seeds):
+            rider, true = val.make_rider(case, dt)
+            env_seed, noise = val.case_seeds(case, seed)
+            unit = val.remnant_torque(steps, dt, 1.0, noise, val.REMNANT_CUTOFF, val.REMNANT_ORDER)
+            rms = None
+            for label, kwargs in (("linear", dict(bicycle=table6)), ("nonlinear", MODELS[2][1])):
+                env = gym.make(
+                    "bikegym/Treadmill-v0", speed=case.speed, dt=dt, terminate_off_belt=False,
+                    max_episode_steps=steps, **kwargs,
+                )  # fmt: skip
+                try:
+                    if rms is None:  # calibrated once, on the linear model: the same remnant for both
+                        rms, _ = val.calibrate_remnant(env, rider, env_seed, duration, target_fir_vaf, unit)
+                    log = rollout(env, val.RemnantRider(rider, rms * unit), seed=env_seed, duration=duration)
+                except ValueError:  # the calibration runs ended at different times: one fell
+                    log = None
+                env.close()
+                if log is None or log.metadata.get("fallen") or len(log.t) < steps:
+                    lines.append(f"| {case.run_id} | {case.speed:.2f} | {seed} | {label} | fell |")
+                    if rms is None:
+                        break
+                    continue
+                found = val.identify(log, speed=case.speed, bicycle=table6).full.gains
+                cells = [
+                    f"{(found[k] - true[k]) / true[k]:+.1%}" if true[k] != 0 else "-"  # type: ignore[index]
+                    for k in GAIN_NAMES
+                ]
+                lines.append(
+                    f"| {case.run_id} | {case.speed:.2f} | {seed} | {label} | " + " | ".join(cells) + " |"
+                )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -139,14 +271,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--large", type=float, default=40.0, help="second impulse of the table [N s] (default 40)"
     )
+    parser.add_argument("--no-figure", action="store_true", help="do not write the figure")
+    parser.add_argument(
+        "--divergence", type=int, default=0, metavar="SEEDS",
+        help="also ride the Table 3 riders under the default random pulses, SEEDS episodes per run "
+        "(default 0: not)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--episode", type=float, default=60.0, help="episode length of --divergence [s] (default 60)"
+    )
+    parser.add_argument(
+        "--bias", type=int, default=0, metavar="SEEDS",
+        help="also identify the Table 3 riders simulated on both models, SEEDS runs each (default 0: not)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
-    for name in ("impulse", "duration", "seconds", "large"):
+    for name in ("divergence", "bias"):
+        if getattr(args, name) < 0:
+            parser.error(f"--{name} must be a non-negative number of seeds, got {getattr(args, name)}")
+    for name in ("impulse", "duration", "seconds", "large", "episode"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
             parser.error(f"--{name} must be a positive number, got {value!r}")
-    figure(args.out, args.impulse, args.duration, args.seconds)
+    if not args.no_figure:
+        figure(args.out, args.impulse, args.duration, args.seconds)
     if args.table:
         print(table((args.impulse, args.large), args.duration, args.seconds))
+    if args.divergence:
+        print(divergence(args.divergence, args.episode))
+    if args.bias:
+        print(identification_bias(args.bias))
     return 0
 
 
