@@ -98,7 +98,7 @@ def lqr_weights_figure(weights: Mapping[int, np.ndarray], paper: Mapping[int, tu
     from matplotlib.lines import Line2D
 
     names = ("phi_dot", "delta_dot", "phi", "delta", "psi")
-    fig, axes = _figure((9.5, 4.8))
+    fig, axes = _figure((9, 5.4))
     ax = axes[0, 0]
     v = np.array([RUN_SPEEDS[r] for r in weights])
     w = np.array([weights[r] for r in weights])
@@ -119,6 +119,6 @@ def lqr_weights_figure(weights: Mapping[int, np.ndarray], paper: Mapping[int, tu
                 [], [], ls="none", marker="s", mfc="none", ms=8, color="0.3", label="Table 4 (hollow squares)"
             )
         )
-    fig.legend(handles=handles, fontsize=8, loc="outside right upper")
+    fig.legend(handles=handles, fontsize=8, loc="outside lower center", ncols=4)
     ax.grid(alpha=0.3)
     return fig
