@@ -181,6 +181,67 @@ def table(results: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def figure(
+    results: dict[str, dict[str, Any]], path: Path, labels: dict[str, str] | None = None
+) -> Path | None:
+    """Fig. 13 of the paper, extended: identified gains against speed.
+
+    The human riders (Table 3), the speed-scheduled fit, and the reduced model identified for
+    each rider of ``results`` (a gain the reduction removed is drawn at 0, hollow), one panel per
+    human gain (``kphi_p, kphi_d, kdelta_i, kdelta_d``).
+    """
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    from riders import paper
+    from riders.schedule import GainSchedule
+
+    fit = GainSchedule.fit()
+    v = np.linspace(2.0, 7.5, 100)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
+    markers = ["^", "v", "D", "o", "P", "X", "*", "<", ">"]
+    units = {"kphi_p": "N m/rad", "kphi_d": "N m s/rad", "kdelta_i": "N m/(rad s)", "kdelta_d": "N m s/rad"}
+    for ax, gain in zip(axes.flat, HUMAN, strict=True):
+        runs = paper.RUN_IDS
+        ax.plot(
+            [paper.RUN_SPEEDS[r] for r in runs],
+            [paper.table3_gains(r).get(gain, 0.0) for r in runs],
+            "ks",
+            ms=5,
+            label="human riders (Table 3)",
+        )
+        ax.plot(v, [fit(x)[gain] for x in v], "k-", lw=1, label="speed-scheduled fit")
+        ax.fill_between(
+            v,
+            [fit(x)[gain] / FACTOR for x in v],
+            [fit(x)[gain] * FACTOR for x in v],
+            color="0.85",
+            label=f"fit / {FACTOR:g} .. fit x {FACTOR:g}",
+        )
+        for i, (name, r) in enumerate(results.items()):
+            ident = sorted(r["identified"], key=lambda e: e["speed"])
+            sp = [e["speed"] for e in ident]
+            kept = [gain in e["reduced"] for e in ident]
+            val = [e["reduced"].get(gain, 0.0) for e in ident]
+            m = markers[i % len(markers)]
+            label = (labels or {}).get(name, name)
+            line = ax.plot(sp, val, m + "--", ms=7, lw=0.8, label=f"{label} (identified, reduced)")[0]
+            for x, y, k in zip(sp, val, kept, strict=True):
+                if not k:
+                    ax.plot([x], [y], m, ms=7, mfc="white", color=line.get_color())
+        ax.set_xlabel("speed [m/s]")
+        ax.set_ylabel(f"{gain} [{units[gain]}]")
+        ax.set_yscale("symlog", linthresh=1.0 if gain == "kdelta_d" else 10.0)
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle("identified rider gains against speed (hollow: removed by the reduction, drawn at 0)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("riders", nargs="+", help="run folders or rider .npz files")
@@ -198,6 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--force", action="store_true", help="recompute cached results")
     parser.add_argument("--light", action="store_true", help="lighter identification settings (LIGHT)")
+    parser.add_argument(
+        "--figure", default=None, help="also draw the Fig. 13-like gains figure (PNG) of the riders"
+    )
     args = parser.parse_args(argv)
     from bikegym.threads import single_threaded_blas
     from riders import paper
@@ -230,6 +294,11 @@ def main(argv: list[str] | None = None) -> int:
         )
     (out / "study.json").write_text(json.dumps(results, indent=2))
     (out / "study.md").write_text(table(results) + "\n")
+    if args.figure:
+        import matplotlib
+
+        matplotlib.use("Agg")  # a command, not the library: it may choose the backend
+        figure(results, Path(args.figure))
     print(table(results))
     return 0
 
