@@ -115,3 +115,19 @@ def test_readme_quick_look_python_runs_as_written(texts, tmp_path):
         "out",
         "out/run252.csv",
     ]
+
+
+def test_reference_sign_claim_holds():
+    """docs/reference.md, "Conventions": Table 3's gains stabilise with T = +K y, none with -K y."""
+    from bikegym import Bicycle
+    from riders import paper
+    from riders.loop import closed_loop_eigenvalues
+
+    bike = Bicycle.schwab2013()
+    for sign, stable in ((1.0, 15), (-1.0, 0)):
+        n = sum(
+            closed_loop_eigenvalues(bike, {k: sign * g for k, g in paper.table3_gains(r).items()},
+                                    paper.RUN_SPEEDS[r])[0].real < 0
+            for r in paper.RUN_IDS
+        )  # fmt: skip
+        assert n == stable, (sign, n)
