@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle
+from bikegym.validation import as_bicycle, real_number
 
 from . import paper
 from .base import LinearRider
@@ -48,7 +49,7 @@ from .controller import (
     discretize_rider,
     rider_state_space,
 )
-from .loop import _check_speed, as_bicycle, closed_loop
+from .loop import closed_loop
 
 __all__ = ["IdentifiedRider", "outer_loop_gains", "OUTER_TAU_Y", "OUTER_TAU_PSI", "SPEED_TOLERANCE"]
 
@@ -81,7 +82,7 @@ def outer_loop_gains(
         if ``kdelta_i`` is not positive, or the speed or time constants are not positive.
     """
     g = as_gains(gains)
-    v = _check_speed(speed)
+    v = real_number(speed, "speed", "m/s")
     bike = as_bicycle(bicycle)
     if v <= 0:
         raise ValueError(f"the outer loop needs a positive speed [m/s], got {v!r}")
@@ -151,7 +152,7 @@ class IdentifiedRider(LinearRider):
         name: str = "identified rider",
     ) -> None:
         g = as_gains(gains)
-        v = None if speed is None else _check_speed(speed)
+        v = None if speed is None else real_number(speed, "speed", "m/s")
         bike = as_bicycle(bicycle)
         if outer is True:
             if v is None:

@@ -29,7 +29,7 @@ then the rider's states (:func:`riders.controller.rider_state_names`), then the 
 
 from __future__ import annotations
 
-import math
+import inspect
 from collections.abc import Mapping
 from typing import Any
 
@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle
 from bikegym.kinematics import augmented_state_space
+from bikegym.validation import as_bicycle, flag, integer, non_negative_number, real_number
 
 from .controller import (
     WC_DEFAULT,
@@ -50,7 +51,6 @@ from .controller import (
 
 __all__ = [
     "PADE_ORDER",
-    "as_bicycle",
     "pade_state_space",
     "closed_loop_matrices",
     "closed_loop",
@@ -59,28 +59,6 @@ __all__ = [
 
 #: Default order of the Pade approximant of a rider time delay in the analysis.
 PADE_ORDER = 5
-
-
-def as_bicycle(bicycle: Bicycle | str | None) -> Bicycle:
-    """A :class:`~bikegym.bicycle.Bicycle` from itself, a name (``"schwab2013"``, ``"benchmark"``)
-    or ``None`` (the paper's bicycle, Table 7)."""
-    if bicycle is None:
-        return Bicycle.schwab2013()
-    if isinstance(bicycle, str):
-        return Bicycle.from_name(bicycle)
-    if not isinstance(bicycle, Bicycle):
-        raise TypeError(f"bicycle must be a bikegym Bicycle or a name, got {type(bicycle).__name__}")
-    return bicycle
-
-
-def _check_speed(speed: Any) -> float:
-    try:
-        v = float(speed)
-    except (TypeError, ValueError):
-        raise TypeError(f"speed must be a real number [m/s], got {speed!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"speed must be finite [m/s], got {speed!r}")
-    return v
 
 
 def pade_state_space(delay: float, order: int = PADE_ORDER) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -100,14 +78,11 @@ def pade_state_space(delay: float, order: int = PADE_ORDER) -> tuple[NDArray, ND
     import control
     from scipy.signal import tf2ss
 
-    delay = float(delay)
-    if not (math.isfinite(delay) and delay >= 0):
-        raise ValueError(f"delay must be a non-negative finite time [s], got {delay!r}")
-    if isinstance(order, bool) or int(order) != order or order < 1:
-        raise ValueError(f"pade_order must be a positive integer, got {order!r}")
+    delay = non_negative_number(delay, "delay", "s")
+    order = integer(order, "pade_order", minimum=1)
     if delay == 0.0:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
-    num, den = control.pade(1.0, int(order))
+    num, den = control.pade(1.0, order)
     A, B, C, D = tf2ss(num, den)
     return A / delay, B / delay, C, D
 
@@ -124,7 +99,32 @@ def closed_loop_matrices(
     keep_integrator: bool = False,
     outer: Mapping[str, Any] | None = None,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """Closed-loop matrices, as :func:`closed_loop` but plain arrays (fast, for fits).
+    """The closed loop of bicycle and rider as plain arrays (fast, for fits).
+
+    This is the one implementation of the loop: :func:`closed_loop` (a ``control.StateSpace``
+    with named signals) and :func:`closed_loop_eigenvalues` take the same arguments and call it.
+
+    Parameters
+    ----------
+    bicycle : Bicycle, str or None
+        the bicycle (``None``: the paper's, :meth:`Bicycle.schwab2013`)
+    gains : mapping
+        rider gains by the names of :data:`riders.controller.GAIN_NAMES` (missing ones are 0)
+    speed : float
+        forward speed [m/s], finite
+    neuromuscular : bool
+        include ``G_nm`` (``False``: the paper's Table 3 loop)
+    delay : float
+        rider time delay [s], as a Pade approximant of order ``pade_order``
+    wc, zeta : float
+        neuromuscular cut-off [rad/s] and damping ratio [-]
+    pade_order : int
+        order of the Pade approximant (default :data:`PADE_ORDER`)
+    keep_integrator : bool
+        keep the integrator state even if both integral gains are 0 (see :func:`~riders.controller.rider_state_space`)
+    outer : mapping, optional
+        outer-loop gains :data:`riders.controller.OUTER_GAIN_NAMES` (an extension beyond the
+        paper); closes the loop on ``[psi, y_P]`` through the augmented bicycle.
 
     Returns
     -------
@@ -133,10 +133,13 @@ def closed_loop_matrices(
         inputs ``[w, T_remnant]`` [N, N m]
     C : ndarray, shape (3, n) or (5, n) with ``outer``
     D : ndarray, shape (3, 2) or (5, 2)
-        outputs ``[phi, delta, T_delta]`` (``+ [psi, y_P]``)
+        outputs ``[phi, delta, T_delta]`` (``+ [psi, y_P]``); states in the order of the
+        module docstring
     """
     bike = as_bicycle(bicycle)
-    v = _check_speed(speed)
+    v = real_number(speed, "speed", "m/s")
+    neuromuscular = flag(neuromuscular, "neuromuscular")
+    keep_integrator = flag(keep_integrator, "keep_integrator")
     g = as_gains(gains)
     o = as_outer_gains(outer)
     if o is None:
@@ -206,41 +209,18 @@ def closed_loop_matrices(
     return Acl, Bcl, C, D
 
 
-def closed_loop(
-    bicycle: Bicycle | str | None,
-    gains: Mapping[str, Any],
-    speed: float,
-    neuromuscular: bool = True,
-    delay: float = 0.0,
-    wc: float = WC_DEFAULT,
-    zeta: float = ZETA_DEFAULT,
-    pade_order: int = PADE_ORDER,
-    keep_integrator: bool = False,
-    outer: Mapping[str, Any] | None = None,
-):
+def _arguments(args: tuple, kwargs: dict) -> inspect.BoundArguments:
+    """The arguments of a call of :func:`closed_loop_matrices` by name, defaults filled in."""
+    bound = _SIGNATURE.bind(*args, **kwargs)
+    bound.apply_defaults()
+    return bound
+
+
+def closed_loop(*args: Any, **kwargs: Any):
     """The closed loop of bicycle and rider as a :class:`control.StateSpace`.
 
-    Parameters
-    ----------
-    bicycle : Bicycle, str or None
-        the bicycle (``None``: the paper's, :meth:`Bicycle.schwab2013`)
-    gains : mapping
-        rider gains by the names of :data:`riders.controller.GAIN_NAMES` (missing ones are 0)
-    speed : float
-        forward speed [m/s]
-    neuromuscular : bool
-        include ``G_nm`` (``False``: the paper's Table 3 loop)
-    delay : float
-        rider time delay [s], as a Pade approximant of order ``pade_order``
-    wc, zeta : float
-        neuromuscular cut-off [rad/s] and damping ratio [-]
-    pade_order : int
-        order of the Pade approximant (default :data:`PADE_ORDER`)
-    keep_integrator : bool
-        keep the integrator state even if both integral gains are 0 (see :func:`~riders.controller.rider_state_space`)
-    outer : mapping, optional
-        outer-loop gains :data:`riders.controller.OUTER_GAIN_NAMES` (an extension beyond the
-        paper); closes the loop on ``[psi, y_P]`` through the augmented bicycle.
+    Arguments as :func:`closed_loop_matrices` (``bicycle, gains, speed, neuromuscular=True,
+    delay=0.0, wc, zeta, pade_order, keep_integrator=False, outer=None``).
 
     Returns
     -------
@@ -257,47 +237,37 @@ def closed_loop(
     """
     import control
 
-    A, B, C, D = closed_loop_matrices(
-        bicycle, gains, speed, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
-    )
-    o = as_outer_gains(outer)
+    A, B, C, D = closed_loop_matrices(*args, **kwargs)
+    a = _arguments(args, kwargs).arguments
+    o = as_outer_gains(a["outer"])
     bike_states = ["phi", "delta", "phi_dot", "delta_dot"] + (["psi", "y_P"] if o is not None else [])
-    if neuromuscular:
-        rstates = list(rider_state_names(gains, True, keep_integrator))
-    else:
-        stripped = {
-            k: val for k, val in as_gains(gains).items() if not k.endswith("_d") and not k.endswith("_dd")
-        }
-        rstates = list(rider_state_names(stripped, False, keep_integrator))
+    g = as_gains(a["gains"])
+    if not a["neuromuscular"]:
+        g = {k: val for k, val in g.items() if not k.endswith("_d") and not k.endswith("_dd")}
+    rstates = list(rider_state_names(g, bool(a["neuromuscular"]), a["keep_integrator"]))
     npd = A.shape[0] - len(bike_states) - len(rstates)
     states = bike_states + rstates + [f"pade{i + 1}" for i in range(npd)]
     outputs = ["phi", "delta", "T_delta"] + (["psi", "y_P"] if o is not None else [])
     return control.StateSpace(A, B, C, D, inputs=["w", "T_remnant"], outputs=outputs, states=states)
 
 
-def closed_loop_eigenvalues(
-    bicycle: Bicycle | str | None,
-    gains: Mapping[str, Any],
-    speed: float,
-    neuromuscular: bool = True,
-    delay: float = 0.0,
-    wc: float = WC_DEFAULT,
-    zeta: float = ZETA_DEFAULT,
-    pade_order: int = PADE_ORDER,
-    keep_integrator: bool = False,
-    outer: Mapping[str, Any] | None = None,
-) -> NDArray[np.complex128]:
-    """Eigenvalues [1/s] of :func:`closed_loop`, sorted by descending real part.
+def closed_loop_eigenvalues(*args: Any, **kwargs: Any) -> NDArray[np.complex128]:
+    """Eigenvalues [1/s] of the closed loop, sorted by descending real part.
 
-    The first entry is thus the slowest (least stable) mode; the loop is stable if its real part
-    is negative. Arguments as :func:`closed_loop`.
+    Arguments as :func:`closed_loop_matrices`. The first entry is thus the slowest (least
+    stable) mode; the loop is stable if its real part is negative.
 
     Returns
     -------
     ndarray, shape (n,), complex
     """
-    A, _, _, _ = closed_loop_matrices(
-        bicycle, gains, speed, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
-    )
+    A, _, _, _ = closed_loop_matrices(*args, **kwargs)
     lam = np.linalg.eigvals(A)
     return lam[np.lexsort((-lam.imag, -lam.real))]
+
+
+_SIGNATURE = inspect.signature(closed_loop_matrices)
+closed_loop.__signature__ = _SIGNATURE.replace(return_annotation="control.StateSpace")  # type: ignore[attr-defined]
+closed_loop_eigenvalues.__signature__ = _SIGNATURE.replace(  # type: ignore[attr-defined]
+    return_annotation="NDArray[np.complex128]"
+)

@@ -48,16 +48,20 @@ from scipy.linalg import LinAlgError, solve_continuous_are
 from scipy.optimize import least_squares
 
 from bikegym.bicycle import Bicycle
+from bikegym.validation import as_bicycle, positive_number, real_number
 
+from . import paper
 from .base import LinearRider
 from .controller import WC_DEFAULT, ZETA_DEFAULT, as_gains, discretize_rider, rider_state_space
-from .loop import _check_speed, as_bicycle
+from .controller import delay_steps as _delay_steps
 
 __all__ = [
     "LQR_STATE_NAMES",
     "LQR_GAIN_ORDER",
     "HEADING_CONVENTIONS",
     "lqr_plant",
+    "bryson_weights",
+    "table4_weights",
     "heading_to_intdelta",
     "intdelta_to_heading",
     "lqr_gains",
@@ -87,7 +91,7 @@ def lqr_plant(bicycle: Bicycle | str | None, speed: float) -> tuple[NDArray, NDA
         input ``T_delta`` [N m]
     """
     bike = as_bicycle(bicycle)
-    v = _check_speed(speed)
+    v = real_number(speed, "speed", "m/s")
     A4, B4 = bike.state_space(v)
     A = np.zeros((5, 5))
     A[:4, :4] = A4[np.ix_(_PERM, _PERM)]
@@ -118,7 +122,9 @@ def heading_to_intdelta(
 ):
     """Convert a maximum heading ``psi_hat`` [rad] to the weight ``xhat`` on ``int delta`` [rad s]."""
     bike = as_bicycle(bicycle)
-    return np.asarray(psi_hat, dtype=float) * _heading_factor(bike, _check_speed(speed), heading)
+    return np.asarray(psi_hat, dtype=float) * _heading_factor(
+        bike, real_number(speed, "speed", "m/s"), heading
+    )
 
 
 def intdelta_to_heading(
@@ -126,7 +132,9 @@ def intdelta_to_heading(
 ):
     """Inverse of :func:`heading_to_intdelta`."""
     bike = as_bicycle(bicycle)
-    return np.asarray(xhat_int, dtype=float) / _heading_factor(bike, _check_speed(speed), heading)
+    return np.asarray(xhat_int, dtype=float) / _heading_factor(
+        bike, real_number(speed, "speed", "m/s"), heading
+    )
 
 
 def _check_xhat(xhat: ArrayLike) -> NDArray:
@@ -140,10 +148,48 @@ def _check_xhat(xhat: ArrayLike) -> NDArray:
     return x
 
 
+def bryson_weights(xhat: ArrayLike, tauhat: float = 1.0) -> tuple[NDArray, float]:
+    """Bryson's rule: ``Q = diag(1 / xhat^2)``, ``R = 1 / tauhat^2``.
+
+    Parameters
+    ----------
+    xhat : array_like, shape (n,)
+        maximum allowable value of each state, positive (in the state's unit)
+    tauhat : float
+        maximum allowable steer torque [N m]
+
+    Returns
+    -------
+    Q : ndarray, shape (n, n)
+    R : float
+        [1/(N m)^2]
+    """
+    x = np.asarray(xhat, dtype=float)
+    if x.ndim != 1 or not np.all(np.isfinite(x)) or np.any(x <= 0):
+        raise ValueError(f"xhat must be positive finite maximum values, got {np.asarray(xhat).tolist()}")
+    tauhat = positive_number(tauhat, "tauhat", "N m")
+    return np.diag(1.0 / x**2), 1.0 / tauhat**2
+
+
+def table4_weights(run_id: int) -> tuple[NDArray, float]:
+    """The Bryson weights ``(Q (5, 5), R)`` of a run's row of Table 4 on the LQR state.
+
+    The state is :data:`LQR_STATE_NAMES` (``[phi_dot, delta_dot, phi, delta, int delta]``);
+    ``tauhat = 1`` (``R = 1``) as in Table 4, and the heading column is converted to the weight on
+    ``int delta`` in the paper code's convention (:func:`heading_to_intdelta` with
+    ``heading="paper"``, at the run's speed): the cost whose LQR gains are that run's Table 5
+    gains, and the one the comparison and the LQR-cost reward of the learned rider use.
+    """
+    rid = paper.check_run_id(run_id)
+    xhat = 10.0 ** np.array(paper.TABLE4[rid].log10_xhat, dtype=float)
+    xhat[4] = float(heading_to_intdelta(xhat[4], None, paper.RUN_SPEEDS[rid], heading="paper"))
+    return bryson_weights(xhat, 1.0)
+
+
 def _lqr_vector(A: NDArray, B: NDArray, xhat_lqr: NDArray, tauhat: float) -> NDArray:
-    """``-K`` in LQR_GAIN_ORDER for weights on the LQR states themselves."""
-    Q = np.diag(1.0 / xhat_lqr**2)
-    R = np.array([[1.0 / tauhat**2]])
+    """``-K`` in LQR_GAIN_ORDER for Bryson weights on the LQR states themselves."""
+    Q, r = bryson_weights(xhat_lqr, tauhat)
+    R = np.array([[r]])
     X = solve_continuous_are(A, B, Q, R)
     return -(np.linalg.solve(R, B.T @ X))[0]
 
@@ -186,11 +232,9 @@ def lqr_gains(
     (96, 160)
     """
     bike = as_bicycle(bicycle)
-    v = _check_speed(speed)
+    v = real_number(speed, "speed", "m/s")
     x = _check_xhat(xhat).copy()
-    tauhat = float(tauhat)
-    if not (math.isfinite(tauhat) and tauhat > 0):
-        raise ValueError(f"tauhat must be a positive finite torque [N m], got {tauhat!r}")
+    tauhat = positive_number(tauhat, "tauhat", "N m")
     x[4] *= _heading_factor(bike, v, heading)
     A, B = lqr_plant(bike, v)
     k = _lqr_vector(A, B, x, tauhat)
@@ -280,7 +324,7 @@ def inverse_lqr(
     True
     """
     bike = as_bicycle(bicycle)
-    v = _check_speed(speed)
+    v = real_number(speed, "speed", "m/s")
     target = as_gains(gains)
     t = np.array([target[n] for n in LQR_GAIN_ORDER])
     lo, hi = (float(b) for b in bounds)
@@ -416,15 +460,13 @@ class LQRRider(LinearRider):
         speed: float | None = None,
         name: str = "LQR rider",
     ) -> None:
-        from .controller import delay_steps
-
         g = as_gains(gains)
         if g["kphi_dd"] != 0.0 or g["kdelta_dd"] != 0.0:
             raise ValueError(
                 f"an LQR (full-state) rider has no acceleration gains, got kphi_dd = {g['kphi_dd']!r}, "
                 f"kdelta_dd = {g['kdelta_dd']!r}"
             )
-        n_delay = delay_steps(delay, dt)
+        n_delay = _delay_steps(delay, dt)
         position = {k: g[k] for k in ("kphi_p", "kphi_i", "kdelta_p", "kdelta_i")}
         rates = np.array([g["kphi_d"], g["kdelta_d"]])
         if neuromuscular:
@@ -444,7 +486,7 @@ class LQRRider(LinearRider):
         )
         self.gains = g
         self.neuromuscular = bool(neuromuscular)
-        self.speed = None if speed is None else _check_speed(speed)
+        self.speed = None if speed is None else real_number(speed, "speed", "m/s")
         self.delay = float(delay)
 
     @classmethod
@@ -469,8 +511,6 @@ class LQRRider(LinearRider):
         ``source="table5"`` uses Table 5's printed gains; ``"table4"`` recomputes the gains from
         Table 4's weights (paper heading convention) with :func:`lqr_gains`.
         """
-        from . import paper
-
         rid = paper.check_run_id(run_id)
         v = paper.RUN_SPEEDS[rid]
         if source == "table5":

@@ -33,6 +33,7 @@ from numpy.polynomial import polynomial as P
 from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle
+from bikegym.validation import as_bicycle, real_number
 
 from . import paper
 from .base import LinearRider
@@ -46,7 +47,7 @@ from .controller import (
     rider_state_space,
 )
 from .identified import OUTER_TAU_Y, outer_loop_gains
-from .loop import _check_speed, as_bicycle, closed_loop
+from .loop import closed_loop
 
 __all__ = ["SPEED_RANGE", "DEFAULT_DEGREES", "GainSchedule", "ScheduledRider"]
 
@@ -125,7 +126,7 @@ class GainSchedule:
 
     def check_speed(self, speed: float, extrapolate: bool = False) -> float:
         """``speed`` [m/s] if inside :attr:`speed_range`; outside, ``ValueError`` or (``extrapolate``) a warning."""
-        v = _check_speed(speed)
+        v = real_number(speed, "speed", "m/s")
         lo, hi = self.speed_range
         if not lo <= v <= hi:
             if not extrapolate:

@@ -158,3 +158,25 @@ def test_bad_input():
         closed_loop(42, paper.table3_gains(252), 4.0)
     with pytest.raises(ValueError, match="unknown bicycle"):
         closed_loop("tandem", paper.table3_gains(252), 4.0)
+
+
+def test_one_signature_for_the_loop_its_arrays_and_its_eigenvalues():
+    import inspect
+
+    sig = inspect.signature(closed_loop_matrices)
+    assert list(inspect.signature(closed_loop).parameters) == list(sig.parameters)
+    assert list(inspect.signature(closed_loop_eigenvalues).parameters) == list(sig.parameters)
+    args = (BIKE, paper.table3_gains(252), 4.25, True, 0.02)
+    kwargs = {"zeta": 0.5, "pade_order": 3, "outer": {"ky_p": 0.1}}
+    A, B, C, D = closed_loop_matrices(*args, **kwargs)
+    sys = closed_loop(*args, **kwargs)
+    assert_allclose(sys.A, A) and assert_allclose(sys.D, D)
+    assert sys.nstates == A.shape[0] and sys.state_labels[-1] == "pade3"
+    lam = np.linalg.eigvals(A)
+    assert_allclose(np.sort_complex(closed_loop_eigenvalues(*args, **kwargs)), np.sort_complex(lam))
+    with pytest.raises(TypeError, match="neuromuscular must be True or False"):
+        closed_loop(BIKE, paper.table3_gains(252), 4.25, neuromuscular="no")
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        closed_loop_eigenvalues(BIKE, paper.table3_gains(252), 4.25, neuromusclar=False)
+    with pytest.raises(TypeError, match="speed must be a finite real number"):
+        closed_loop_matrices(BIKE, paper.table3_gains(252), "4.25")

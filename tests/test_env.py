@@ -492,3 +492,133 @@ def test_bikegym_import_does_not_import_rendering_backends():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
     assert bikegym.RunLog is not None
+
+
+# -- bad input found by fuzzing (issue 12) ----------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({"belt_width": 1e-300}, ValueError, "belt_width must be at least 0.01 m"),
+        ({"max_torque": 1e-300}, ValueError, "max_torque must be at least 0.01 N m"),
+        ({"dt": 1e6}, ValueError, "dt must be at most 1 s"),
+        ({"dt": 1.005}, ValueError, "dt must be at most 1 s"),
+        ({"speed": True}, TypeError, "speed must be a positive finite number"),
+        ({"speed": "4"}, TypeError, "speed must be a positive finite number"),
+        ({"speed": ("2", "7")}, TypeError, "speed low"),
+        ({"speed": 1e300}, ValueError, "at most 1000 m/s"),
+        ({"belt_width": True}, TypeError, "belt_width"),
+        ({"max_roll": "0.5"}, TypeError, "max_roll"),
+        ({"initial_noise": 10.0}, ValueError, "initial_noise must be between 0 and 1.5708"),
+        ({"obs_noise": True}, ValueError, "obs_noise"),
+        ({"obs_noise": "0.1"}, ValueError, "obs_noise"),
+        ({"alive_reward": False}, TypeError, "alive_reward"),
+        ({"terminate_off_belt": "no"}, TypeError, "terminate_off_belt must be True or False"),
+        ({"record": "no"}, TypeError, "record must be True or False"),
+        ({"record": 1}, TypeError, "record must be True or False"),
+        ({"belt_widht": 1.0}, TypeError, "did you mean 'belt_width'"),
+    ],
+)
+def test_fuzzed_arguments_are_refused(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        TreadmillEnv(**kwargs)
+
+
+def test_the_smallest_belt_and_torque_give_finite_rewards():
+    env = TreadmillEnv(belt_width=0.01, max_torque=0.01, terminate_off_belt=False, pulses=[(0.0, 0.2, 280.0)])
+    env.reset(seed=0)
+    for _ in range(100):
+        _, reward, _, _, info = env.step(np.array([5.0]))
+        assert math.isfinite(reward) and all(math.isfinite(v) for v in info["reward_terms"].values())
+
+
+def test_record_is_a_strict_flag_also_when_switched():
+    env = TreadmillEnv()
+    env.record = True
+    assert env.record is True
+    with pytest.raises(TypeError, match="record must be True or False"):
+        env.record = "no"
+    assert env.record is True
+
+
+def test_speeds_outside_the_meant_range_warn_and_inside_do_not():
+    from bikegym.envs.config import SPEED_RANGE, SpeedRangeWarning
+
+    assert SPEED_RANGE == (0.5, 10.0)
+    with pytest.warns(SpeedRangeWarning, match="speed = 100 m/s is outside 0.5-10 m/s"):
+        gym.make(ENV_ID, speed=100.0)
+    with pytest.warns(SpeedRangeWarning, match="speed high"):
+        TreadmillEnv(speed=(2.0, 12.0))
+    env = TreadmillEnv()
+    with pytest.warns(SpeedRangeWarning, match=r"options\['speed'\] = 0.2 m/s"):
+        env.reset(seed=0, options={"speed": 0.2})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        TreadmillEnv(speed=(0.5, 10.0)).reset(seed=0, options={"speed": 7.5})
+
+
+def _snapshot(env):
+    base = env.unwrapped
+    return (base.state.copy(), base.t, base.v, base.np_random.bit_generator.state, base.pulses.copy())
+
+
+@pytest.mark.parametrize(
+    ("options", "error", "message"),
+    [
+        ({"speed": 1e300}, ValueError, "at most 1000 m/s"),
+        ({"speed": True}, TypeError, "speed"),
+        ({"speed": "4"}, TypeError, "speed"),
+        ({"speed": 5.0, "pulses": [(1.0, -0.2, 100.0)]}, ValueError, "duration"),
+        ({"reset_mask": np.array([True])}, ValueError, "reset_mask is an option of the vector env"),
+    ],
+)
+def test_a_refused_reset_leaves_the_episode_as_it_was(options, error, message):
+    env, twin = TreadmillEnv(pulses=[(0.05, 0.2, 200.0)]), TreadmillEnv(pulses=[(0.05, 0.2, 200.0)])
+    for e in (env, twin):
+        e.reset(seed=3, options={"speed": 5.0})
+        for _ in range(20):
+            e.step(np.array([0.5]))
+    before = _snapshot(env)
+    with pytest.raises(error, match=message):
+        env.reset(seed=9, options=options)
+    after = _snapshot(env)
+    assert_array_equal(after[0], before[0]) and after[1:3] == before[1:3] and after[3] == before[3]
+    for _ in range(20):  # and it goes on exactly as the untouched twin
+        assert data_equivalence(env.step(np.array([0.5])), twin.step(np.array([0.5])))
+
+
+def test_bad_seeds_are_refused():
+    for seed in (True, -1, 1.5, "0"):
+        with pytest.raises(ValueError, match="seed must be None or a non-negative integer"):
+            TreadmillEnv().reset(seed=seed)
+
+
+def test_one_place_for_the_arguments_and_their_defaults():
+    """ENV_DEFAULTS is the signature of both envs and the docstring's gym.make example."""
+    import ast
+    import inspect
+
+    from bikegym.envs import TreadmillVectorEnv
+    from bikegym.envs.config import ENV_DEFAULTS
+    from bikegym.envs.rewards import DEFAULT_WEIGHTS
+
+    params = inspect.signature(TreadmillEnv).parameters
+    assert list(params) == [*ENV_DEFAULTS, "record", "render_mode"]
+    assert {k: p.default for k, p in params.items() if k in ENV_DEFAULTS} == dict(ENV_DEFAULTS)
+    vparams = inspect.signature(TreadmillVectorEnv).parameters
+    assert list(vparams)[4:] == list(ENV_DEFAULTS)
+    assert {k: ENV_DEFAULTS[k] for k in DEFAULT_WEIGHTS} == DEFAULT_WEIGHTS
+    # the docstring's example names every argument with its default
+    example = inspect.cleandoc(
+        TreadmillEnv.__doc__.split("## Arguments")[1].split("```")[1].removeprefix("python")
+    )
+    call = next(
+        node
+        for node in ast.walk(ast.parse(example))
+        if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "make"
+    )
+    values = {kw.arg: eval(ast.unparse(kw.value), {"math": math}) for kw in call.keywords}
+    assert set(values) == {*ENV_DEFAULTS, "record", "render_mode"}
+    for name, default in ENV_DEFAULTS.items():
+        assert values[name] == default, name
+    # the config carries them: a default env's config equals one built from the defaults
+    assert TreadmillEnv().config.weights == DEFAULT_WEIGHTS

@@ -146,3 +146,24 @@ def test_noise_free_runs_of_all_table3_riders():
             assert res.reduced.free == TRUE_KEPT, run
         else:
             assert "kphi_p" not in res.reduced.free and res.reduced.vaf > 90.0
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"delay_iterations": 0}, "delay_iterations must be a positive integer"),
+        ({"delay_iterations": -2}, "delay_iterations must be a positive integer"),
+        ({"delay_iterations": 1.5}, "delay_iterations must be a positive integer"),
+        ({"delay_iterations": True}, "delay_iterations must be a positive integer"),
+        ({"taps": "768"}, "taps must be a positive integer"),
+        ({"n_walk": -1}, "n_walk must be a non-negative integer"),
+        ({"vaf_threshold": 100.5}, "vaf_threshold must be between"),
+        ({"vaf_threshold": "90"}, "vaf_threshold"),
+        ({"delay": -0.01}, "delay must be a non-negative"),
+        ({"max_delay": float("nan")}, "max_delay"),
+    ],
+)
+def test_every_setting_is_checked(settings, message):
+    with pytest.raises(ValueError, match=message):
+        IdentificationSettings(**settings)
+    assert IdentificationSettings(delay_iterations=1).delay_iterations == 1

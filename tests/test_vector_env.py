@@ -317,3 +317,53 @@ def test_model_cache_returns_the_discrete_model_of_each_speed_in_order():
             assert a.shape == b.shape
             assert a.tobytes() == b.tobytes()
         assert len(cache) <= 3
+
+
+@pytest.mark.parametrize(
+    ("reset_kwargs", "error", "message"),
+    [
+        ({"options": {"speed": 1e300}}, ValueError, "at most 1000 m/s"),
+        ({"options": {"speed": [4.0, 1e300, 5.0]}}, ValueError, r"speed'\]\[1\] must be at most"),
+        ({"options": {"speed": [4.0, True, 5.0]}}, TypeError, r"speed'\]\[1\]"),
+        ({"options": {"speed": 5.0, "pulses": [(1.0, -0.2, 100.0)]}}, ValueError, "duration"),
+        ({"seed": [0, True, 2]}, ValueError, r"seed\[1\]"),
+        ({"seed": [0, -1, 2]}, ValueError, r"seed\[1\]"),
+    ],
+)
+def test_a_refused_reset_leaves_every_sub_env_as_it_was(reset_kwargs, error, message):
+    envs, twin = (
+        TreadmillVectorEnv(3, pulse_interval=(0.3, 0.5)),
+        TreadmillVectorEnv(3, pulse_interval=(0.3, 0.5)),
+    )
+    actions = np.full((3, 1), 0.5, dtype=np.float32)
+    for e in (envs, twin):
+        e.reset(seed=5, options={"speed": [3.0, 4.0, 5.0]})
+        for _ in range(50):
+            e.step(actions)
+    state, t, v = envs.state, envs.t, envs.speeds
+    with pytest.raises(error, match=message):
+        envs.reset(**reset_kwargs)
+    assert_array_equal(envs.state, state) and assert_array_equal(envs.t, t)
+    assert_array_equal(envs.speeds, v)
+    for _ in range(50):
+        assert data_equivalence(envs.step(actions), twin.step(actions))
+
+
+def test_vector_env_arguments_follow_the_single_env_rules():
+    from bikegym.envs.config import SpeedRangeWarning
+
+    for kwargs, error, message in [
+        ({"record": "no"}, TypeError, "record must be True or False"),
+        ({"speed": "4"}, TypeError, "speed"),
+        ({"belt_width": 1e-300}, ValueError, "belt_width must be at least"),
+        ({"dt": 1e6}, ValueError, "dt must be at most 1 s"),
+        ({"bicycle": 3}, TypeError, "bicycle"),
+    ]:
+        with pytest.raises(error, match=message):
+            TreadmillVectorEnv(2, **kwargs)
+    with pytest.warns(SpeedRangeWarning, match="outside 0.5-10 m/s"):
+        TreadmillVectorEnv(2, speed=100.0)
+    envs = TreadmillVectorEnv(4)
+    with pytest.warns(SpeedRangeWarning, match=r"sub-envs \[1, 3\]") as record:
+        envs.reset(seed=0, options={"speed": [4.0, 20.0, 5.0, 0.1]})
+    assert len(record) == 1  # one warning for the batch

@@ -1,34 +1,65 @@
 """Settings of the treadmill experiment, validated once, and the random draws at each reset.
 
 Both :class:`~bikegym.envs.treadmill.TreadmillEnv` and
-:class:`~bikegym.envs.vector.TreadmillVectorEnv` take the same keyword arguments, build a
+:class:`~bikegym.envs.vector.TreadmillVectorEnv` take the keyword arguments of
+:data:`ENV_DEFAULTS` (the one place where their names and defaults are written), build a
 :class:`TreadmillConfig` from them, and start every (sub-)episode with :func:`draw_episode`
 on that (sub-)env's generator, so a sub-env and a single env seeded alike draw the same numbers.
+
+Limits
+------
+Arguments are checked before anything is built, with :mod:`bikegym.validation`'s rules (a bool
+or a string is not a number, a flag is a bool). Beyond the obvious (positive widths, torques and
+periods; finite numbers):
+
+* ``speed`` [m/s]: positive and at most :data:`MAX_SPEED`; outside :data:`SPEED_RANGE`
+  (0.5-10 m/s, the range the linear model and the riders are meant for; the paper's runs are
+  2-7.5 m/s) a :class:`SpeedRangeWarning` is issued, at construction and at a reset with
+  ``options={"speed": ...}``.
+* ``dt`` [s]: a multiple of the physics step, at most :data:`MAX_DT` (1 s: one step of 200
+  physics steps).
+* ``belt_width`` [m] at least :data:`MIN_BELT_WIDTH`, ``max_torque`` [N m] at least
+  :data:`MIN_MAX_TORQUE` (the rewards divide by their squares).
+* ``initial_noise`` [rad, rad/s] at most :data:`MAX_INITIAL_NOISE`.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..bicycle import Bicycle
+from ..validation import as_bicycle, flag, non_negative_number, number_in_range, positive_number, real_number
 from .dynamics import PHYSICS_DT
 from .perturbations import PulseDistribution, PulseTrack, validate_pulses
+from .physics import resolve_model
 from .rewards import DEFAULT_WEIGHTS, REWARD_TERMS
 
 __all__ = [
     "OBS_NAMES",
     "OBS_UNITS",
+    "ENV_DEFAULTS",
+    "SPEED_RANGE",
+    "MAX_SPEED",
+    "MAX_DT",
+    "MIN_BELT_WIDTH",
+    "MIN_MAX_TORQUE",
+    "MAX_INITIAL_NOISE",
+    "SpeedRangeWarning",
     "TreadmillConfig",
     "EpisodeStart",
     "draw_episode",
     "check_speed",
+    "check_seed",
     "check_options",
+    "env_arguments",
     "reset_pulses",
     "noise_chunk",
     "max_episode_steps",
@@ -41,8 +72,54 @@ OBS_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v")
 OBS_UNITS = ("rad", "rad", "rad/s", "rad/s", "rad", "m", "m", "m/s")
 #: Rows of standard normals drawn at a time for the sensor noise (both envs draw alike).
 NOISE_CHUNK = 128
-#: Keys accepted in ``reset(options=...)`` (``reset_mask`` is Gymnasium's vector-env key).
-RESET_OPTIONS = ("speed", "pulses", "reset_mask")
+#: Keys accepted in ``reset(options=...)`` of the single env; the vector env also takes
+#: Gymnasium's ``reset_mask``.
+RESET_OPTIONS = ("speed", "pulses")
+VECTOR_RESET_OPTIONS = ("speed", "pulses", "reset_mask")
+
+_PULSES = PulseDistribution()  # its field defaults are the env's pulse defaults
+
+#: The keyword arguments of both treadmill envs and their defaults, in the order of the docs
+#: (the single env adds ``record`` and ``render_mode``, the vector env ``num_envs``,
+#: ``max_episode_steps``, ``autoreset_mode`` and ``render_mode``). The reward weights are
+#: :data:`bikegym.envs.rewards.DEFAULT_WEIGHTS`, the pulse ranges the defaults of
+#: :class:`~bikegym.envs.perturbations.PulseDistribution`.
+ENV_DEFAULTS: Mapping[str, Any] = MappingProxyType(
+    {
+        "bicycle": None,  # bikegym.Bicycle or a name; None: Bicycle.schwab2013()
+        "speed": 4.3,  # [m/s], or a range (low, high) drawn at each reset
+        "dt": PHYSICS_DT,  # control period [s], a multiple of the physics step
+        "belt_width": 1.0,  # [m]
+        "max_torque": 50.0,  # action bound [N m]
+        "max_roll": math.radians(45.0),  # fall threshold [rad]
+        "terminate_off_belt": True,
+        "pulses": "random",  # "random", None, or [(start_s, duration_s, peak_N), ...]
+        "pulse_peak": _PULSES.peak,  # [N]
+        "pulse_duration": _PULSES.duration,  # [s]
+        "pulse_interval": _PULSES.interval,  # [s]
+        "initial_noise": 0.0,  # [rad, rad/s]
+        "obs_noise": 0.0,  # standard deviation(s) in OBS_UNITS
+        **DEFAULT_WEIGHTS,
+        "model": "linear",  # the physics, "linear" or "nonlinear" (bikegym.envs.physics)
+    }
+)
+
+#: Speeds [m/s] the linear model and the riders are meant for; outside, a SpeedRangeWarning.
+SPEED_RANGE = (0.5, 10.0)
+#: Largest speed [m/s] accepted (beyond, the v^2 terms of the model make it meaningless).
+MAX_SPEED = 1000.0
+#: Longest control period [s].
+MAX_DT = 1.0
+#: Narrowest belt [m] (the lateral reward divides by belt_width^2).
+MIN_BELT_WIDTH = 0.01
+#: Smallest action bound [N m] (the effort reward divides by max_torque^2).
+MIN_MAX_TORQUE = 0.01
+#: Largest initial-state spread [rad, rad/s].
+MAX_INITIAL_NOISE = math.pi / 2
+
+
+class SpeedRangeWarning(UserWarning):
+    """A speed outside :data:`SPEED_RANGE`, the range the model and the riders are meant for."""
 
 
 def max_episode_steps(dt: float, duration: float = 60.0) -> int:
@@ -51,31 +128,39 @@ def max_episode_steps(dt: float, duration: float = 60.0) -> int:
     >>> max_episode_steps(0.02)
     3000
     """
-    if not (math.isfinite(dt) and dt > 0 and math.isfinite(duration) and duration > 0):
-        raise ValueError(f"dt and duration must be positive [s], got dt={dt!r}, duration={duration!r}")
+    dt = positive_number(dt, "dt", "s")
+    duration = positive_number(duration, "duration", "s")
     return int(round(duration / dt))
 
 
-def check_speed(speed: object, name: str = "speed") -> float:
-    """A forward speed [m/s] as a positive finite float, else ``ValueError``."""
-    try:
-        v = float(speed)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number of m/s, got {speed!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a positive finite forward speed [m/s], got {speed!r}")
+def check_speed(speed: object, name: str = "speed", warn: bool = True) -> float:
+    """A forward speed [m/s]: positive, finite and at most :data:`MAX_SPEED`, else an error.
+
+    With ``warn``, a speed outside :data:`SPEED_RANGE` issues a :class:`SpeedRangeWarning`.
+    """
+    v = positive_number(speed, name, "m/s")
+    if v > MAX_SPEED:
+        raise ValueError(
+            f"{name} must be at most {MAX_SPEED:g} m/s (the linear model is meant for "
+            f"{SPEED_RANGE[0]:g}-{SPEED_RANGE[1]:g} m/s), got {speed!r}"
+        )
+    if warn and not SPEED_RANGE[0] <= v <= SPEED_RANGE[1]:
+        warnings.warn(
+            f"{name} = {v:g} m/s is outside {SPEED_RANGE[0]:g}-{SPEED_RANGE[1]:g} m/s, the range the "
+            "bicycle model and the riders are meant for (the paper's runs are 2-7.5 m/s)",
+            SpeedRangeWarning,
+            stacklevel=3,
+        )
     return v
 
 
-def _positive(name: str, value: object, unit: str, allow_zero: bool = False) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number [{unit}], got {value!r}") from None
-    if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
-        expected = "non-negative" if allow_zero else "positive"
-        raise ValueError(f"{name} must be {expected} and finite [{unit}], got {value!r}")
-    return x
+def check_seed(seed: object, name: str = "seed") -> int | None:
+    """A reset seed: ``None`` or a non-negative integer (not a bool)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"{name} must be None or a non-negative integer, got {seed!r}")
+    return int(seed)
 
 
 def _speed_range(speed: object) -> tuple[float, float]:
@@ -90,7 +175,27 @@ def _speed_range(speed: object) -> tuple[float, float]:
     return v, v
 
 
-def _pulse_setting(pulses: object) -> PulseDistribution | NDArray | None:
+def _obs_noise(obs_noise: object) -> NDArray:
+    n = len(OBS_NAMES)
+    expected = f"a non-negative standard deviation or {n} of them (one per observation {OBS_NAMES})"
+    try:
+        noise = np.asarray(obs_noise)
+    except (TypeError, ValueError):
+        raise ValueError(f"obs_noise must be {expected}, got {obs_noise!r}") from None
+    if noise.dtype.kind not in "fiu":  # no bools, strings, complex or objects
+        raise ValueError(f"obs_noise must be {expected} (real numbers), got {obs_noise!r}")
+    noise = noise.astype(float)
+    if noise.ndim == 0:
+        noise = np.full(n, float(noise))
+    if noise.shape != (n,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+        raise ValueError(f"obs_noise must be {expected}, got {obs_noise!r}")
+    noise = np.array(noise)
+    noise.setflags(write=False)
+    return noise
+
+
+def _pulse_setting(kw: Mapping[str, Any]) -> PulseDistribution | NDArray | None:
+    pulses = kw["pulses"]
     if pulses is None:
         return None
     if isinstance(pulses, str):
@@ -98,8 +203,33 @@ def _pulse_setting(pulses: object) -> PulseDistribution | NDArray | None:
             raise ValueError(
                 f"pulses must be 'random', None or a list of (start_s, duration_s, peak_N), got {pulses!r}"
             )
-        return None  # replaced by the distribution in TreadmillConfig
+        dist = PulseDistribution(
+            peak=kw["pulse_peak"], duration=kw["pulse_duration"], interval=kw["pulse_interval"]
+        )
+        if dist.duration[0] < PHYSICS_DT:
+            raise ValueError(
+                f"pulse duration low must be at least the physics step {PHYSICS_DT} s, got {kw['pulse_duration']!r}"
+            )
+        return dist
     return validate_pulses(pulses)
+
+
+def env_arguments(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``kwargs`` completed with :data:`ENV_DEFAULTS`; an unknown name is a ``TypeError``."""
+    unknown = [k for k in kwargs if k not in ENV_DEFAULTS]
+    if unknown:
+        import difflib
+
+        hints = [
+            f"{k!r} (did you mean {close[0]!r}?)"
+            if (close := difflib.get_close_matches(k, ENV_DEFAULTS, 1))
+            else repr(k)
+            for k in unknown
+        ]
+        raise TypeError(
+            f"unknown treadmill env argument(s) {', '.join(hints)}; the arguments are {list(ENV_DEFAULTS)}"
+        )
+    return {**ENV_DEFAULTS, **kwargs}
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,94 +249,53 @@ class TreadmillConfig:
     obs_noise: NDArray  # shape (8,), standard deviations in the units of OBS_UNITS
     weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
     physics_dt: float = PHYSICS_DT
+    model: str = "linear"  # the physics (bikegym.envs.physics.MODELS)
+    nonlinear: Any = None  # the bikegym.nonlinear.NonlinearBicycle for model="nonlinear"
 
     @classmethod
-    def from_kwargs(
-        cls,
-        bicycle: Bicycle | str | None = None,
-        speed: float | tuple[float, float] = 4.3,
-        dt: float = PHYSICS_DT,
-        belt_width: float = 1.0,
-        max_torque: float = 50.0,
-        max_roll: float = math.radians(45.0),
-        terminate_off_belt: bool = True,
-        pulses: str | Sequence | None = "random",
-        pulse_peak: tuple[float, float] = (150.0, 280.0),
-        pulse_duration: tuple[float, float] = (0.15, 0.25),
-        pulse_interval: tuple[float, float] = (5.0, 10.0),
-        initial_noise: float = 0.0,
-        obs_noise: float | Sequence[float] = 0.0,
-        alive_reward: float = DEFAULT_WEIGHTS["alive_reward"],
-        lateral_reward: float = DEFAULT_WEIGHTS["lateral_reward"],
-        heading_reward: float = DEFAULT_WEIGHTS["heading_reward"],
-        effort_reward: float = DEFAULT_WEIGHTS["effort_reward"],
-    ) -> TreadmillConfig:
-        """Validate the env's keyword arguments; every bad value raises ``ValueError`` naming it."""
-        if bicycle is None:
-            bicycle = Bicycle.schwab2013()
-        elif isinstance(bicycle, str):
-            bicycle = Bicycle.from_name(bicycle)
-        elif not isinstance(bicycle, Bicycle):
-            raise TypeError(
-                f"bicycle must be a bikegym.Bicycle or a bicycle name, got {type(bicycle).__name__}"
-            )
-        dt = _positive("dt", dt, "s")
+    def from_kwargs(cls, **kwargs: Any) -> TreadmillConfig:
+        """Validate the env's keyword arguments (:data:`ENV_DEFAULTS`, missing ones take their
+        defaults); every bad value raises ``ValueError`` (or ``TypeError`` for a wrong kind) naming it."""
+        kw = env_arguments(kwargs)
+        bicycle, nonlinear = resolve_model(kw["model"], kw["bicycle"])
+        bicycle = as_bicycle(bicycle)
+        dt = positive_number(kw["dt"], "dt", "s")
+        if dt > MAX_DT:
+            raise ValueError(f"dt must be at most {MAX_DT:g} s (a control period), got {kw['dt']!r}")
         n_sub = int(round(dt / PHYSICS_DT))
         if n_sub < 1 or abs(n_sub * PHYSICS_DT - dt) > 1e-9 * dt:
             raise ValueError(
-                f"dt must be a positive integer multiple of the physics step {PHYSICS_DT} s, got {dt!r} s"
+                f"dt must be a positive integer multiple of the physics step {PHYSICS_DT} s, got {kw['dt']!r} s"
             )
         dt = n_sub * PHYSICS_DT
-        max_roll = _positive("max_roll", max_roll, "rad")
+        max_roll = positive_number(kw["max_roll"], "max_roll", "rad")
         if max_roll > math.pi / 2:
-            raise ValueError(f"max_roll must be at most pi/2 rad, got {max_roll!r}")
-        if not isinstance(terminate_off_belt, bool | np.bool_):
-            raise TypeError(f"terminate_off_belt must be a bool, got {terminate_off_belt!r}")
-        setting = _pulse_setting(pulses)
-        if isinstance(pulses, str):
-            setting = PulseDistribution(peak=pulse_peak, duration=pulse_duration, interval=pulse_interval)
-            if setting.duration[0] < PHYSICS_DT:
-                raise ValueError(
-                    f"pulse duration low must be at least the physics step {PHYSICS_DT} s, got {pulse_duration!r}"
-                )
-        try:
-            noise = np.asarray(obs_noise, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"obs_noise must be a number or {len(OBS_NAMES)} numbers, got {obs_noise!r}"
-            ) from None
-        if noise.ndim == 0:
-            noise = np.full(len(OBS_NAMES), float(noise))
-        if noise.shape != (len(OBS_NAMES),) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
-            raise ValueError(
-                f"obs_noise must be a non-negative standard deviation or {len(OBS_NAMES)} of them "
-                f"(one per observation {OBS_NAMES}), got {obs_noise!r}"
-            )
-        noise = np.array(noise)
-        noise.setflags(write=False)
-        weights = {}
-        for name, value in zip(
-            REWARD_TERMS, (alive_reward, lateral_reward, heading_reward, effort_reward), strict=True
-        ):
-            try:
-                weights[name] = float(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"{name} must be a number, got {value!r}") from None
-            if not math.isfinite(weights[name]):
-                raise ValueError(f"{name} must be finite, got {value!r}")
+            raise ValueError(f"max_roll must be at most pi/2 rad, got {kw['max_roll']!r}")
+        terminate_off_belt = flag(kw["terminate_off_belt"], "terminate_off_belt")
+        belt_width = positive_number(kw["belt_width"], "belt_width", "m")
+        if belt_width < MIN_BELT_WIDTH:
+            raise ValueError(f"belt_width must be at least {MIN_BELT_WIDTH:g} m, got {kw['belt_width']!r}")
+        max_torque = positive_number(kw["max_torque"], "max_torque", "N m")
+        if max_torque < MIN_MAX_TORQUE:
+            raise ValueError(f"max_torque must be at least {MIN_MAX_TORQUE:g} N m, got {kw['max_torque']!r}")
+        initial_noise = non_negative_number(kw["initial_noise"], "initial_noise", "rad, rad/s")
+        number_in_range(initial_noise, "initial_noise", "rad, rad/s", 0.0, MAX_INITIAL_NOISE)
+        weights = {name: real_number(kw[name], name) for name in REWARD_TERMS}
         return cls(
             bicycle=bicycle,
-            speed_range=_speed_range(speed),
+            speed_range=_speed_range(kw["speed"]),
             dt=dt,
             n_sub=n_sub,
-            belt_width=_positive("belt_width", belt_width, "m"),
-            max_torque=_positive("max_torque", max_torque, "N m"),
+            belt_width=belt_width,
+            max_torque=max_torque,
             max_roll=max_roll,
-            terminate_off_belt=bool(terminate_off_belt),
-            pulses=setting,
-            initial_noise=_positive("initial_noise", initial_noise, "rad, rad/s", allow_zero=True),
-            obs_noise=noise,
+            terminate_off_belt=terminate_off_belt,
+            pulses=_pulse_setting(kw),
+            initial_noise=initial_noise,
+            obs_noise=_obs_noise(kw["obs_noise"]),
             weights=weights,
+            model=kw["model"],
+            nonlinear=nonlinear,
         )
 
     @property
@@ -224,15 +313,21 @@ class EpisodeStart(NamedTuple):
     track: PulseTrack | None  # its pulses (None if not asked for)
 
 
-def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:
-    """``options`` of ``reset`` with unknown keys rejected."""
+def check_options(options: Mapping[str, Any] | None, vector: bool = False) -> Mapping[str, Any]:
+    """``options`` of ``reset`` with unknown keys rejected (``reset_mask`` only with ``vector``)."""
     if options is None:
         return {}
     if not isinstance(options, Mapping):
         raise TypeError(f"options must be a dict, got {type(options).__name__}")
-    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    known = VECTOR_RESET_OPTIONS if vector else RESET_OPTIONS
+    unknown = sorted(set(options) - set(known))
     if unknown:
-        raise ValueError(f"unknown reset option(s) {unknown}: expected some of {list(RESET_OPTIONS[:2])}")
+        hint = (
+            " (reset_mask is an option of the vector env TreadmillVectorEnv)"
+            if "reset_mask" in unknown and not vector
+            else ""
+        )
+        raise ValueError(f"unknown reset option(s) {unknown}: expected some of {list(known)}{hint}")
     return options
 
 

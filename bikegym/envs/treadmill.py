@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -12,20 +12,22 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from .. import __version__
-from ..bicycle import Bicycle, BicycleParameters
 from ..logs import RunLog
+from ..validation import flag
 from .config import (
+    ENV_DEFAULTS,
     NOISE_CHUNK,
     OBS_NAMES,
     TreadmillConfig,
     check_options,
+    check_seed,
     check_speed,
     draw_episode,
     noise_chunk,
     reset_pulses,
 )
-from .dynamics import PHYSICS_DT, ModelCache, front_contact, transition
-from .physics import NonlinearSingle, resolve_model
+from .dynamics import ModelCache, front_contact, transition
+from .physics import NonlinearSingle
 from .render import HumanViewer, render_frame
 from .rewards import episode_end, reward_terms, weighted_reward
 
@@ -186,8 +188,19 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     obs, info = env.reset(seed=0, options={"speed": 5.0, "pulses": [(1.0, 0.2, 250.0)]})
     ```
 
-    ``reset(options=...)`` accepts ``speed`` [m/s] and ``pulses`` for that episode only.
+    ``reset(options=...)`` accepts ``speed`` [m/s] and ``pulses`` for that episode only
+    (``reset_mask`` is the vector env's and is refused here). ``reset`` checks its seed and
+    options before it changes anything: a refused reset leaves the episode as it was.
     ``env.unwrapped.dt`` is the control period; ``env.unwrapped.physics_dt`` the physics step.
+
+    The names and defaults above are :data:`bikegym.envs.config.ENV_DEFAULTS` (plus
+    ``record`` and ``render_mode``). Limits (:mod:`bikegym.envs.config`): ``speed`` positive
+    and at most 1000 m/s, with a :class:`~bikegym.envs.config.SpeedRangeWarning` outside
+    0.5-10 m/s, the range the model and the riders are meant for (the paper's runs are
+    2-7.5 m/s); ``dt`` at most 1 s; ``belt_width`` at least 0.01 m and ``max_torque`` at least
+    0.01 N m (the rewards divide by their squares); ``initial_noise`` at most pi/2. A bool or a
+    string is not a number, and ``terminate_off_belt`` and ``record`` must be bools
+    (:mod:`bikegym.validation`).
 
     ## Attributes (of ``env.unwrapped``)
 
@@ -216,43 +229,16 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 200}  # set to 1 / dt per instance
 
-    def __init__(
-        self,
-        bicycle: Bicycle | BicycleParameters | str | None = None,
-        speed: float | tuple[float, float] = 4.3,
-        dt: float = PHYSICS_DT,
-        belt_width: float = 1.0,
-        max_torque: float = 50.0,
-        max_roll: float = math.radians(45.0),
-        terminate_off_belt: bool = True,
-        pulses: str | Sequence | None = "random",
-        pulse_peak: tuple[float, float] = (150.0, 280.0),
-        pulse_duration: tuple[float, float] = (0.15, 0.25),
-        pulse_interval: tuple[float, float] = (5.0, 10.0),
-        initial_noise: float = 0.0,
-        obs_noise: float | Sequence[float] = 0.0,
-        alive_reward: float = 1.0,
-        lateral_reward: float = 0.5,
-        heading_reward: float = 0.5,
-        effort_reward: float = 0.1,
-        record: bool = False,
-        render_mode: str | None = None,
-        model: str = "linear",
-    ) -> None:
-        config_bicycle, nonlinear = resolve_model(model, bicycle)
-        self.config = cfg = TreadmillConfig.from_kwargs(
-            bicycle=config_bicycle, speed=speed, dt=dt, belt_width=belt_width, max_torque=max_torque,
-            max_roll=max_roll, terminate_off_belt=terminate_off_belt, pulses=pulses,
-            pulse_peak=pulse_peak, pulse_duration=pulse_duration, pulse_interval=pulse_interval,
-            initial_noise=initial_noise, obs_noise=obs_noise, alive_reward=alive_reward,
-            lateral_reward=lateral_reward, heading_reward=heading_reward, effort_reward=effort_reward,
-        )  # fmt: skip
+    def __init__(self, *, record: bool = False, render_mode: str | None = None, **kwargs: Any) -> None:
+        # The keyword arguments are those of ENV_DEFAULTS (the signature below shows them)
+        self.config = cfg = TreadmillConfig.from_kwargs(**kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.physics_model = model
+        self.physics_model = cfg.model
+        nonlinear = cfg.nonlinear
         self._nl = None if nonlinear is None else NonlinearSingle(nonlinear, cfg.physics_dt, cfg.max_roll)
         self.bicycle = cfg.bicycle
         self.nonlinear = nonlinear
@@ -262,7 +248,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "render_fps": int(round(1.0 / cfg.dt)),
         }  # frames at the control rate
         self.physics_dt = cfg.physics_dt
-        self.record = bool(record)
+        self.record = record
         self.action_space = spaces.Box(-cfg.max_torque, cfg.max_torque, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float32)
         self._models = ModelCache(cfg.bicycle, cfg.physics_dt, max_size=256)
@@ -275,22 +261,39 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._viewer: HumanViewer | None = None
         self._last_frame_t = -math.inf
 
+    @property
+    def record(self) -> bool:
+        """Whether the env keeps the 200 Hz :class:`~bikegym.logs.RunLog` of the episode (a bool;
+        switched before a reset, it applies from that reset on)."""
+        return self._record
+
+    @record.setter
+    def record(self, value: bool) -> None:
+        self._record = flag(value, "record")
+
     # -- episode ---------------------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Start an episode; ``options`` may set ``speed`` [m/s] and ``pulses`` for it."""
+        """Start an episode; ``options`` may set ``speed`` [m/s] and ``pulses`` for it.
+
+        Every argument is checked before the env changes: a bad one raises and leaves the env
+        as it was (the episode before the call goes on).
+        """
         opts = check_options(options)
         speed = check_speed(opts["speed"], "options['speed']") if "speed" in opts else None
         pulses = reset_pulses(opts)
+        seed = check_seed(seed)
+        if speed is not None:
+            self._models.get([speed])  # discretised (and cached) before anything changes
         super().reset(seed=seed)
         if seed is not None:
             self._seed, self._episode = int(seed), 0
         else:
             self._episode += 1
         start = draw_episode(self.np_random, self.config, speed, pulses)
+        Ad, BT, Bw = self._models.get([start.speed])
         self.v = start.speed
-        Ad, BT, Bw = self._models.get([self.v])
         self._A, self._bT, self._bw = Ad[0].tolist(), BT[0].tolist(), Bw[0].tolist()
         self._x = list(start.x0)
         if self._nl is not None:
@@ -497,3 +500,18 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._viewer.close()
             self._viewer = None
         super().close()
+
+
+def _signature() -> inspect.Signature:
+    """``TreadmillEnv(*, <ENV_DEFAULTS>, record=False, render_mode=None)``, for help() and inspect."""
+    kw = inspect.Parameter.KEYWORD_ONLY
+    params = [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+    params += [inspect.Parameter(name, kw, default=value) for name, value in ENV_DEFAULTS.items()]
+    params += [
+        inspect.Parameter("record", kw, default=False),
+        inspect.Parameter("render_mode", kw, default=None),
+    ]
+    return inspect.Signature(params, return_annotation=None)
+
+
+TreadmillEnv.__init__.__signature__ = _signature()  # type: ignore[attr-defined]

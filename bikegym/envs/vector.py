@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import inspect
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -13,19 +15,23 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from ..bicycle import Bicycle, BicycleParameters
+from ..validation import flag
 from .config import (
+    ENV_DEFAULTS,
     NOISE_CHUNK,
     OBS_NAMES,
+    SPEED_RANGE,
+    SpeedRangeWarning,
     TreadmillConfig,
     check_options,
+    check_seed,
     check_speed,
     draw_episode,
     noise_chunk,
 )
 from .dynamics import BatchModel, ModelCache, front_contact, transition_batch
 from .perturbations import PulseDistribution, PulseTrack, validate_pulses
-from .physics import NonlinearBatch, resolve_model
+from .physics import NonlinearBatch
 from .render import render_frame
 from .rewards import episode_end, reward_terms, weighted_reward
 
@@ -104,7 +110,11 @@ class TreadmillVectorEnv(VectorEnv):
     have the same mask (the all-True one from step to step); copy one to change it.
 
     **Reset options**: ``speed`` (a number, or N of them), ``pulses`` (one schedule for all, or a
-    list of N schedules), ``reset_mask`` (bool array (N,): reset only those).
+    list of N schedules), ``reset_mask`` (bool array (N,): reset only those). The seed and the
+    options are checked before anything changes (a refused reset leaves every sub-env as it
+    was); speeds outside 0.5-10 m/s give one :class:`~bikegym.envs.config.SpeedRangeWarning`
+    for the batch. The keyword arguments are :data:`bikegym.envs.config.ENV_DEFAULTS`, with the
+    single env's rules.
 
     Example
     -------
@@ -125,13 +135,11 @@ class TreadmillVectorEnv(VectorEnv):
         max_episode_steps: int | None = 12000,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
-        bicycle: Bicycle | BicycleParameters | str | None = None,
-        model: str = "linear",
         **kwargs: Any,
     ) -> None:
-        if "record" in kwargs:
-            if kwargs.pop("record"):
-                raise ValueError("record=True is only supported by the single env TreadmillEnv")
+        # kwargs: the arguments of ENV_DEFAULTS (the signature below shows them)
+        if "record" in kwargs and flag(kwargs.pop("record"), "record"):
+            raise ValueError("record=True is only supported by the single env TreadmillEnv")
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if max_episode_steps is not None and (
@@ -156,10 +164,10 @@ class TreadmillVectorEnv(VectorEnv):
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}"
             )
-        config_bicycle, nonlinear = resolve_model(model, bicycle)
-        self.config = cfg = TreadmillConfig.from_kwargs(bicycle=config_bicycle, **kwargs)
+        self.config = cfg = TreadmillConfig.from_kwargs(**kwargs)
         self.num_envs = n = int(num_envs)
-        self.physics_model = model
+        self.physics_model = cfg.model
+        nonlinear = cfg.nonlinear
         self._nl = None if nonlinear is None else NonlinearBatch(nonlinear, n, cfg.physics_dt, cfg.max_roll)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.autoreset_mode = autoreset_mode
@@ -226,9 +234,9 @@ class TreadmillVectorEnv(VectorEnv):
         if seed is None:
             return [None] * n
         if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-            return [int(seed) + i for i in range(n)]
+            return [check_seed(seed) + i for i in range(n)]  # type: ignore[operator]
         if isinstance(seed, Sequence | np.ndarray) and not isinstance(seed, str) and len(seed) == n:
-            return [None if s is None else int(s) for s in seed]
+            return [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
         raise ValueError(f"seed must be None, an int, or a list of {n} ints (one per sub-env), got {seed!r}")
 
     def reset(
@@ -237,9 +245,13 @@ class TreadmillVectorEnv(VectorEnv):
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Reset all sub-envs, or those of ``options["reset_mask"]``; see the class docstring."""
+        """Reset all sub-envs, or those of ``options["reset_mask"]``; see the class docstring.
+
+        Every argument is checked before the env changes: a bad one raises and leaves every
+        sub-env as it was.
+        """
         n = self.num_envs
-        opts = check_options(options)
+        opts = check_options(options, vector=True)
         seeds = self._seeds(seed)
         if "reset_mask" in opts:
             mask = np.asarray(opts["reset_mask"])
@@ -256,6 +268,8 @@ class TreadmillVectorEnv(VectorEnv):
         idx = np.flatnonzero(mask)
         speeds = self._option_speeds(opts)
         pulses = self._option_pulses(opts)
+        if speeds is not None:
+            self._models.get(np.unique(speeds[idx]))  # discretised (and cached) before anything changes
         super().reset(
             seed=seed if isinstance(seed, int | np.integer) and not isinstance(seed, bool) else None
         )
@@ -281,7 +295,17 @@ class TreadmillVectorEnv(VectorEnv):
         arr = np.asarray(value, dtype=object).ravel()
         if arr.shape != (self.num_envs,):
             raise ValueError(f"options['speed'] must be a number or {self.num_envs} of them, got {value!r}")
-        return np.array([check_speed(s, f"options['speed'][{i}]") for i, s in enumerate(arr)])
+        speeds = np.array([check_speed(s, f"options['speed'][{i}]", warn=False) for i, s in enumerate(arr)])
+        outside = np.flatnonzero((speeds < SPEED_RANGE[0]) | (speeds > SPEED_RANGE[1]))
+        if len(outside):  # one warning for the batch
+            warnings.warn(
+                f"options['speed'] of sub-envs {outside.tolist()[:10]}{' ...' if len(outside) > 10 else ''} "
+                f"({speeds[outside[0]]:g} m/s, ...) outside {SPEED_RANGE[0]:g}-{SPEED_RANGE[1]:g} m/s, "
+                "the range the bicycle model and the riders are meant for (the paper's runs are 2-7.5 m/s)",
+                SpeedRangeWarning,
+                stacklevel=3,
+            )
+        return speeds
 
     def _option_pulses(self, opts: Mapping[str, Any]) -> list | None:
         if "pulses" not in opts:
@@ -653,3 +677,20 @@ class TreadmillVectorEnv(VectorEnv):
             )  # fmt: skip
             for i in range(self.num_envs)
         )
+
+
+def _signature() -> inspect.Signature:
+    """``TreadmillVectorEnv(num_envs, max_episode_steps, autoreset_mode, render_mode, *, <ENV_DEFAULTS>)``."""
+    pk, kw = inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY
+    params = [
+        inspect.Parameter("self", pk),
+        inspect.Parameter("num_envs", pk, default=1),
+        inspect.Parameter("max_episode_steps", pk, default=12000),
+        inspect.Parameter("autoreset_mode", pk, default=AutoresetMode.NEXT_STEP),
+        inspect.Parameter("render_mode", pk, default=None),
+    ]
+    params += [inspect.Parameter(name, kw, default=value) for name, value in ENV_DEFAULTS.items()]
+    return inspect.Signature(params, return_annotation=None)
+
+
+TreadmillVectorEnv.__init__.__signature__ = _signature()  # type: ignore[attr-defined]

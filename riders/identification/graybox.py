@@ -48,6 +48,7 @@ from scipy.optimize import least_squares
 
 from bikegym.bicycle import Bicycle
 from bikegym.envs.dynamics import PHYSICS_DT, discrete_model
+from bikegym.validation import as_bicycle, check_speed, positive_number
 from riders.controller import (
     GAIN_NAMES,
     WC_DEFAULT,
@@ -128,13 +129,9 @@ class SampledLoop:
         wc: float = WC_DEFAULT,
         zeta: float = ZETA_DEFAULT,
     ) -> None:
-        if isinstance(bicycle, str):
-            bicycle = Bicycle.from_name(bicycle)
-        if not isinstance(bicycle, Bicycle):
-            raise TypeError(f"bicycle must be a bikegym.Bicycle or a name, got {type(bicycle).__name__}")
-        speed = float(speed)
-        if not (math.isfinite(speed) and speed > 0):
-            raise ValueError(f"speed must be a positive forward speed [m/s], got {speed!r}")
+        bicycle = as_bicycle(bicycle)
+        speed = check_speed(speed)
+        dt = positive_number(dt, "dt", "s")
         Ad, BdT, Bdw = discrete_model(bicycle, speed, dt)
         self.bicycle, self.speed, self.dt = bicycle, speed, float(dt)
         self.wc, self.zeta = float(wc), float(zeta)

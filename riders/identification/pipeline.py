@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle
+from bikegym.validation import as_bicycle, integer, non_negative_number, number_in_range
 from riders.controller import GAIN_NAMES, WC_DEFAULT, ZETA_DEFAULT, delay_steps
 
 from .delay import DelayProfile, delay_grid, profile_delay
@@ -164,23 +165,19 @@ class IdentificationSettings:
             "refit_polish",
             "profile_walk",
             "taps",
+            "delay_iterations",
         ):
             value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or int(value) != value
-                or value
-                < (1 if name in ("taps", "n_polish", "refit_polish", "max_nfev", "delay_iterations") else 0)
-            ):
+            positive = name in ("taps", "n_polish", "refit_polish", "max_nfev", "delay_iterations")
+            try:
+                integer(value, name, minimum=1 if positive else 0)
+            except ValueError:
                 raise ValueError(
-                    f"{name} must be a non-negative integer (positive for counts of fits), got {value!r}"
-                )
-        if not (math.isfinite(self.vaf_threshold) and self.vaf_threshold <= 100):
-            raise ValueError(f"vaf_threshold must be a VAF of at most 100 %, got {self.vaf_threshold!r}")
-        if not (math.isfinite(self.delay) and self.delay >= 0):
-            raise ValueError(f"delay must be a non-negative time [s], got {self.delay!r}")
-        if not (math.isfinite(self.max_delay) and self.max_delay >= 0):
-            raise ValueError(f"max_delay must be a non-negative time [s], got {self.max_delay!r}")
+                    f"{name} must be a {'positive' if positive else 'non-negative'} integer, got {value!r}"
+                ) from None
+        number_in_range(self.vaf_threshold, "vaf_threshold", "%", high=100.0)
+        non_negative_number(self.delay, "delay", "s")
+        non_negative_number(self.max_delay, "max_delay", "s")
 
     def replace(self, **changes: Any) -> IdentificationSettings:
         """A copy with the given settings changed (validated again)."""
@@ -434,7 +431,7 @@ def identify(
         settings = settings.replace(**overrides)
     run = as_run(data)
     v = _resolve_speed(run, speed)
-    bike = Bicycle.from_name(bicycle) if isinstance(bicycle, str) else bicycle
+    bike = as_bicycle(bicycle)
     _check_record(run, settings)
     check_perturbed(run.w, settings.min_force, run.source, t=run.t if settings.detrend_force else None)
     check_responds(run)

@@ -1,0 +1,185 @@
+"""Checks of user-given arguments, shared by bikegym and riders: one wording, one set of rules.
+
+Every check names the argument, the unit and what was expected, and shows the value it got::
+
+    >>> real_number(4.25, "speed", "m/s")
+    4.25
+    >>> positive_number(-1.0, "speed", "m/s")
+    Traceback (most recent call last):
+    ...
+    ValueError: speed must be a positive finite number [m/s], got -1.0
+
+Rules
+-----
+* A number is a real number: a Python ``int`` or ``float``, a NumPy integer or floating scalar,
+  or a 0-d array of one. ``bool`` (and ``numpy.bool_``) is *not* a number, nor is a string
+  (``"4"``), a complex number or ``None``; those raise :class:`NotANumberError` (a
+  ``TypeError`` that is also a ``ValueError``, so callers that treat every bad argument as a
+  ``ValueError`` keep working). NaN and infinities raise ``ValueError``.
+* A flag is a bool (``True``, ``False``, ``numpy.bool_``); ``"no"``, ``0`` or ``1`` are not
+  flags (:func:`flag`).
+* A bicycle argument is a :class:`~bikegym.bicycle.Bicycle`, a name (``"schwab2013"``,
+  ``"benchmark"``) or ``None`` for the paper's bicycle (:func:`as_bicycle`).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from .bicycle import Bicycle
+
+__all__ = [
+    "NotANumberError",
+    "real_number",
+    "positive_number",
+    "non_negative_number",
+    "number_in_range",
+    "integer",
+    "flag",
+    "check_speed",
+    "as_bicycle",
+]
+
+
+class NotANumberError(TypeError, ValueError):
+    """An argument that should be a real number is of another kind (a bool, a string, complex...).
+
+    Both a ``TypeError`` (it is the value's type that is wrong) and a ``ValueError`` (what the
+    env and the identification raise for every bad argument).
+    """
+
+
+def _units(unit: str | None) -> str:
+    return f" [{unit}]" if unit else ""
+
+
+def _finite(value: object, name: str, unit: str | None, expected: str) -> float:
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        kind = "a bool" if isinstance(value, bool | np.bool_) else type(value).__name__
+        raise NotANumberError(f"{name} must be {expected}{_units(unit)}, got {value!r} ({kind})")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be {expected}{_units(unit)}, got {value!r}")
+    return x
+
+
+def real_number(value: object, name: str, unit: str | None = None) -> float:
+    """``value`` as a finite float, else an error naming ``name`` and its ``unit``.
+
+    Raises
+    ------
+    NotANumberError
+        if ``value`` is not a real number (bools and strings are not numbers)
+    ValueError
+        if it is NaN or infinite
+    """
+    return _finite(value, name, unit, "a finite real number")
+
+
+def positive_number(
+    value: object,
+    name: str,
+    unit: str | None = None,
+    minimum: float | None = None,
+    maximum: float | None = None,
+) -> float:
+    """``value`` as a positive finite float, optionally ``minimum <= value <= maximum``.
+
+    ``minimum`` guards against values that are positive but so small that what is derived from
+    them overflows (e.g. ``1 / belt_width^2``); the message says the bound.
+    """
+    expected = "a positive finite number"
+    x = _finite(value, name, unit, expected)
+    if not x > 0:
+        raise ValueError(f"{name} must be {expected}{_units(unit)}, got {value!r}")
+    return number_in_range(x, name, unit, minimum, maximum) if (minimum, maximum) != (None, None) else x
+
+
+def non_negative_number(value: object, name: str, unit: str | None = None) -> float:
+    """``value`` as a finite float ``>= 0``."""
+    expected = "a non-negative finite number"
+    x = _finite(value, name, unit, expected)
+    if not x >= 0:
+        raise ValueError(f"{name} must be {expected}{_units(unit)}, got {value!r}")
+    return x
+
+
+def number_in_range(
+    value: object,
+    name: str,
+    unit: str | None = None,
+    low: float | None = None,
+    high: float | None = None,
+) -> float:
+    """``value`` as a finite float with ``low <= value <= high`` (``None``: no bound on that side)."""
+    x = real_number(value, name, unit)
+    if (low is not None and x < low) or (high is not None and x > high):
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        raise ValueError(f"{name} must be between {lo} and {hi}{_units(unit)}, got {value!r}")
+    return x
+
+
+def integer(value: object, name: str, minimum: int | None = None) -> int:
+    """``value`` as an ``int`` (a whole float such as ``3.0`` is accepted), at least ``minimum``.
+
+    Bools and strings are refused (:class:`NotANumberError`).
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        kind = "a bool" if isinstance(value, bool | np.bool_) else type(value).__name__
+        raise NotANumberError(f"{name} must be an integer, got {value!r} ({kind})")
+    if isinstance(value, numbers.Integral):
+        n = int(value)
+    else:
+        x = float(value)
+        if not (math.isfinite(x) and x == int(x)):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        n = int(x)
+    if minimum is not None and n < minimum:
+        raise ValueError(f"{name} must be an integer of at least {minimum}, got {value!r}")
+    return n
+
+
+def flag(value: object, name: str) -> bool:
+    """``value`` as a bool; only ``True``/``False`` (or ``numpy.bool_``) are flags.
+
+    ``"no"``, ``"False"``, ``0`` and ``1`` are refused rather than guessed at.
+    """
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
+
+
+def check_speed(speed: object, name: str = "speed") -> float:
+    """A forward speed [m/s] as a positive finite float, else an error naming ``name``."""
+    return positive_number(speed, name, "m/s")
+
+
+def as_bicycle(bicycle: object, name: str = "bicycle") -> Bicycle:
+    """A :class:`~bikegym.bicycle.Bicycle` from itself, a name (``"schwab2013"``,
+    ``"benchmark"``) or ``None`` (the paper's bicycle, :meth:`Bicycle.schwab2013`).
+
+    Raises
+    ------
+    TypeError
+        for anything else
+    ValueError
+        for an unknown name (from :meth:`Bicycle.from_name`)
+    """
+    if bicycle is None:
+        return Bicycle.schwab2013()
+    if isinstance(bicycle, str):
+        return Bicycle.from_name(bicycle)
+    if not isinstance(bicycle, Bicycle):
+        raise TypeError(
+            f"{name} must be a bikegym.Bicycle, a bicycle name ('schwab2013', 'benchmark') or None, "
+            f"got {type(bicycle).__name__}"
+        )
+    return bicycle
