@@ -56,6 +56,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from bikegym.linear import zoh
 
+from .neuromuscular import WC_DEFAULT, ZETA_DEFAULT, ZETA_PRINTED, check_lag, neuromuscular_state_space
+
 __all__ = [
     "GAIN_NAMES",
     "GAIN_UNITS",
@@ -98,13 +100,6 @@ GAIN_UNITS = {
     "kdelta_d": "N m s/rad",
     "kdelta_dd": "N m s^2/rad",
 }
-#: Neuromuscular cut-off frequency [rad/s] (the paper: 2.17 Hz).
-WC_DEFAULT = 2.0 * math.pi * 2.17
-#: Neuromuscular damping ratio used by the paper's code (docs/reference.md, "Misprints").
-ZETA_DEFAULT = 1.0 / math.sqrt(2.0)
-#: The damping ratio as printed in the paper (a misprint: it destabilises most Table 3 riders).
-ZETA_PRINTED = math.sqrt(2.0)
-
 _CHANNELS = ("phi", "delta")
 
 #: Gains of the optional lateral-position/heading outer loop (an extension beyond the paper, see
@@ -205,45 +200,6 @@ def gains_from_vector(values: ArrayLike) -> dict[str, float]:
     return as_gains(dict(zip(GAIN_NAMES, arr.tolist(), strict=True)))
 
 
-def _check_nm(wc: float, zeta: float) -> tuple[float, float]:
-    wc, zeta = float(wc), float(zeta)
-    if not (math.isfinite(wc) and wc > 0):
-        raise ValueError(
-            f"wc (neuromuscular cut-off) must be a positive finite frequency [rad/s], got {wc!r}"
-        )
-    if not (math.isfinite(zeta) and zeta > 0):
-        raise ValueError(f"zeta (neuromuscular damping ratio) must be positive and finite, got {zeta!r}")
-    return wc, zeta
-
-
-def neuromuscular_state_space(
-    wc: float = WC_DEFAULT, zeta: float = ZETA_DEFAULT
-) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """``G_nm(s) = wc^2 / (s^2 + 2 zeta wc s + wc^2)`` in observer canonical form.
-
-    Parameters
-    ----------
-    wc : float
-        cut-off frequency [rad/s], default ``2 pi 2.17``
-    zeta : float
-        damping ratio [-], default ``1/sqrt(2)`` (docs/reference.md: the printed ``sqrt(2)`` is a misprint)
-
-    Returns
-    -------
-    A : ndarray, shape (2, 2)
-    B : ndarray, shape (2, 1)
-    C : ndarray, shape (1, 2)
-    D : ndarray, shape (1, 1)
-        unit DC gain; input and output in the same unit (N m for the rider).
-    """
-    wc, zeta = _check_nm(wc, zeta)
-    A = np.array([[-2.0 * zeta * wc, 1.0], [-(wc**2), 0.0]])
-    B = np.array([[0.0], [wc**2]])
-    C = np.array([[1.0, 0.0]])
-    D = np.zeros((1, 1))
-    return A, B, C, D
-
-
 def _has_integrator(g: Mapping[str, float], keep_integrator: bool) -> bool:
     return keep_integrator or g["kphi_i"] != 0.0 or g["kdelta_i"] != 0.0
 
@@ -331,7 +287,7 @@ def rider_state_space(
             B[0, :2] = ki
         return A, B, C, D
 
-    wc, zeta = _check_nm(wc, zeta)
+    wc, zeta = check_lag(wc, zeta)
     a1, a0, w2 = 2.0 * zeta * wc, wc**2, wc**2
     n = ni + 2
     A = np.zeros((n, n))
@@ -339,8 +295,10 @@ def rider_state_space(
     C = np.zeros((1, n))
     D = np.zeros((1, n_in))
     m1, m2 = ni, ni + 1
-    A[m1, m1], A[m1, m2], A[m2, m1] = -a1, 1.0, -a0
-    C[0, m1] = 1.0
+    # the lag block itself: G_nm's A and C (observer canonical form, riders.neuromuscular); its
+    # input matrix is replaced by the numerators wc^2 (kdd s^2 + kd s + kp) of the channels
+    A_nm, _, C_nm, _ = neuromuscular_state_space(wc, zeta)
+    A[m1:, m1:], C[0, m1:] = A_nm, C_nm[0]
     for j, ch in enumerate(_CHANNELS):
         kp, kd, kdd = g[f"k{ch}_p"], g[f"k{ch}_d"], g[f"k{ch}_dd"]
         D[0, j] = w2 * kdd
@@ -381,7 +339,7 @@ def rider_transfer_function(
 
     g = as_gains(gains)
     if neuromuscular:
-        wc, zeta = _check_nm(wc, zeta)
+        wc, zeta = check_lag(wc, zeta)
     nums, dens = [], []
     for ch in _CHANNELS:
         num = np.array([g[f"k{ch}_dd"], g[f"k{ch}_d"], g[f"k{ch}_p"], g[f"k{ch}_i"]])

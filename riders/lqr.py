@@ -61,7 +61,9 @@ __all__ = [
     "HEADING_CONVENTIONS",
     "lqr_plant",
     "bryson_weights",
-    "table4_weights",
+    "table4_run_weights",
+    "table4_speed_weights",
+    "TABLE4_GROUPS",
     "heading_to_intdelta",
     "intdelta_to_heading",
     "lqr_gains",
@@ -171,7 +173,7 @@ def bryson_weights(xhat: ArrayLike, tauhat: float = 1.0) -> tuple[NDArray, float
     return np.diag(1.0 / x**2), 1.0 / tauhat**2
 
 
-def table4_weights(run_id: int) -> tuple[NDArray, float]:
+def table4_run_weights(run_id: int) -> tuple[NDArray, float]:
     """The Bryson weights ``(Q (5, 5), R)`` of a run's row of Table 4 on the LQR state.
 
     The state is :data:`LQR_STATE_NAMES` (``[phi_dot, delta_dot, phi, delta, int delta]``);
@@ -184,6 +186,31 @@ def table4_weights(run_id: int) -> tuple[NDArray, float]:
     xhat = 10.0 ** np.array(paper.TABLE4[rid].log10_xhat, dtype=float)
     xhat[4] = float(heading_to_intdelta(xhat[4], None, paper.RUN_SPEEDS[rid], heading="paper"))
     return bryson_weights(xhat, 1.0)
+
+
+#: Speed groups of Table 4 (runs at about 2.2, 3.2, 4.3, 6.1, 7.3 m/s; three runs each).
+TABLE4_GROUPS = ((248, 249, 250), (184, 185, 186), (251, 252, 253), (190, 191, 192), (255, 256, 257))
+
+
+def table4_speed_weights(speed: ArrayLike) -> NDArray[np.float64]:
+    """Table 4's LQR weights ``Q`` at each speed, shape (n, 5, 5) on ``[phi_dot, delta_dot, phi, delta, int delta]``.
+
+    Table 4's weights scatter by orders of magnitude between the three runs of a speed group
+    (its inverse LQR is ill-conditioned), so the schedule takes, per speed group and column, the
+    median of the three runs' ``log10 xhat`` (a robust centre), interpolates it linearly in speed
+    between the groups' mean speeds (constant beyond the first and last), and converts the heading
+    column to ``int delta`` at the episode's speed as :func:`table4_run_weights` does (``R = 1``).
+    """
+    v = np.atleast_1d(np.asarray(speed, dtype=np.float64))
+    centres = np.array([np.mean([paper.RUN_SPEEDS[r] for r in g]) for g in TABLE4_GROUPS])
+    med = np.array([np.median([paper.TABLE4[r].log10_xhat for r in g], axis=0) for g in TABLE4_GROUPS])
+    out = np.zeros((v.size, 5, 5))
+    for i, vi in enumerate(v):
+        logx = np.array([np.interp(vi, centres, med[:, j]) for j in range(5)])
+        xhat = 10.0**logx
+        xhat[4] = float(heading_to_intdelta(xhat[4], None, float(vi), heading="paper"))
+        out[i] = bryson_weights(xhat, 1.0)[0]
+    return out
 
 
 def _lqr_vector(A: NDArray, B: NDArray, xhat_lqr: NDArray, tauhat: float) -> NDArray:

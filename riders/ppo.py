@@ -20,7 +20,7 @@ entry              what
 At each control step the rider (exactly what the training env did around the policy)
 
 1. normalises the policy input ``o`` -- the observation [``bikegym.envs.OBS_UNITS``], followed by the
-   lag state ``z`` [N m, N m/s] of :class:`riders.rl.lag.NeuromuscularLag` at the start of the step
+   lag state ``z`` [N m, N m/s] of :class:`riders.neuromuscular.NeuromuscularLag` at the start of the step
    when ``observe_lag`` is set in ``meta`` (the lag's state is part of the rider's own state, like
    an efference copy; without it a policy behind the lag would not see the whole state):
    ``clip((o - obs_mean) / sqrt(obs_var + epsilon), -clip_obs, clip_obs)``;
@@ -28,7 +28,7 @@ At each control step the rider (exactly what the training env did around the pol
    ``deterministic=False`` adds ``exp(log_std) * N(0, 1)`` from the rider's seeded generator);
 3. clips ``a`` to ``[-1, 1]`` and scales it to the command ``u = torque_scale * a`` [N m];
 4. with the neuromuscular lag (``neuromuscular`` in ``meta``), passes ``u`` through
-   :class:`riders.rl.lag.NeuromuscularLag` (reset at each episode start); the result is the
+   :class:`riders.neuromuscular.NeuromuscularLag` (reset at each episode start); the result is the
    steer torque ``T_delta`` [N m] returned by :meth:`PPORider.predict`.
 
 Control period
@@ -59,8 +59,8 @@ from numpy.typing import ArrayLike, NDArray
 from bikegym.files import atomic_path, read_npz
 
 from .base import OBS_DIM, Rider, needs_fresh_rows
+from .neuromuscular import NeuromuscularLag
 from .rl.constraints import check_constraints, delay_steps, is_identity, sense, sensing_arrays
-from .rl.lag import NeuromuscularLag
 
 __all__ = [
     "RIDER_FILE",

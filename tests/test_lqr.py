@@ -7,7 +7,7 @@ import math
 import control
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from bikegym import Bicycle
 from riders import paper
@@ -172,3 +172,63 @@ def test_lqr_rider_from_paper_and_weights():
         LQRRider.from_paper(999)
     with pytest.raises(ValueError, match="acceleration"):
         LQRRider({"kphi_dd": 1.0})
+
+
+def test_bryson_weights_live_in_one_place():
+    """Table 4's weights as (Q, R) on the LQR state: their Riccati gains are lqr_gains' (Table 5's
+    design), and the learned rider's LQR-cost reward uses the very same matrices."""
+    from scipy.linalg import solve_continuous_are
+
+    from riders.lqr import bryson_weights, lqr_plant, table4_run_weights
+    from riders.rl.config import LQRCostSection
+    from riders.rl.wrappers import lqr_weights
+
+    Q, R = table4_run_weights(252)
+    A, B = lqr_plant(None, paper.RUN_SPEEDS[252])
+    K = -(B.T @ solve_continuous_are(A, B, Q, np.array([[R]])))[0] / R
+    g = lqr_gains(
+        None, paper.RUN_SPEEDS[252], 10.0 ** np.array(paper.TABLE4[252].log10_xhat), heading="paper"
+    )
+    assert_allclose(K, [g[n] for n in LQR_GAIN_ORDER], rtol=1e-9)
+    Qw, Rw = lqr_weights(LQRCostSection(run_id=252))
+    assert_array_equal(Qw, Q) and Rw == R == 1.0
+    Q2, R2 = bryson_weights([1.0, 2.0], tauhat=0.5)
+    assert_allclose(np.diag(Q2), [1.0, 0.25]) and R2 == 4.0
+    with pytest.raises(ValueError, match="xhat"):
+        bryson_weights([1.0, 0.0])
+
+
+def test_no_hidden_import_cycles():
+    """The riders modules import in a fresh interpreter, and nothing that the PPO rider (ridden
+    with NumPy alone) loads imports the PPO rider back: no cycle through riders.rl."""
+    import ast
+    import importlib.util
+    import subprocess
+    import sys
+
+    code = (
+        "import importlib, sys\n"
+        "for m in ['riders.ppo', 'riders.neuromuscular', 'riders.lqr', 'riders.compare',"
+        " 'riders.rl.wrappers', 'riders.rl.config', 'riders.rl.evaluation', 'riders.controller']:\n"
+        "    importlib.import_module(m)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+    probe = (
+        "import sys, riders.ppo; print(' '.join(sorted(m for m in sys.modules if m.startswith('riders.'))))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True).stdout
+    loaded = [m for m in out.split() if m != "riders.ppo"]
+    assert "riders.rl.lag" not in loaded and "riders.rl.training" not in loaded
+    for name in loaded:  # no module the rider loads imports it (at module level or in a function)
+        spec = importlib.util.find_spec(name)
+        tree = ast.parse(open(spec.origin, encoding="utf-8").read())
+        package = name if spec.submodule_search_locations else name.rpartition(".")[0]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                base = importlib.util.resolve_name("." * node.level + (node.module or ""), package)
+                targets = [base] + [f"{base}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                continue
+            assert "riders.ppo" not in targets, f"{name} imports riders.ppo"

@@ -16,8 +16,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 import bikegym  # noqa: F401  (registers the env)
+from riders.neuromuscular import NeuromuscularLag, lag_matrices
 from riders.ppo import PRETRAINED_DIR, PPORider, load_rider_file, save_rider_file
-from riders.rl.lag import NeuromuscularLag, lag_matrices
 
 OBS_SCALE = np.array([0.1, 0.1, 0.5, 1.0, 0.1, 0.25, 0.25, 1.6])
 OBS_OFFSET = np.array([0, 0, 0, 0, 0, 0, 0, 4.75])

@@ -13,7 +13,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from bikegym.envs import TreadmillEnv, TreadmillVectorEnv
-from riders.rl.lag import lag_matrices
+from riders.neuromuscular import lag_matrices
 from riders.rl.wrappers import (
     FixedObsNormalization,
     LQRCostReward,

@@ -205,9 +205,9 @@ def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_ri
 
     from stable_baselines3 import PPO
 
+    from riders.neuromuscular import NeuromuscularLag
     from riders.ppo import PPORider
     from riders.rl.export import export_run
-    from riders.rl.lag import NeuromuscularLag
 
     run = tmp_path / "lag"
     extra = [

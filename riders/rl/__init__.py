@@ -4,7 +4,7 @@ Modules (only :mod:`~riders.rl.adapter`, :mod:`~riders.rl.export` and :mod:`~rid
 need Stable-Baselines3 and torch, the ``[rl]`` extra; importing this package does not):
 
 * :mod:`riders.rl.config` -- the training configuration (YAML keyed by env id) and its validation;
-* :mod:`riders.rl.lag` -- the batched neuromuscular lag between the policy and the handlebar;
+* :mod:`riders.rl.lag` -- moved to :mod:`riders.neuromuscular` (the names stay importable here);
 * :mod:`riders.rl.wrappers` -- batched training wrappers of the vector env: action scaling,
   neuromuscular lag, LQR-cost reward;
 * :mod:`riders.rl.adapter` -- an SB3 ``VecEnv`` over the batched Gymnasium vector env;

@@ -114,7 +114,7 @@ class LQRCostSection:
     ``c = x' Q x + u' R u``. Give ``Q`` (5 diagonal entries or a 5 x 5 matrix) and ``R``, or
     ``run_id``: the weights that the inverse LQR found for that run of the paper (Table 4), or
     ``schedule: true``: Table 4's weights at each episode's speed (the median of each speed
-    group's three runs, interpolated linearly in speed; :func:`riders.rl.wrappers.table4_weights`).
+    group's three runs, interpolated linearly in speed; :func:`riders.lqr.table4_speed_weights`).
     ``keep_env_reward: true`` adds the cost to the env's own reward (its lateral and heading terms
     keep the rider on the belt) instead of replacing it.
     """
@@ -122,7 +122,7 @@ class LQRCostSection:
     Q: list[Any] | None = None  # 5 diagonal weights or 5 x 5 [1/unit^2]
     R: float = 1.0  # [1/(N m)^2]
     run_id: int | None = None  # a run of Table 4 (then Q and R come from it)
-    schedule: bool = False  # Table 4's weights at each episode's speed (riders.rl.wrappers.table4_weights)
+    schedule: bool = False  # Table 4's weights at each episode's speed (riders.lqr.table4_speed_weights)
     keep_env_reward: bool = False  # add the cost to the env's named reward terms instead of replacing them
     scale: float = 1.0  # the reward per second is -(x'Qx + u'Ru) / scale + alive_bonus
     alive_bonus: float = 1.0  # paid per second while riding, so that falling never pays [1/s]

@@ -12,7 +12,7 @@ The training stack built by :func:`riders.rl.training.make_training_env`, from t
 0. :class:`SensedObservation` (options ``sensed``, ``coarse``): the observation limited to what
    the rider senses (unsensed components 0, coarse ones rounded; :func:`riders.rl.constraints.sense`).
 1. :class:`NeuromuscularLagWrapper` (option ``neuromuscular``): the action is the rider's
-   command [N m]; the handlebar gets ``G_nm`` of it (:mod:`riders.rl.lag`).
+   command [N m]; the handlebar gets ``G_nm`` of it (:mod:`riders.neuromuscular`).
 2. :class:`DelayWrapper` (option ``delay``): the command of step ``k`` reaches the lag (or the
    handlebar) at step ``k + n_d``, a sensing + transport delay of ``n_d`` control periods.
 3. :class:`LQRCostReward` (option ``lqr_cost``): the reward is minus a quadratic LQR cost of the
@@ -36,10 +36,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
-from riders.controller import WC_DEFAULT, ZETA_DEFAULT
+from riders.lqr import TABLE4_GROUPS, table4_run_weights, table4_speed_weights  # noqa: F401 (re-exported)
+from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT, NeuromuscularLag
 
 from .constraints import sense, sensing_arrays
-from .lag import NeuromuscularLag
 
 if TYPE_CHECKING:
     from .config import LQRCostSection
@@ -90,52 +90,22 @@ def ended_values(info: Mapping[str, Any], key: str, done: NDArray[np.bool_]) -> 
     return value
 
 
-#: Speed groups of Table 4 (runs at about 2.2, 3.2, 4.3, 6.1, 7.3 m/s; three runs each).
-TABLE4_GROUPS = ((248, 249, 250), (184, 185, 186), (251, 252, 253), (190, 191, 192), (255, 256, 257))
-
-
-def table4_weights(speed: ArrayLike) -> NDArray[np.float64]:
-    """Table 4's LQR weights ``Q`` at each speed, shape (n, 5, 5) on ``[phi_dot, delta_dot, phi, delta, int delta]``.
-
-    Table 4's weights scatter by orders of magnitude between the three runs of a speed group
-    (its inverse LQR is ill-conditioned), so the schedule takes, per speed group and column, the
-    median of the three runs' ``log10 xhat`` (a robust centre), interpolates it linearly in speed
-    between the groups' mean speeds (constant beyond the first and last), and converts the heading
-    column to ``int delta`` at the episode's speed as :func:`lqr_weights` does (``R = 1``).
-    """
-    from riders.lqr import heading_to_intdelta
-    from riders.paper import RUN_SPEEDS, TABLE4
-
-    v = np.atleast_1d(np.asarray(speed, dtype=np.float64))
-    centres = np.array([np.mean([RUN_SPEEDS[r] for r in g]) for g in TABLE4_GROUPS])
-    med = np.array([np.median([TABLE4[r].log10_xhat for r in g], axis=0) for g in TABLE4_GROUPS])
-    out = np.zeros((v.size, 5, 5))
-    for i, vi in enumerate(v):
-        logx = np.array([np.interp(vi, centres, med[:, j]) for j in range(5)])
-        xhat = 10.0**logx
-        xhat[4] = float(heading_to_intdelta(xhat[4], None, float(vi), heading="paper"))
-        out[i] = np.diag(1.0 / xhat**2)
-    return out
+#: Table 4's weights at each speed (:func:`riders.lqr.table4_speed_weights`, under its former name).
+table4_weights = table4_speed_weights
 
 
 def lqr_weights(cost: LQRCostSection) -> tuple[np.ndarray, float]:
     """The weights ``(Q (5, 5), R)`` of an LQR-cost reward on ``[phi_dot, delta_dot, phi, delta, int delta]``.
 
-    With ``run_id``: Bryson weights ``Q = diag(1 / xhat^2)``, ``R = 1`` from that run's row of
-    Table 4 (``tauhat = 1``), the heading column converted to ``int delta`` in the paper code's
-    convention (:func:`riders.lqr.heading_to_intdelta` with ``heading="paper"``, at the run's
-    speed), i.e. the cost whose LQR gains are that run's Table 5 gains.
+    With ``run_id``: that run's Table 4 Bryson weights (:func:`riders.lqr.table4_run_weights`), i.e.
+    the cost whose LQR gains are that run's Table 5 gains; otherwise ``cost.Q`` and ``cost.R``.
     """
     if cost.schedule:
-        raise ValueError("a scheduled LQR cost has weights per episode speed: use table4_weights(speed)")
+        raise ValueError(
+            "a scheduled LQR cost has weights per episode speed: use riders.lqr.table4_speed_weights(speed)"
+        )
     if cost.run_id is not None:
-        from riders.lqr import heading_to_intdelta
-        from riders.paper import RUN_SPEEDS, TABLE4, check_run_id
-
-        rid = check_run_id(cost.run_id)
-        xhat = 10.0 ** np.array(TABLE4[rid].log10_xhat, dtype=float)
-        xhat[4] = float(heading_to_intdelta(xhat[4], None, RUN_SPEEDS[rid], heading="paper"))
-        return np.diag(1.0 / xhat**2), 1.0
+        return table4_run_weights(cost.run_id)
     Q = np.asarray(cost.Q, dtype=float)
     if Q.shape == (5,):
         Q = np.diag(Q)
@@ -334,7 +304,7 @@ class DelayWrapper(VectorWrapper):
 class NeuromuscularLagWrapper(VectorWrapper):
     """The action is the rider's command [N m]; the env gets it through ``G_nm`` (batched).
 
-    The lag is discretised at the env's control period (:class:`riders.rl.lag.NeuromuscularLag`)
+    The lag is discretised at the env's control period (:class:`riders.neuromuscular.NeuromuscularLag`)
     and its state is zeroed for every sub-env at ``reset`` and whenever its episode ends.
     ``info["command"]`` holds the command of the step (the env's ``T_delta`` is the handlebar torque).
 
@@ -438,7 +408,7 @@ class LQRCostReward(VectorWrapper):
         paid once on termination, non-negative
     schedule : bool
         ``Q`` is ignored: each sub-env uses Table 4's weights at its episode's speed
-        (:func:`table4_weights`, set at every episode start from ``info["v"]``)
+        (:func:`riders.lqr.table4_speed_weights`, set at every episode start from ``info["v"]``)
     keep_env_reward : bool
         add the env's own reward to this one (its lateral and heading terms) instead of
         replacing it
@@ -460,7 +430,7 @@ class LQRCostReward(VectorWrapper):
         self.schedule = bool(schedule)
         self.keep_env_reward = bool(keep_env_reward)
         if self.schedule:
-            Q = table4_weights([4.75])[0]  # replaced at every episode start by the episode's speed
+            Q = table4_speed_weights([4.75])[0]  # replaced at every episode start by the episode's speed
         Q = np.asarray(Q, dtype=np.float64)
         if Q.shape == (5,):
             Q = np.diag(Q)
@@ -498,7 +468,7 @@ class LQRCostReward(VectorWrapper):
         self._int_delta[mask] = 0.0
         self._delta[mask] = np.asarray(info["delta"], dtype=np.float64)[mask]
         if self.schedule and mask.any():
-            self._Q[mask] = table4_weights(np.asarray(info["v"], dtype=np.float64)[mask])
+            self._Q[mask] = table4_speed_weights(np.asarray(info["v"], dtype=np.float64)[mask])
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
