@@ -1,5 +1,7 @@
 """The rider interface: Stable-Baselines3's ``predict``, per-episode state, and a perturbation rollout.
 
+Batches of seeded episodes are scored by the one evaluator, :mod:`riders.evaluation`.
+
 Every rider answers SB3's ``PolicyPredictor`` protocol::
 
     action, state = rider.predict(observation, state=None, episode_start=None, deterministic=True)
@@ -22,13 +24,12 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout", "EpisodeStats", "run_episodes"]
+__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
 
 #: Length of the treadmill observation ``[phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]``.
 OBS_DIM = 8
@@ -407,160 +408,3 @@ def rollout(
         )
     finally:
         base.record = was_recording
-
-
-@dataclass(frozen=True)
-class EpisodeStats:
-    """Outcome of a batch of episodes (:func:`run_episodes`); every array has shape (n,)."""
-
-    speed: NDArray[np.float64]  # [m/s]
-    seed: NDArray[np.int64]
-    fell: NDArray[np.bool_]  # |phi| exceeded the env's max_roll
-    t_fall: NDArray[np.float64]  # [s], inf where it did not fall
-    left_belt: NDArray[np.bool_]  # a contact point went beyond belt_width / 2
-    t_off_belt: NDArray[np.float64]  # [s], inf where it stayed on
-    max_abs_y: NDArray[np.float64]  # [m], max over the episode of max(|y_P|, |y_Q|)
-    max_abs_y_P: NDArray[np.float64]  # [m], rear contact
-    max_abs_y_Q: NDArray[np.float64]  # [m], front contact
-    max_abs_phi: NDArray[np.float64]  # [rad]
-    max_abs_torque: NDArray[np.float64]  # [N m], applied
-    duration: float  # [s] simulated per episode
-
-    @property
-    def survival_rate(self) -> float:
-        """Fraction of episodes that did not fall."""
-        return float(np.mean(~self.fell))
-
-    @property
-    def on_belt_rate(self) -> float:
-        """Fraction of episodes that neither fell nor had a wheel contact leave the belt."""
-        return float(np.mean(~self.fell & ~self.left_belt))
-
-    def on_belt(self, half_width: float, contact: str = "both") -> NDArray[np.bool_]:
-        """Per episode: upright and within ``half_width`` [m] of the centre throughout, for the
-        ``contact`` ``"rear"`` (``y_P``), ``"front"`` (``y_Q``) or ``"both"``."""
-        y = {"rear": self.max_abs_y_P, "front": self.max_abs_y_Q, "both": self.max_abs_y}
-        if contact not in y:
-            raise ValueError(f"contact must be 'rear', 'front' or 'both', got {contact!r}")
-        return ~self.fell & (y[contact] <= half_width)
-
-
-def run_episodes(
-    rider: Rider,
-    speeds: ArrayLike,
-    seeds: ArrayLike,
-    duration: float = 60.0,
-    progress: bool = False,
-    **env_kwargs: Any,
-) -> EpisodeStats:
-    """Run one episode per (speed, seed) pair at once in the batched treadmill env.
-
-    The env is ``gym.make_vec("bikegym/Treadmill-v0", vectorization_mode="vector_entry_point",
-    terminate_off_belt=False, ...)``: episodes end only when the bicycle falls or after
-    ``duration``, and leaving the belt (``max(|y_P|, |y_Q|) > belt_width / 2``) is recorded,
-    not terminated, so one batch measures both falls and belt departures. Sub-env ``i`` is
-    seeded with ``seeds[i]`` and runs at ``speeds[i]``; the rider sees the whole batch (row ``i``
-    is sub-env ``i``; a :meth:`LinearRider.stack` of riders gives each row its own rider).
-
-    Parameters
-    ----------
-    rider : Rider
-    speeds : array_like, shape (n,)
-        forward speed [m/s] of each episode
-    seeds : array_like of int, shape (n,)
-    duration : float
-        seconds per episode [s]
-    progress : bool
-        show a tqdm bar over the control steps
-    **env_kwargs
-        further env arguments (e.g. ``dt``, ``pulses``, ``obs_noise``, ``belt_width``)
-
-    Returns
-    -------
-    EpisodeStats
-    """
-    import gymnasium as gym
-
-    import bikegym  # noqa: F401  (registers the env)
-
-    speeds = np.atleast_1d(np.asarray(speeds, dtype=float))
-    seeds = np.atleast_1d(np.asarray(seeds)).astype(np.int64)
-    if speeds.shape != seeds.shape or speeds.ndim != 1:
-        raise ValueError(
-            f"speeds and seeds must be 1-D of equal length, got shapes {speeds.shape} and {seeds.shape}"
-        )
-    duration = float(duration)
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
-    n = len(speeds)
-    env_kwargs.setdefault("terminate_off_belt", False)
-    envs = gym.make_vec(
-        "bikegym/Treadmill-v0",
-        num_envs=n,
-        vectorization_mode="vector_entry_point",
-        speed=float(speeds[0]),
-        max_episode_steps=None,
-        autoreset_mode="Disabled",
-        **env_kwargs,
-    )
-    base = envs.unwrapped if hasattr(envs, "unwrapped") else envs
-    dt = float(base.dt)
-    rider = _rider_for(rider, dt)
-    half = base.config.belt_width / 2
-    try:
-        obs, _ = envs.reset(seed=seeds.tolist(), options={"speed": speeds})
-        rider.reset()
-        steps = int(round(duration / dt))
-        alive = np.ones(n, dtype=bool)
-        t_fall = np.full(n, np.inf)
-        t_off = np.full(n, np.inf)
-        max_yP = np.zeros(n)
-        max_yQ = np.zeros(n)
-        max_phi = np.zeros(n)
-        max_T = np.zeros(n)
-        start = np.ones(n, dtype=bool)
-        iterator = range(steps)
-        if progress:
-            from bikegym.progress import progress_bar
-
-            iterator = progress_bar(iterator, desc=f"{n} episodes", unit="step")
-        for k in iterator:
-            action, _ = rider.predict(obs, episode_start=start)
-            start = np.zeros(n, dtype=bool)
-            action = np.where(alive[:, None], action, 0.0).astype(np.float32)
-            obs, _, terminated, _, info = envs.step(action)
-            t = (k + 1) * dt
-            yP = np.abs(obs[:, 5]).astype(float)
-            yQ = np.abs(obs[:, 6]).astype(float)
-            y = np.maximum(yP, yQ)
-            max_yP = np.where(alive, np.maximum(max_yP, yP), max_yP)
-            max_yQ = np.where(alive, np.maximum(max_yQ, yQ), max_yQ)
-            max_phi = np.where(alive, np.maximum(max_phi, np.abs(obs[:, 0])), max_phi)
-            max_T = np.where(
-                alive, np.maximum(max_T, np.abs(np.asarray(info["T_delta"], dtype=float))), max_T
-            )
-            t_off = np.where(alive & (y > half) & np.isinf(t_off), t, t_off)
-            newly = alive & np.asarray(terminated, dtype=bool)
-            t_fall = np.where(newly, t, t_fall)
-            alive &= ~newly
-            if not alive.any():
-                break
-            if newly.any():  # keep the others going; park the fallen ones by resetting them
-                obs, _ = envs.reset(options={"reset_mask": newly, "pulses": []})
-                start = newly.copy()
-    finally:
-        envs.close()
-    return EpisodeStats(
-        speed=speeds,
-        seed=seeds,
-        fell=np.isfinite(t_fall),
-        t_fall=t_fall,
-        left_belt=np.isfinite(t_off),
-        t_off_belt=t_off,
-        max_abs_y=np.maximum(max_yP, max_yQ),
-        max_abs_y_P=max_yP,
-        max_abs_y_Q=max_yQ,
-        max_abs_phi=max_phi,
-        max_abs_torque=max_T,
-        duration=duration,
-    )

@@ -12,7 +12,7 @@ Riders (:data:`RIDER_KINDS`), each at the exact speed of each run of the paper:
 ``ppo``            the learned rider (:meth:`riders.PPORider.pretrained` by default)
 =================  =============================================================================
 
-For each rider all runs are ridden in one batched env (:func:`riders.rl.evaluation.evaluate_rider`;
+For each rider all runs are ridden in one batched env (:func:`riders.evaluation.evaluate_rider`;
 the linear riders of the runs are stacked, one per batch row) with the same seeds, hence the same
 perturbation pulses, for every rider. By default the env does not terminate when a wheel leaves
 the belt (``terminate_off_belt=False``), so a rider that drifts off, as the paper's riders without
@@ -23,7 +23,7 @@ Statistics per run (true state, over the time ridden): RMS roll, steer and later
 ``y_P``, RMS and peak steer torque, and the quadratic cost ``x'Qx + u'Ru`` per second with
 the run's own Table 4 weights (``Q = diag(1/xhat^2)``, ``R = 1``, the heading weight on ``int
 delta`` in the code's convention), i.e. the cost the human rider at that speed appears to
-minimise (:func:`riders.rl.wrappers.lqr_weights`).
+minimise (:func:`riders.lqr.table4_run_weights`).
 
 Identification of the learned rider: at one run per speed group (:data:`IDENTIFY_RUNS`) the PPO
 rider rides a 200 Hz perturbation run in the single env (:func:`riders.base.rollout`), and the
@@ -50,6 +50,8 @@ from bikegym.files import write_bytes_atomic
 
 from . import paper
 from .controller import GAIN_NAMES, GAIN_UNITS
+from .evaluation import evaluate_rider
+from .lqr import table4_run_weights
 
 __all__ = [
     "RIDER_KINDS",
@@ -326,14 +328,10 @@ def run_comparison(
     -------
     CompareResult
     """
-    from .rl.config import LQRCostSection
-    from .rl.evaluation import evaluate_rider
-    from .rl.wrappers import lqr_weights
-
     settings = settings or CompareSettings()
     runs = tuple(settings.runs)
     speeds = [paper.RUN_SPEEDS[r] for r in runs]
-    Q = np.stack([lqr_weights(LQRCostSection(run_id=r))[0] for r in runs])
+    Q = np.stack([table4_run_weights(r)[0] for r in runs])
     inverse: dict[int, dict[str, Any]] = {}
     if "inverse_lqr" in settings.riders:
         from bikegym.progress import progress_bar

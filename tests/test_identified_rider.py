@@ -9,13 +9,16 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 import bikegym  # noqa: F401  (registers the env)
 from riders import IdentifiedRider, LQRRider, ScheduledRider, paper, rollout
-from riders.base import LinearRider, run_episodes
+from riders.base import LinearRider
 from riders.controller import discretize_rider, rider_state_space, simulate_rider
+from riders.evaluation import evaluate_episodes
 from riders.identified import outer_loop_gains
 from riders.loop import closed_loop_eigenvalues
 from riders.schedule import SPEED_RANGE, GainSchedule, default_schedule
 
 SPEEDS = [paper.RUN_SPEEDS[r] for r in paper.RUN_IDS]
+#: the env does not end an episode when a wheel leaves the belt (falls and departures are both measured)
+RIDE_ON_OFF_BELT = {"terminate_off_belt": False}
 
 
 def random_obs(n: int, seed: int = 0, speed: float = 4.25) -> np.ndarray:
@@ -227,12 +230,12 @@ def test_paper_riders_stay_up_in_the_env():
     ids = list(paper.RUN_IDS)
     seeds = np.arange(len(ids))
     identified = LinearRider.stack([IdentifiedRider.from_paper(r) for r in ids])
-    stats = run_episodes(identified, SPEEDS, seeds, duration=60.0)
-    assert not stats.fell.any(), [r for r, f in zip(ids, stats.fell, strict=True) if f]
-    assert np.all(stats.max_abs_torque > 1.0)  # the pulses were there and the riders acted
+    stats = evaluate_episodes(identified, SPEEDS, seeds, 60.0, env_kwargs=RIDE_ON_OFF_BELT)
+    assert not stats.fallen.any(), [r for r, f in zip(ids, stats.fallen, strict=True) if f]
+    assert np.all(stats.peak_torque > 1.0)  # the pulses were there and the riders acted
     lqr = LinearRider.stack([LQRRider.from_paper(r) for r in ids])
-    stats = run_episodes(lqr, SPEEDS, seeds + 100, duration=60.0)
-    assert not stats.fell.any(), [r for r, f in zip(ids, stats.fell, strict=True) if f]
+    stats = evaluate_episodes(lqr, SPEEDS, seeds + 100, 60.0, env_kwargs=RIDE_ON_OFF_BELT)
+    assert not stats.fallen.any(), [r for r, f in zip(ids, stats.fallen, strict=True) if f]
 
 
 def test_without_a_rider_the_bicycle_falls():
@@ -249,8 +252,8 @@ def test_without_a_rider_the_bicycle_falls():
                 0.005,
             )
 
-    stats = run_episodes(Nobody(), [2.15, 3.19, 4.25], [0, 1, 2], duration=60.0)
-    assert stats.fell.all()
+    stats = evaluate_episodes(Nobody(), [2.15, 3.19, 4.25], [0, 1, 2], 60.0, env_kwargs=RIDE_ON_OFF_BELT)
+    assert stats.fallen.all()
 
 
 @pytest.mark.slow
@@ -262,20 +265,27 @@ def test_paper_riders_sweep_and_belt():
     ids = list(paper.RUN_IDS)
     speeds = np.repeat(SPEEDS, ns)
     seeds = np.tile(np.arange(ns), len(ids)) + 1000
-    plain = run_episodes(
-        LinearRider.stack([IdentifiedRider.from_paper(r) for r in ids for _ in range(ns)]), speeds, seeds
+    plain = evaluate_episodes(
+        LinearRider.stack([IdentifiedRider.from_paper(r) for r in ids for _ in range(ns)]),
+        speeds,
+        seeds,
+        env_kwargs=RIDE_ON_OFF_BELT,
     )
-    assert not plain.fell.any()
-    lqr = run_episodes(
-        LinearRider.stack([LQRRider.from_paper(r) for r in ids for _ in range(ns)]), speeds, seeds
+    assert not plain.fallen.any()
+    lqr = evaluate_episodes(
+        LinearRider.stack([LQRRider.from_paper(r) for r in ids for _ in range(ns)]),
+        speeds,
+        seeds,
+        env_kwargs=RIDE_ON_OFF_BELT,
     )
-    assert not lqr.fell.any()
-    outer = run_episodes(
+    assert not lqr.fallen.any()
+    outer = evaluate_episodes(
         LinearRider.stack([IdentifiedRider.from_paper(r, outer_loop=True) for r in ids for _ in range(ns)]),
         speeds,
         seeds,
+        env_kwargs=RIDE_ON_OFF_BELT,
     )
-    assert not outer.fell.any()
+    assert not outer.fallen.any()
     rear = outer.on_belt(0.5, "rear").reshape(len(ids), ns).mean(axis=1)
     assert np.all(rear >= 0.95), dict(zip(ids, rear, strict=True))
     # without the outer loop the riders drift off (the paper's riders have no position feedback)

@@ -208,7 +208,7 @@ def test_no_hidden_import_cycles():
 
     code = (
         "import importlib, sys\n"
-        "for m in ['riders.ppo', 'riders.neuromuscular', 'riders.lqr', 'riders.compare',"
+        "for m in ['riders.ppo', 'riders.neuromuscular', 'riders.lqr', 'riders.evaluation', 'riders.compare',"
         " 'riders.rl.wrappers', 'riders.rl.config', 'riders.rl.evaluation', 'riders.controller']:\n"
         "    importlib.import_module(m)\n"
     )

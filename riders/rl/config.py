@@ -37,6 +37,7 @@ from typing import Any
 import yaml
 
 from bikegym.files import write_text_atomic
+from riders.evaluation import HELDOUT_SPEEDS
 
 __all__ = [
     "ACTIVATIONS",
@@ -61,7 +62,7 @@ __all__ = [
 #: The env the rider is trained on.
 ENV_ID = "bikegym/Treadmill-v0"
 #: Speeds [m/s] of the held-out evaluation (the issue's acceptance test; near the paper's runs).
-EVAL_SPEEDS = (2.2, 3.2, 4.3, 6.1, 7.3)
+EVAL_SPEEDS = HELDOUT_SPEEDS
 #: Activation names accepted in ``ppo.activation`` (mapped to ``torch.nn`` classes by name).
 ACTIVATIONS = ("tanh", "relu", "elu")
 
