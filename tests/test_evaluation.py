@@ -49,7 +49,7 @@ def test_sensor_noise_on_positions_is_not_a_belt_departure():
 
 def test_an_episode_ended_off_the_belt_is_not_a_fall():
     """With off-belt termination a rider without position feedback drifts off a narrow belt upright:
-    terminated, off the belt, not fallen. (The former run_episodes called it a fall, at 0.18 rad.)"""
+    terminated, off the belt, not fallen. (The former run_episodes called every termination a fall.)"""
     rider = IdentifiedRider.from_paper(252)
     result = evaluate_episodes(
         rider,
