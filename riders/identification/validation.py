@@ -448,7 +448,8 @@ class ValidationReport:
     def summary(self) -> dict[str, Any]:
         """Counts over the records with true gains of the model's form (not LQR/PPO):
         structure correct, within tolerance, reduced VAF >= 90 %, and the largest relative error
-        of each gain, per kind."""
+        of each gain over the records whose structure is right, per kind (a gain that the reduction
+        removed is a structure error, counted in ``structure_correct``, not a -100 % gain error)."""
         out: dict[str, Any] = {}
         for kind in sorted({r["kind"] for r in self.records}):
             recs = [r for r in self.records if r["kind"] == kind and "error" not in r]
@@ -466,6 +467,8 @@ class ValidationReport:
                 )
                 worst: dict[str, float] = {}
                 for r in recs:
+                    if not r["structure_correct"]:
+                        continue
                     for k, e in r["relative_errors"].items():
                         worst[k] = max(worst.get(k, 0.0), abs(e))
                 s["max_abs_relative_error"] = worst
