@@ -56,16 +56,12 @@ def _units(unit: str | None) -> str:
     return f" [{unit}]" if unit else ""
 
 
-def _finite(
-    value: object, name: str, unit: str | None, expected: str, kind_expected: str | None = None
-) -> float:
+def _finite(value: object, name: str, unit: str | None, expected: str) -> float:
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
         kind = "a bool" if isinstance(value, bool | np.bool_) else type(value).__name__
-        raise NotANumberError(
-            f"{name} must be {kind_expected or expected}{_units(unit)}, got {value!r} ({kind})"
-        )
+        raise NotANumberError(f"{name} must be {expected}{_units(unit)}, got {value!r} ({kind})")
     x = float(value)
     if not math.isfinite(x):
         raise ValueError(f"{name} must be {expected}{_units(unit)}, got {value!r}")
@@ -82,7 +78,7 @@ def real_number(value: object, name: str, unit: str | None = None) -> float:
     ValueError
         if it is NaN or infinite
     """
-    return _finite(value, name, unit, "finite", kind_expected="a real number")
+    return _finite(value, name, unit, "a finite real number")
 
 
 def positive_number(

@@ -267,7 +267,36 @@ def linearised_policy(rider: Any, speed: float, step: float = 1e-4) -> dict[str,
     return out
 
 
-def _identify_ppo(settings: CompareSettings, progress: bool) -> list[dict[str, Any]]:
+#: The code a comparison case depends on (its cache key includes their source).
+COMPARE_MODULES = (
+    "bikegym.bicycle",
+    "bikegym.linear",
+    "bikegym.kinematics",
+    "bikegym.logs",
+    "bikegym.envs",
+    "riders.base",
+    "riders.controller",
+    "riders.identified",
+    "riders.schedule",
+    "riders.lqr",
+    "riders.paper",
+    "riders.ppo",
+    "riders.identification",
+    "riders.rl",
+    "riders.evaluation",
+    "riders.neuromuscular",
+    "riders.compare",
+)
+
+
+def _settings_json(settings: CompareSettings) -> dict[str, Any]:
+    s = asdict(settings)
+    s["identify_settings"] = dict(settings.identify_settings)
+    return s
+
+
+def _identify_case(job: tuple[dict[str, Any], int, int]) -> dict[str, Any]:
+    """The learned rider's identification at ``run`` (the ``i``-th of ``identify_runs``)."""
     import gymnasium as gym
 
     import bikegym  # noqa: F401  (registers the env)
@@ -276,43 +305,94 @@ def _identify_ppo(settings: CompareSettings, progress: bool) -> list[dict[str, A
     from .base import rollout
     from .identification.pipeline import identify
 
+    raw, i, run = job
+    settings = CompareSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
     rider = _ppo_rider(settings.ppo, PHYSICS_DT)
-    out = []
-    for i, run in enumerate(settings.identify_runs):
-        v = paper.RUN_SPEEDS[run]
-        env = gym.make(
-            "bikegym/Treadmill-v0",
-            speed=v,
-            dt=PHYSICS_DT,
-            terminate_off_belt=False,
-            max_episode_steps=max_episode_steps(PHYSICS_DT, settings.identify_duration),
-        )
-        log = rollout(env, rider, seed=settings.identify_seed + i)
-        env.close()
-        result = identify(log, speed=v, progress=progress, **dict(settings.identify_settings))
-        reduced, full = result.reduced, result.full
-        out.append(
+    v = paper.RUN_SPEEDS[run]
+    env = gym.make(
+        "bikegym/Treadmill-v0",
+        speed=v,
+        dt=PHYSICS_DT,
+        terminate_off_belt=False,
+        max_episode_steps=max_episode_steps(PHYSICS_DT, settings.identify_duration),
+    )
+    log = rollout(env, rider, seed=settings.identify_seed + i)
+    env.close()
+    result = identify(log, speed=v, **dict(settings.identify_settings))
+    reduced, full = result.reduced, result.full
+    return {
+        "run": run,
+        "speed": v,
+        "samples": int(result.prepared.n),
+        "fell": bool(log.metadata.get("fallen", False)),
+        "ppo_reduced": {k: float(reduced.gains[k]) for k in reduced.free},
+        "ppo_reduced_vaf": float(reduced.vaf),
+        "ppo_full": {k: float(full.gains[k]) for k in full.free},
+        "ppo_full_vaf": float(full.vaf),
+        "ppo_linearised": linearised_policy(rider, v),
+        "human": dict(paper.table3_gains(run)),
+        "human_vaf": float(paper.TABLE3[run].vaf),
+    }
+
+
+def _rider_case(job: tuple[dict[str, Any], str, dict[int, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """The table rows of one rider kind over every run of the settings (one batched env)."""
+    raw, kind, inverse = job
+    settings = CompareSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    inverse = {int(k): v for k, v in inverse.items()}
+    runs = tuple(settings.runs)
+    speeds = [paper.RUN_SPEEDS[r] for r in runs]
+    Q = np.stack([table4_run_weights(r)[0] for r in runs])
+    rider = make_rider(kind, runs, settings.episodes, settings.dt, settings.ppo, inverse)
+    result = evaluate_rider(
+        rider,
+        speeds,
+        settings.episodes,
+        settings.duration,
+        settings.seed,
+        dt=settings.dt,
+        env_kwargs={"terminate_off_belt": settings.terminate_off_belt},
+        Q=Q,
+        R=1.0,
+        progress=False,
+    )
+    rows = []
+    for s, run in enumerate(runs):  # runs may share a speed: group by block, not by speed
+        m = np.zeros(len(result.speed), dtype=bool)
+        m[s * settings.episodes : (s + 1) * settings.episodes] = True
+        row = result.summarize(m)
+        on_belt = ~result.fallen[m] & ~result.off_belt[m]
+        rows.append(
             {
                 "run": run,
-                "speed": v,
-                "samples": int(result.prepared.n),
-                "fell": bool(log.metadata.get("fallen", False)),
-                "ppo_reduced": {k: float(reduced.gains[k]) for k in reduced.free},
-                "ppo_reduced_vaf": float(reduced.vaf),
-                "ppo_full": {k: float(full.gains[k]) for k in full.free},
-                "ppo_full_vaf": float(full.vaf),
-                "ppo_linearised": linearised_policy(rider, v),
-                "human": dict(paper.table3_gains(run)),
-                "human_vaf": float(paper.TABLE3[run].vaf),
+                "speed": row["speed"],
+                "rider": kind,
+                "episodes": row["episodes"],
+                "upright": 100.0 * float(np.mean(~result.fallen[m])),
+                "on_belt": 100.0 * float(np.mean(on_belt)),
+                "rms_phi": math.degrees(row["rms_phi"]),
+                "rms_delta": math.degrees(row["rms_delta"]),
+                "rms_y": row["rms_y"],
+                "rms_torque": row["rms_torque"],
+                "peak_torque": row["peak_torque"],
+                "cost": row["cost"],
+                "mean_time": row["mean_time"],
             }
         )
-    return out
+    return rows
+
+
+def _ppo_digest(source: str) -> str:
+    from .identification.validation import _rider_digest
+
+    return _rider_digest(source)
 
 
 def run_comparison(
     settings: CompareSettings | None = None,
     progress: bool = True,
     inverse_lqr: Mapping[int, Any] | None = None,
+    runner: Any = None,
 ) -> CompareResult:
     """Ride every rider of ``settings`` on the same seeded episodes; identify the learned rider.
 
@@ -323,15 +403,18 @@ def run_comparison(
     inverse_lqr : mapping, optional
         already computed :class:`riders.lqr.InverseLQRResult` by run id (e.g. the report's);
         runs missing from it are solved here with ``settings.inverse_lqr_starts`` starts
+    runner : riders.experiments.Runner, optional
+        executor and result cache of the cases (one per rider kind, one per identification of the
+        learned rider); default: a local pool of all cores, no cache
 
     Returns
     -------
     CompareResult
     """
+    from .experiments import Runner
+
     settings = settings or CompareSettings()
     runs = tuple(settings.runs)
-    speeds = [paper.RUN_SPEEDS[r] for r in runs]
-    Q = np.stack([table4_run_weights(r)[0] for r in runs])
     inverse: dict[int, dict[str, Any]] = {}
     if "inverse_lqr" in settings.riders:
         from bikegym.progress import progress_bar
@@ -343,47 +426,36 @@ def run_comparison(
                 if r in given
                 else _inverse_lqr_gains(r, settings.inverse_lqr_starts)
             )
-    rows: list[dict[str, Any]] = []
+    own = runner is None
+    runner = runner or Runner("local", progress=progress)
+    raw = _settings_json(settings)
+    digest = _ppo_digest(settings.ppo) if "ppo" in settings.riders else None
+    # every rider kind is one case (all runs in one batched env), every identification another
+    jobs: list[tuple[Any, ...]] = []
+    inputs: list[dict[str, Any]] = []
     for kind in settings.riders:
-        rider = make_rider(kind, runs, settings.episodes, settings.dt, settings.ppo, inverse)
-        result = evaluate_rider(
-            rider,
-            speeds,
-            settings.episodes,
-            settings.duration,
-            settings.seed,
-            dt=settings.dt,
-            env_kwargs={"terminate_off_belt": settings.terminate_off_belt},
-            Q=Q,
-            R=1.0,
-            progress=progress,
-        )
-        for s, run in enumerate(runs):  # runs may share a speed: group by block, not by speed
-            m = np.zeros(len(result.speed), dtype=bool)
-            m[s * settings.episodes : (s + 1) * settings.episodes] = True
-            row = result.summarize(m)
-            on_belt = ~result.fallen[m] & ~result.off_belt[m]
-            rows.append(
-                {
-                    "run": run,
-                    "speed": row["speed"],
-                    "rider": kind,
-                    "episodes": row["episodes"],
-                    "upright": 100.0 * float(np.mean(~result.fallen[m])),
-                    "on_belt": 100.0 * float(np.mean(on_belt)),
-                    "rms_phi": math.degrees(row["rms_phi"]),
-                    "rms_delta": math.degrees(row["rms_delta"]),
-                    "rms_y": row["rms_y"],
-                    "rms_torque": row["rms_torque"],
-                    "peak_torque": row["peak_torque"],
-                    "cost": row["cost"],
-                    "mean_time": row["mean_time"],
-                }
-            )
-    identification = (
-        _identify_ppo(settings, progress) if settings.identify and "ppo" in settings.riders else []
-    )
+        inv = {str(k): v for k, v in inverse.items()} if kind == "inverse_lqr" else {}
+        jobs.append(("rider", (raw, kind, inv)))
+        inputs.append({"task": "riders.compare.rider", "settings": raw, "kind": kind, "inverse": inv,
+                       "ppo_file": digest if kind == "ppo" else None})  # fmt: skip
+    if settings.identify and "ppo" in settings.riders:
+        for i, run in enumerate(settings.identify_runs):
+            jobs.append(("identify", (raw, i, run)))
+            inputs.append({"task": "riders.compare.identify", "settings": raw, "index": i, "run": run,
+                           "ppo_file": digest})  # fmt: skip
+    try:
+        out = runner.run(_compare_job, jobs, inputs=inputs, modules=COMPARE_MODULES, desc="compare")
+    finally:
+        if own:
+            runner.close()
+    rows = [row for (what, _), res in zip(jobs, out) if what == "rider" for row in res]
+    identification = [res for (what, _), res in zip(jobs, out) if what == "identify"]
     return CompareResult(settings, rows, identification, inverse)
+
+
+def _compare_job(job: tuple[str, tuple[Any, ...]]) -> Any:
+    what, args = job
+    return _rider_case(args) if what == "rider" else _identify_case(args)  # type: ignore[arg-type]
 
 
 # ----------------------------------------------------------------------------------- output

@@ -55,7 +55,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.linear import zoh
-from bikegym.validation import real_number
 
 from .neuromuscular import WC_DEFAULT, ZETA_DEFAULT, ZETA_PRINTED, check_lag, neuromuscular_state_space
 
@@ -108,8 +107,6 @@ _CHANNELS = ("phi", "delta")
 #: contact's lateral position ``y_P``, both entering the torque through ``G_nm`` like the paper's
 #: gains: ``T_delta += G_nm(s) (kpsi_p psi + ky_p y_P)``.
 OUTER_GAIN_NAMES = ("kpsi_p", "ky_p")
-#: SI unit of each outer-loop gain.
-OUTER_GAIN_UNITS = {"kpsi_p": "N m/rad", "ky_p": "N m/m"}
 
 
 def as_gains(gains: Mapping[str, Any] | None = None, **more: Any) -> dict[str, float]:
@@ -149,7 +146,15 @@ def as_gains(gains: Mapping[str, Any] | None = None, **more: Any) -> dict[str, f
         raise ValueError(f"unknown gain name(s) {unknown}: expected names from {list(GAIN_NAMES)}")
     out = {}
     for name in GAIN_NAMES:
-        value = real_number(merged.get(name, 0.0), f"gain {name}", GAIN_UNITS[name])
+        value = merged.get(name, 0.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            if isinstance(value, np.ndarray) and value.shape == ():
+                value = value.item()
+            else:
+                raise TypeError(f"gain {name} must be a real number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f"gain {name} must be finite, got {value!r} {GAIN_UNITS[name]}")
         out[name] = value
     return out
 
@@ -170,7 +175,13 @@ def as_outer_gains(outer: Mapping[str, Any] | None) -> dict[str, float] | None:
         )
     out = {}
     for name in OUTER_GAIN_NAMES:
-        value = real_number(outer.get(name, 0.0), f"outer-loop gain {name}", OUTER_GAIN_UNITS[name])
+        value = outer.get(name, 0.0)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise TypeError(f"outer-loop gain {name} must be a real number, got {value!r}") from None
+        if not math.isfinite(value):
+            raise ValueError(f"outer-loop gain {name} must be finite, got {value!r}")
         out[name] = value
     return out
 

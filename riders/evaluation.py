@@ -15,7 +15,7 @@ Statistics per episode, over its control steps until it ended (``steps``):
   not), ``terminated`` (the env ended it), ``survived`` (rode ``duration`` without falling and,
   where the env terminates off the belt, without leaving it);
 * RMS roll ``phi`` [rad], steer ``delta`` [rad], rear-contact offset ``y_P`` [m] and applied
-  torque [N m]; the largest ``|phi|``, ``|delta|``, ``|psi|``, ``|y_P|``, ``|y_Q|`` and ``|T_delta|``;
+  torque [N m]; the largest ``|phi|``, ``|y_P|``, ``|y_Q|`` and ``|T_delta|``;
 * with ``Q`` given, the mean quadratic cost ``x' Q x + R u^2`` per control step on the LQR state
   ``x = [phi_dot, delta_dot, phi, delta, int delta]`` (``int delta`` by the trapezoidal rule on
   the control-period samples, as :class:`riders.rl.wrappers.LQRCostReward`).
@@ -81,8 +81,6 @@ _ARRAYS = (
     "rms_torque",
     "peak_torque",
     "max_abs_phi",
-    "max_abs_delta",
-    "max_abs_psi",
     "max_abs_y_P",
     "max_abs_y_Q",
     "cost",
@@ -115,8 +113,8 @@ class EvalResult:
         [rad, rad, m (``y_P``), N m (applied)]
     peak_torque : ndarray
         largest applied ``|T_delta|`` [N m]
-    max_abs_phi, max_abs_delta, max_abs_psi, max_abs_y_P, max_abs_y_Q : ndarray
-        largest ``|phi|``, ``|delta|``, ``|psi|`` [rad], ``|y_P|``, ``|y_Q|`` [m]
+    max_abs_phi, max_abs_y_P, max_abs_y_Q : ndarray
+        largest ``|phi|`` [rad], ``|y_P|``, ``|y_Q|`` [m]
     cost : ndarray
         mean ``x'Qx + R u^2`` per control step (NaN without ``Q``)
     duration, dt : float
@@ -141,8 +139,6 @@ class EvalResult:
     rms_torque: NDArray
     peak_torque: NDArray
     max_abs_phi: NDArray
-    max_abs_delta: NDArray
-    max_abs_psi: NDArray
     max_abs_y_P: NDArray
     max_abs_y_Q: NDArray
     cost: NDArray
@@ -367,7 +363,7 @@ def evaluate_episodes(
     t_fall = np.full(n, np.inf)
     t_off = np.full(n, np.inf)
     s_phi, s_delta, s_y, s_T, s_cost = (np.zeros(n) for _ in range(5))
-    peak, max_phi, max_delta, max_psi, max_yP, max_yQ = (np.zeros(n) for _ in range(6))
+    peak, max_phi, max_yP, max_yQ = (np.zeros(n) for _ in range(4))
     int_delta = np.zeros(n)
     prev_delta = np.asarray(info["delta"], dtype=float).copy()
     start = np.ones(n, dtype=bool)
@@ -393,9 +389,6 @@ def evaluate_episodes(
             s_T += np.where(a, T * T, 0.0)
             peak = np.where(a, np.maximum(peak, np.abs(T)), peak)
             max_phi = np.where(a, np.maximum(max_phi, np.abs(phi)), max_phi)
-            max_delta = np.where(a, np.maximum(max_delta, np.abs(delta)), max_delta)
-            psi = np.asarray(info["psi"], dtype=float)
-            max_psi = np.where(a, np.maximum(max_psi, np.abs(psi)), max_psi)
             max_yP = np.where(a, np.maximum(max_yP, np.abs(y_P)), max_yP)
             max_yQ = np.where(a, np.maximum(max_yQ, np.abs(y_Q)), max_yQ)
             if Qm is not None:
@@ -440,8 +433,6 @@ def evaluate_episodes(
         rms_torque=np.sqrt(s_T / cnt),
         peak_torque=peak,
         max_abs_phi=max_phi,
-        max_abs_delta=max_delta,
-        max_abs_psi=max_psi,
         max_abs_y_P=max_yP,
         max_abs_y_Q=max_yQ,
         cost=(s_cost / cnt) if Qm is not None else np.full(n, math.nan),

@@ -178,5 +178,5 @@ def test_one_signature_for_the_loop_its_arrays_and_its_eigenvalues():
         closed_loop(BIKE, paper.table3_gains(252), 4.25, neuromuscular="no")
     with pytest.raises(TypeError, match="unexpected keyword"):
         closed_loop_eigenvalues(BIKE, paper.table3_gains(252), 4.25, neuromusclar=False)
-    with pytest.raises(TypeError, match="speed must be a real number"):
+    with pytest.raises(TypeError, match="speed must be a finite real number"):
         closed_loop_matrices(BIKE, paper.table3_gains(252), "4.25")

@@ -62,7 +62,7 @@ def test_an_episode_ended_off_the_belt_is_not_a_fall():
     assert not result.survived[0] and result.time[0] < 10.0
     assert result.t_off_belt[0] == pytest.approx(result.time[0]) and result.t_fall[0] == np.inf
     assert result.max_abs_phi[0] < np.radians(45.0)
-    assert result.max_abs_y[0] > 0.05 and result.max_abs_delta[0] > 0 and result.max_abs_psi[0] > 0
+    assert result.max_abs_y[0] > 0.05
     assert result.summarize(np.array([True]))["falls"] == 0
 
 

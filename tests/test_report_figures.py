@@ -134,16 +134,3 @@ def test_fit_formulas_read_as_polynomials():
     assert format_polynomial([0.0, 2.0]) == "2 v" and format_polynomial([0.0]) == "0"
     text = schedule_table()[0]
     assert "+ -" not in text and "v^1" not in text
-
-
-def test_validation_summary_keeps_structure_errors_apart_from_gain_errors():
-    from riders.identification.validation import ValidationReport
-
-    def rec(structure_correct, kphi_p_error):
-        return {"case": "table3-248", "kind": "table3", "seed": 0, "structure_correct": structure_correct,
-                "within_tolerance": True, "reduced": {"vaf": 97.0}, "fir_vaf": {"delta": 70.0},
-                "relative_errors": {"kphi_p": kphi_p_error, "kdelta_i": 0.02}}  # fmt: skip
-
-    s = ValidationReport([rec(False, -1.0), rec(True, 0.05)]).summary()["table3"]
-    assert s["structure_correct"] == 1
-    assert s["max_abs_relative_error"] == {"kphi_p": 0.05, "kdelta_i": 0.02}  # not the removed gain's 100 %

@@ -31,14 +31,14 @@ def test_real_numbers_are_floats(value):
     "value", [True, False, np.bool_(True), "4", b"4", 1 + 2j, None, [1.0], np.array([1.0]), object()]
 )
 def test_non_numbers_are_refused_as_type_and_value_errors(value):
-    with pytest.raises(NotANumberError, match=r"speed must be a real number \[m/s\], got") as info:
+    with pytest.raises(NotANumberError, match=r"speed must be a finite real number \[m/s\], got") as info:
         real_number(value, "speed", "m/s")
     assert isinstance(info.value, TypeError) and isinstance(info.value, ValueError)
 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, np.float64("nan")])
 def test_non_finite_numbers_are_value_errors(value):
-    with pytest.raises(ValueError, match="dt must be finite") as info:
+    with pytest.raises(ValueError, match="dt must be a finite real number") as info:
         real_number(value, "dt")
     assert not isinstance(info.value, TypeError)
 

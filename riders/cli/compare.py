@@ -23,6 +23,7 @@ from collections.abc import Sequence
 def main(argv: Sequence[str] | None = None) -> int:
     from bikegym.threads import single_threaded_blas
     from riders.compare import RIDER_KINDS, CompareSettings, format_table, run_comparison, write_outputs
+    from riders.experiments import add_arguments, runner_from_args
 
     single_threaded_blas()
 
@@ -55,7 +56,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--no-identify", action="store_true", help="skip the identification of the PPO rider")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_arguments(parser)
     args = parser.parse_args(argv)
+    runner = runner_from_args(args, parser, progress=not args.no_progress)
 
     changes = {
         "runs": tuple(args.runs) if args.runs else None,
@@ -71,7 +74,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     changes = {k: v for k, v in changes.items() if v is not None}
     try:
         settings = CompareSettings.quick(**changes) if args.quick else CompareSettings(**changes)
-        result = run_comparison(settings, progress=not args.no_progress)
+        with runner:
+            result = run_comparison(settings, progress=not args.no_progress, runner=runner)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

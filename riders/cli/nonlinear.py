@@ -40,12 +40,11 @@ from pathlib import Path
 import numpy as np
 
 from bikegym import Bicycle, BicycleParameters
-from bikegym.envs import TreadmillEnv
+from bikegym.envs import TreadmillEnv, TreadmillVectorEnv
 from bikegym.nonlinear import ConstraintError
 from bikegym.progress import progress_bar
 from riders import IdentifiedRider
 from riders.base import LinearRider
-from riders.evaluation import evaluate_episodes
 from riders.paper import RUN_IDS
 
 SIGNALS = (
@@ -158,21 +157,37 @@ def divergence(seeds: int, episode: float) -> str:
     for label, kwargs in MODELS:
         riders = [IdentifiedRider.from_paper(run, outer_loop=True) for run in runs]
         speeds = np.array([r.speed for r in riders])
-        result = evaluate_episodes(
-            LinearRider.stack(riders),
-            speeds,
-            seed_list,
-            episode,
-            env_kwargs={"terminate_off_belt": False, **kwargs},
-            progress=True,
+        rider = LinearRider.stack(riders)
+        n = len(runs)
+        env = TreadmillVectorEnv(
+            n, max_episode_steps=None, autoreset_mode="Disabled", terminate_off_belt=False, **kwargs
         )
-        peaks = {
-            "phi": result.max_abs_phi,
-            "delta": result.max_abs_delta,
-            "psi": result.max_abs_psi,
-            "y": result.max_abs_y,
-        }
-        results[label] = (peaks, result.fallen, result.off_belt)
+        obs, info = env.reset(seed=seed_list, options={"speed": speeds})
+        half = env.config.belt_width / 2
+        alive = np.ones(n, dtype=bool)
+        peaks = {k: np.zeros(n) for k in ("phi", "delta", "psi", "y")}
+        off = np.zeros(n, dtype=bool)
+        start = np.ones(n, dtype=bool)
+        for _ in progress_bar(range(int(round(episode / env.dt))), desc=label, unit="step"):
+            action, _ = rider.predict(obs, episode_start=start)
+            start[:] = False
+            obs, _, terminated, _, info = env.step(np.where(alive[:, None], action, 0.0).astype(np.float32))
+            y = np.maximum(np.abs(info["y_P"]), np.abs(info["y_Q"]))
+            for key, value in (
+                ("phi", info["phi"]),
+                ("delta", info["delta"]),
+                ("psi", info["psi"]),
+                ("y", y),
+            ):
+                peaks[key] = np.where(alive, np.maximum(peaks[key], np.abs(value)), peaks[key])
+            off |= alive & (y > half)
+            newly = alive & terminated
+            alive &= ~newly
+            if not alive.any():
+                break
+            if newly.any():  # park the fallen ones
+                obs, info = env.reset(options={"reset_mask": newly, "pulses": []})
+        results[label] = (peaks, ~alive, off)
     head = (
         "| run | v [m/s] | model | roll [rad] | steer [rad] | heading [rad] | max(|y_P|, |y_Q|) [m] "
         f"| fell / {seeds} | off belt / {seeds} |"

@@ -12,14 +12,24 @@ examples:
   python eval/validate.py --cases table3 --seeds 0 1 2 --json validation.json
   python eval/validate.py --cases table3 --seeds 0 --workers 2      # the 15 Table 3 runs
   python eval/validate.py --noise-free --cases table3
+  python eval/validate.py --monte-carlo 1000 --out mc/              # the method's operating curve
+  python eval/validate.py --cases table3 --executor dask://scheduler:8786   # on a Dask cluster
+
+Every run goes through the result cache (--cache, default $BIKEGYM_CACHE or ~/.cache/bikegym):
+a run with the same case, seed, settings and code is read back, not computed again.
+--monte-carlo N draws N riders around the speed-scheduled one (gains spread log-normally by
+20 %, speeds 2-7.5 m/s, remnants for steer FIR VAFs of 50-95 %; see
+riders.identification.montecarlo) and writes the operating curve (structure-correct rate and
+gain error against the FIR VAF) to --out as montecarlo.md, montecarlo.png and montecarlo.json.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
+
+from riders.experiments import add_arguments, runner_from_args
 
 KINDS = ("table3", "table2", "scheduled", "lqr", "delay", "ppo")
 
@@ -58,16 +68,26 @@ def main(argv: list[str] | None = None) -> int:
         help="gray-box criterion: FIR-consistent or eq. 19 as printed (default: fir)",
     )
     parser.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: all cores)"
+        "--monte-carlo", type=int, metavar="N", default=None,
+        help="instead of --cases: N riders drawn around the speed-scheduled one (the operating curve)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--mc-seed", type=int, default=0, help="base seed of the Monte Carlo draws (default 0)"
     )
+    parser.add_argument(
+        "--out", metavar="DIR", default=None,
+        help="with --monte-carlo: folder for montecarlo.md/.png/.json (default: print the table only)",
+    )  # fmt: skip
+    add_arguments(parser)
     parser.add_argument("--json", metavar="OUT", default=None, help="write the report as JSON (atomically)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     from bikegym.threads import single_threaded_blas
 
     single_threaded_blas()  # many tiny matrix operations: BLAS threads only cost time
-    if args.workers < 1:
-        parser.error(f"--workers must be at least 1, got {args.workers}")
+    runner = runner_from_args(args, parser, progress=not args.no_progress)
+    if args.monte_carlo is not None and args.monte_carlo < 1:
+        parser.error(f"--monte-carlo must be a positive number of cases, got {args.monte_carlo}")
     if not 1 < args.fir_vaf <= 100:
         hint = (
             f" (a fraction? give {100 * args.fir_vaf:g} for {args.fir_vaf:g})"
@@ -105,27 +125,83 @@ def main(argv: list[str] | None = None) -> int:
         if args.criterion is None
         else IdentificationSettings(criterion=args.criterion)
     )
+    if args.monte_carlo is not None:
+        return _monte_carlo(args, settings, runner)
     try:
-        report = validate_runs(
-            cases,
-            seeds=args.seeds,
-            settings=settings,
-            duration=args.duration,
-            target_fir_vaf=None if args.noise_free else args.fir_vaf / 100.0,
-            remnant_rms=0.0 if args.noise_free else None,
-            processes=args.workers,
-            progress=not args.no_progress,
-        )
+        with runner:
+            report = validate_runs(
+                cases,
+                seeds=args.seeds,
+                settings=settings,
+                duration=args.duration,
+                target_fir_vaf=None if args.noise_free else args.fir_vaf / 100.0,
+                remnant_rms=0.0 if args.noise_free else None,
+                runner=runner,
+            )
     except (ValueError, RuntimeError) as exc:
         print(f"validate.py: error: {exc}", file=sys.stderr)
         return 2
     print(report.table())
     print()
     print(json.dumps(report.summary(), indent=2))
-    print(f"\n{len(report.records)} runs in {report.wall_time:.1f} s wall time with {args.workers} worker(s)")
+    print(f"\n{len(report.records)} runs in {report.wall_time:.1f} s wall time on {runner.describe()} "
+          f"({runner.reused} read from the cache, {runner.computed} computed)")  # fmt: skip
     if args.json:
         print(f"wrote {write_json(report.to_json(), args.json)}")
     return 1 if report.errors() else 0
+
+
+def _monte_carlo(args, settings, runner) -> int:
+    import time
+
+    from bikegym.files import write_bytes_atomic, write_text_atomic
+    from riders.identification import write_json
+    from riders.identification.montecarlo import (
+        PAPER_VAF,
+        operating_curve,
+        operating_curve_figure,
+        operating_curve_table,
+        run_monte_carlo,
+    )
+
+    t0 = time.perf_counter()
+    try:
+        with runner:
+            report = run_monte_carlo(args.monte_carlo, args.mc_seed, settings, args.duration, runner)
+    except (ValueError, RuntimeError) as exc:
+        print(f"validate.py: error: {exc}", file=sys.stderr)
+        return 2
+    wall = time.perf_counter() - t0
+    curve = operating_curve(report.records)
+    table = operating_curve_table(curve)
+    failed = report.errors()
+    text = (
+        f"Monte Carlo of the identification: {len(report.records)} simulated riders (seed {args.mc_seed}), "
+        f"{len(failed)} failed; {wall:.0f} s wall time on {runner.describe()} ({runner.reused} read "
+        f"from the cache, {runner.computed} computed). The paper's data: FIR VAF {PAPER_VAF[0]:.0f}-"
+        f"{PAPER_VAF[1]:.0f} %.\n\n{table}\n"
+    )
+    print(text)
+    if args.out:
+        import io
+        from pathlib import Path
+
+        out = Path(args.out)
+        write_text_atomic(out / "montecarlo.md", text)
+        report.config["operating_curve"] = curve
+        write_json(report.to_json(), out / "montecarlo.json")
+        try:
+            fig = operating_curve_figure(report.records, curve)
+        except ImportError:
+            print("matplotlib is not installed (the [plot] extra): no figure")
+        else:
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=110)
+            write_bytes_atomic(out / "montecarlo.png", buf.getvalue())
+        print(f"wrote {out / 'montecarlo.md'}, montecarlo.json, montecarlo.png")
+    if args.json:
+        print(f"wrote {write_json(report.to_json(), args.json)}")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

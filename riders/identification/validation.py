@@ -23,7 +23,6 @@ Table 3 rider with a 30 ms delay (for the delay estimate), and optionally a PPO 
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
 import time
 import zlib
@@ -204,6 +203,10 @@ def _steer(log: Any) -> np.ndarray:
     return d - d.mean()
 
 
+#: Scale of the probe remnant of :func:`calibrate_remnant` (relative to the unit-RMS remnant).
+PROBE_SCALE = 1e-3
+
+
 def calibrate_remnant(
     env: Any,
     rider: Any,
@@ -215,7 +218,8 @@ def calibrate_remnant(
     """The remnant RMS [N m] that makes the steer FIR VAF about ``target_fir_vaf`` (a fraction).
 
     By superposition in the linear loop: with ``delta_0`` the steer angle without remnant and
-    ``delta_u`` the change a unit-RMS remnant ``unit`` makes on the same pulses, a remnant of RMS
+    ``delta_u`` the change a unit-RMS remnant ``unit`` makes on the same pulses (measured with a
+    probe of :data:`PROBE_SCALE` times it and scaled: the loop is linear), a remnant of RMS
     ``s`` leaves a steer variance ``s^2 var(delta_u)`` unexplained by ``w``, so the VAF of the
     deterministic part is ``var(delta_0) / (var(delta_0) + s^2 var(delta_u))``.
 
@@ -233,9 +237,13 @@ def calibrate_remnant(
     log0 = rollout(env, rider, seed=seed, duration=duration)
     if target_fir_vaf == 1:
         return 0.0, log0
-    log1 = rollout(env, RemnantRider(rider, unit), seed=seed, duration=duration)
+    # the probe remnant is small (1e-3 of the unit) so that it cannot tip a weakly stable rider
+    # over the env's fall threshold; the loop is linear, so its effect scales exactly
+    log1 = rollout(env, RemnantRider(rider, PROBE_SCALE * unit), seed=seed, duration=duration)
     d0 = _steer(log0)
-    du = _steer(log1) - d0
+    if len(log1.delta) != len(log0.delta):
+        raise RuntimeError("the bicycle fell during the remnant calibration run")
+    du = (_steer(log1) - d0) / PROBE_SCALE
     var0, varu = float(np.var(d0)), float(np.var(du))
     if varu == 0:
         raise RuntimeError("the remnant has no effect on the steer angle: cannot calibrate it")
@@ -398,6 +406,67 @@ def run_case(
     return rec
 
 
+#: The code a validation record depends on (its cache key includes their source).
+VALIDATION_MODULES = (
+    "bikegym.bicycle",
+    "bikegym.linear",
+    "bikegym.kinematics",
+    "bikegym.logs",
+    "bikegym.envs",
+    "riders.base",
+    "riders.controller",
+    "riders.neuromuscular",
+    "riders.loop",
+    "riders.evaluation",
+    "riders.identified",
+    "riders.schedule",
+    "riders.lqr",
+    "riders.paper",
+    "riders.ppo",
+    "riders.identification",
+)
+
+
+def case_inputs(
+    case: ValidationCase,
+    seed: int,
+    settings: Mapping[str, Any],
+    duration: float,
+    target_fir_vaf: float | None,
+    remnant_rms: float | None,
+) -> dict[str, Any]:
+    """Everything a :func:`run_case` record depends on besides the code: its cache key's inputs.
+
+    A PPO case adds the SHA-256 of its rider file (of the shipped rider for ``"pretrained"``).
+    """
+    inputs: dict[str, Any] = {
+        "task": "riders.identification.validation.run_case",
+        "case": {**asdict(case), "gains": dict(case.gains) if case.gains is not None else None},
+        "seed": int(seed),
+        "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in dict(settings).items()},
+        "duration": float(duration),
+        "target_fir_vaf": target_fir_vaf,
+        "remnant_rms": remnant_rms,
+    }
+    if case.kind == "ppo":
+        inputs["rider_file"] = _rider_digest(case.path)
+    return inputs
+
+
+def _rider_digest(path: str | None) -> str:
+    from pathlib import Path
+
+    from riders.experiments.cache import file_digest
+
+    if path == "pretrained":
+        return file_digest(Path(__file__).resolve().parents[1] / "pretrained" / "rider.npz")
+    p = Path(str(path))
+    if p.is_dir():
+        files = sorted(p.rglob("*.npz"))
+        return ",".join(file_digest(f) for f in files) if files else "missing"
+    return file_digest(p) if p.exists() else "missing"
+
+
 def _worker(
     args: tuple[ValidationCase, int, dict[str, Any], float, float | None, float | None],
 ) -> dict[str, Any]:
@@ -448,8 +517,7 @@ class ValidationReport:
     def summary(self) -> dict[str, Any]:
         """Counts over the records with true gains of the model's form (not LQR/PPO):
         structure correct, within tolerance, reduced VAF >= 90 %, and the largest relative error
-        of each gain over the records whose structure is right, per kind (a gain that the reduction
-        removed is a structure error, counted in ``structure_correct``, not a -100 % gain error)."""
+        of each gain, per kind."""
         out: dict[str, Any] = {}
         for kind in sorted({r["kind"] for r in self.records}):
             recs = [r for r in self.records if r["kind"] == kind and "error" not in r]
@@ -467,8 +535,6 @@ class ValidationReport:
                 )
                 worst: dict[str, float] = {}
                 for r in recs:
-                    if not r["structure_correct"]:
-                        continue
                     for k, e in r["relative_errors"].items():
                         worst[k] = max(worst.get(k, 0.0), abs(e))
                 s["max_abs_relative_error"] = worst
@@ -540,6 +606,7 @@ def validate_runs(
     remnant_rms: float | None = None,
     processes: int | None = None,
     progress: bool = True,
+    runner: Any = None,
 ) -> ValidationReport:
     """Simulate and identify every case for every seed (in parallel) and collect the records.
 
@@ -565,12 +632,16 @@ def validate_runs(
         matrix operations, for which BLAS threads only cost time.
     progress : bool
         show a tqdm progress bar
+    runner : riders.experiments.Runner, optional
+        where the runs go (``--executor``: a local pool, Dask) and the result cache: a run whose
+        inputs (:func:`case_inputs`) and code (:data:`VALIDATION_MODULES`) are unchanged is read
+        back. Replaces ``processes`` and ``progress``.
 
     Returns
     -------
     ValidationReport
     """
-    from bikegym.progress import progress_bar
+    from riders.experiments import Runner
 
     cases = list(paper_cases() if cases is None else cases)
     settings = settings or IdentificationSettings()
@@ -579,23 +650,22 @@ def validate_runs(
         for c in cases
         for s in seeds
     ]
-    processes = (os.cpu_count() or 1) if processes is None else int(processes)
+    own = runner is None
+    if runner is None:
+        processes = (os.cpu_count() or 1) if processes is None else int(processes)
+        runner = Runner("local", workers=max(1, processes), progress=progress)
     t0 = time.perf_counter()
-    records: list[dict[str, Any]] = []
-    with progress_bar(total=len(tasks), disable=not progress, desc="validate", unit="run") as bar:
-        if processes <= 1:
-            for task in tasks:
-                records.append(_worker(task))
-                bar.update(1)
-        else:
-            from bikegym.threads import single_threaded_blas
-
-            ctx = multiprocessing.get_context("spawn")
-            with ctx.Pool(processes, initializer=single_threaded_blas) as pool:
-                for rec in pool.imap_unordered(_worker, tasks):
-                    records.append(rec)
-                    bar.set_postfix_str(rec["case"])
-                    bar.update(1)
+    try:
+        records = runner.run(
+            _worker,
+            tasks,
+            inputs=[case_inputs(*t) for t in tasks],
+            modules=VALIDATION_MODULES,
+            desc="validate",
+        )
+    finally:
+        if own:
+            runner.close()
     order = {(c.name, int(s)): i for i, (c, s, *_rest) in enumerate(tasks)}
     records.sort(key=lambda r: order.get((r["case"], r["seed"]), 0))
     config = {
@@ -604,7 +674,7 @@ def validate_runs(
         "duration": duration,
         "target_fir_vaf": target_fir_vaf,
         "remnant_rms": remnant_rms,
-        "processes": processes,
+        "executor": runner.describe(),
         "settings": settings.to_json(),
     }
     return ValidationReport(records, config, time.perf_counter() - t0)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from typing import Any
 
 from .core import Context, Section, write_report
 
@@ -51,13 +52,16 @@ def build_report(
     seed: int = 2013,
     progress: bool = True,
     on_section: Callable[[Section], None] | None = None,
+    runner: Any = None,
+    on_start: Callable[..., None] | None = None,
 ) -> list[Section]:
     """Write the report to ``out/index.md`` (figures in ``out/figures/``); returns its sections.
 
     ``quick`` shrinks every simulation (fewer seeds, shorter runs) for a sub-minute smoke run;
-    ``workers`` processes share the identification work.
+    ``workers`` processes share the identification work, or ``runner``
+    (:class:`riders.experiments.Runner`: ``--executor``, ``--cache``) runs every batch of cases.
     """
     return write_report(
         out, _sections(), TITLE, PREAMBLE, quick=quick, workers=workers, seed=seed,
-        progress=progress, on_section=on_section,
+        progress=progress, on_section=on_section, runner=runner, on_start=on_start,
     )  # fmt: skip

@@ -86,7 +86,9 @@ def compare_settings(ctx: Context) -> CompareSettings:
 def compare_section(ctx: Context) -> Section:
     """Section 5: survival, ride statistics and cost of every rider on the same perturbations."""
     settings = compare_settings(ctx)
-    result = run_comparison(settings, progress=ctx.progress, inverse_lqr=ctx.cache.get("inverse_lqr"))
+    result = run_comparison(
+        settings, progress=ctx.progress, inverse_lqr=ctx.cache.get("inverse_lqr"), runner=ctx.runner
+    )
     files = write_outputs(result, ctx.figure_dir / "compare")
     rel = {k: f"{ctx.figure_dir.name}/compare/{p.name}" for k, p in files.items()}
 

@@ -87,36 +87,29 @@ class Context:
     progress: bool = True
     cache: dict[str, Any] = field(default_factory=dict)  # results shared between sections
 
-    def map(self, func: Callable[[Any], Any], items: Sequence[Any], desc: str) -> list[Any]:
-        """``[func(x) for x in items]`` over :attr:`workers` processes, with a progress bar.
+    runner: Any = None  # riders.experiments.Runner: executor and result cache of every batch
+
+    def __post_init__(self) -> None:
+        if self.runner is None:
+            from riders.experiments import Runner
+
+            self.runner = Runner("local", workers=self.workers, progress=self.progress)
+
+    def map(
+        self,
+        func: Callable[[Any], Any],
+        items: Sequence[Any],
+        desc: str,
+        inputs: Sequence[Any] | None = None,
+        modules: Sequence[Any] = (),
+    ) -> list[Any]:
+        """``[func(x) for x in items]`` through :attr:`runner` (its executor and cache), with a progress bar.
 
         ``func`` must be a picklable module-level function; results keep the order of ``items``.
+        With ``inputs`` (what each result depends on, see :func:`riders.experiments.run_cases`)
+        the results are cached.
         """
-        from bikegym.progress import progress_bar
-
-        items = list(items)
-        bar = progress_bar(total=len(items), desc=desc, disable=not self.progress, leave=False)
-        try:
-            if self.workers <= 1 or len(items) <= 1:
-                out = []
-                for x in items:
-                    out.append(func(x))
-                    bar.update()
-                return out
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            from bikegym.threads import single_threaded_blas
-
-            with ProcessPoolExecutor(
-                self.workers, mp_context=mp.get_context("spawn"), initializer=single_threaded_blas
-            ) as pool:
-                futures = [pool.submit(func, x) for x in items]
-                for f in futures:
-                    f.add_done_callback(lambda _: bar.update())
-                return [f.result() for f in futures]
-        finally:
-            bar.close()
+        return self.runner.run(func, items, inputs=inputs, modules=modules, desc=desc)
 
     def save_figure(self, fig, name: str) -> str:
         """Save a matplotlib figure as PNG under the report; returns its relative path."""
@@ -138,8 +131,14 @@ def write_report(
     seed: int = 2013,
     progress: bool = True,
     on_section: Callable[[Section], None] | None = None,
+    runner: Any = None,
+    on_start: Callable[[int, int, Callable[[Context], Section]], None] | None = None,
 ) -> list[Section]:
     """Build every section and write ``out/index.md`` with figures in ``out/figures/``.
+
+    ``runner`` (:class:`riders.experiments.Runner`) runs the batches of cases (default: a local
+    pool of ``workers`` processes, no cache); ``on_start(i, n, make)`` is called before section
+    ``i`` of ``n`` is built, ``on_section(section)`` after.
 
     The report is assembled in a temporary folder beside ``out`` and moved into place only when
     every section has succeeded; an existing ``out`` is replaced.
@@ -150,9 +149,13 @@ def write_report(
     try:
         figure_dir = staging / "figures"
         figure_dir.mkdir()
-        ctx = Context(figure_dir=figure_dir, quick=quick, workers=workers, seed=seed, progress=progress)
+        ctx = Context(
+            figure_dir=figure_dir, quick=quick, workers=workers, seed=seed, progress=progress, runner=runner
+        )
         built: list[Section] = []
-        for make in sections:
+        for i, make in enumerate(sections):
+            if on_start is not None:
+                on_start(i, len(sections), make)
             section = make(ctx)
             built.append(section)
             if on_section is not None:

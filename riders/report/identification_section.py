@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import time
+from dataclasses import asdict
+from typing import Any
+
 import numpy as np
 
 from ..controller import GAIN_NAMES
@@ -17,13 +21,19 @@ from ..identification.graybox import SampledLoop
 from ..identification.pipeline import IdentificationSettings, identify
 from ..identification.validation import (
     TRUE_GAIN_TOLERANCE,
+    VALIDATION_MODULES,
     ValidationCase,
+    ValidationReport,
+    _worker,
+    case_inputs,
     paper_cases,
     simulate_experiment,
-    validate_runs,
 )
 from ..paper import RUN_SPEEDS, TABLE2, TABLE3
 from .core import Context, Section, fmt, markdown_table
+
+#: The code the section's figure case depends on (the figures are drawn in the case).
+FIGURE_MODULES = VALIDATION_MODULES + ("riders.report.identification_section",)
 
 #: The run of the paper's Figs. 7, 8, 10, 11, 12.
 FIGURE_RUN = 252
@@ -43,7 +53,7 @@ def _cases(quick: bool) -> list[ValidationCase]:
 _EDGE_FIRST, _EDGE_LAST = 3, 0.05
 
 
-def _figure_run(job: tuple[int, float, int]):
+def _identify_figure_run(job: tuple[int, float, int]):
     """Simulate run ``FIGURE_RUN``'s rider with the paper-like remnant and identify it (whole path).
 
     Also returns what Fig. 7 is checked against: the true impulse response of the simulated loop at
@@ -64,6 +74,61 @@ def _figure_run(job: tuple[int, float, int]):
     info["clean_fir"] = estimate_fir(w, np.column_stack([clean.phi, clean.delta]), taps=model.taps,
                                      first_lag=model.lags[0], dt=model.dt).coefficients / model.dt  # fmt: skip
     return result, info
+
+
+#: The figures of run ``FIGURE_RUN``: report file name of each.
+_FIGURES = {
+    "fig07": "fig07_fir_run252",
+    "fig08": "fig08_decomposition_run252",
+    "fig10": "fig10_graybox_run252",
+    "fig11": "fig11_graybox_zoom_run252",
+    "fig12": "fig12_reduction_run252",
+}
+
+
+def _figure_run(job: tuple[int, float, int]) -> dict[str, Any]:
+    """Run ``FIGURE_RUN`` identified (:func:`_identify_figure_run`), its Figs. 7, 8, 10, 11, 12 drawn
+    (PNG, base64) and the numbers the text quotes: JSON, so that the result cache can keep it."""
+    import base64
+    import io
+
+    result, info = _identify_figure_run(job)
+    figs = {
+        "fig07": fir_figure(result, true=info["true_fir"]),
+        "fig08": decomposition_figure(result),
+        "fig10": graybox_figure(result, start=0.0, length=float("inf")),
+        "fig11": graybox_figure(result),
+        "fig12": reduction_figure(result),
+    }
+    png = {}
+    for key, fig in figs.items():
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        png[key] = base64.b64encode(buf.getvalue()).decode("ascii")
+    return {
+        "png": png,
+        "fir_check": _fir_check(result, info),
+        "model_span": float(result.fir.model.times[-1]),
+        "true_fir_first": float(np.abs(info["true_fir"][0, 0])),
+        "fir_vaf": dict(result.fir.vaf),
+        "full_vaf": float(result.full.vaf),
+        "reduced_free": list(result.reduced.free),
+        "reduced_vaf": float(result.reduced.vaf),
+    }
+
+
+def _job(job: tuple[str, Any]) -> Any:
+    """One case of the section's batch: a validation run or the figure run."""
+    what, args = job
+    return _worker(args) if what == "case" else _figure_run(args)
+
+
+def _save_png(ctx: Context, data: str, name: str) -> str:
+    import base64
+
+    path = ctx.figure_dir / f"{name}.png"
+    path.write_bytes(base64.b64decode(data))
+    return f"{ctx.figure_dir.name}/{path.name}"
 
 
 def _fir_check(result, info) -> dict[str, float]:
@@ -185,11 +250,26 @@ def _gain_cell(true: float, found: float, kept: bool) -> str:
 
 def identification_section(ctx: Context) -> Section:
     """Section 4: true against identified gains for the paper's riders, the reduction path, the figures."""
-    duration = 90.0  # the paper's longest runs; --quick identifies fewer of them
+    duration = 60.0 if ctx.quick else 90.0  # the paper's longest runs; --quick: fewer, shorter runs
     seeds = (ctx.seed,) if ctx.quick else (ctx.seed, ctx.seed + 1)
     settings = IdentificationSettings(continue_below=True)
-    report = validate_runs(_cases(ctx.quick), seeds=seeds, settings=settings, duration=duration,
-                           processes=ctx.workers, progress=ctx.progress)  # fmt: skip
+    # one batch: every validation run and the figure run (the runs' cache keys are validate.py's)
+    cases = _cases(ctx.quick)
+    tasks = [(c, int(sd), asdict(settings), duration, 0.70, None) for c in cases for sd in seeds]
+    figure_job = (FIGURE_RUN, duration, seeds[0])
+    jobs = [("case", t) for t in tasks] + [("figures", figure_job)]
+    inputs = [case_inputs(*t) for t in tasks] + [
+        {"task": "riders.report.identification_section._figure_run", "job": list(figure_job),
+         "dpi": 110, "settings": settings.to_json()}
+    ]  # fmt: skip
+    modules = [VALIDATION_MODULES] * len(tasks) + [FIGURE_MODULES]
+    t0 = time.perf_counter()
+    out = ctx.map(_job, jobs, "identification", inputs=inputs, modules=modules)
+    config = {"cases": [asdict(c) for c in cases], "seeds": list(seeds), "duration": duration,
+              "target_fir_vaf": 0.70, "remnant_rms": None, "executor": ctx.runner.describe(),
+              "settings": settings.to_json()}  # fmt: skip
+    report = ValidationReport(out[:-1], config, time.perf_counter() - t0)
+    figure_run = out[-1]
     recs = [r for r in report.records if "error" not in r]
     failed = report.errors()
 
@@ -268,20 +348,11 @@ def identification_section(ctx: Context) -> Section:
     delay_recs = [r for r in recs if "delay" in r]
 
     # --- Figs. 7, 8, 10, 11, 12 for run 252
-    (result, info), = ctx.map(_figure_run, [(FIGURE_RUN, duration, seeds[0])], "identify run 252")  # fmt: skip
-    figs = {
-        "fig07": ctx.save_figure(fir_figure(result, true=info["true_fir"]), "fig07_fir_run252"),
-        "fig08": ctx.save_figure(decomposition_figure(result), "fig08_decomposition_run252"),
-        "fig10": ctx.save_figure(
-            graybox_figure(result, start=0.0, length=float("inf")), "fig10_graybox_run252"
-        ),
-        "fig11": ctx.save_figure(graybox_figure(result), "fig11_graybox_zoom_run252"),
-        "fig12": ctx.save_figure(reduction_figure(result), "fig12_reduction_run252"),
-        "valid": ctx.save_figure(validation_figure(report), "identified_vs_true"),
-    }
+    figs = {key: _save_png(ctx, figure_run["png"][key], name) for key, name in _FIGURES.items()}
+    figs["valid"] = ctx.save_figure(validation_figure(report), "identified_vs_true")
     ctx.cache["validation"] = report
-    fc = _fir_check(result, info)
-    model_span = float(result.fir.model.times[-1])
+    fc = figure_run["fir_check"]
+    model_span = figure_run["model_span"]
 
     worst_text = ", ".join(f"{g} {100 * e:.1f} %" for g, e in worst.items())
     body = f"""
@@ -297,7 +368,7 @@ bicycle closed with the 8-gain rider with `G_nm`) fitted to the FIR steer output
 search over stable gain sets polished by `least_squares`, then backward reduction by the largest
 normalised covariance down to VAF < 90 %. Criterion: the FIR-consistent variant of eq. 19 (the
 model response passed through the same FIR fit and smoothing; see `docs/identification.md`).
-Seeds {list(seeds)}; {len(report.records)} runs in {report.wall_time:.0f} s on {ctx.workers} processes.
+Seeds {list(seeds)}; {len(report.records)} runs in {report.wall_time:.0f} s ({report.config["executor"]}; runs computed before with the same inputs and code are read from the result cache).
 
 ### The Table 3 riders: true against identified
 
@@ -336,8 +407,8 @@ LQR rider (full-state feedback, no `G_nm`: its identified gains are *equivalent*
 
 ### Figures for run {FIGURE_RUN} (one simulated run, seed {seeds[0]})
 
-FIR VAF: roll {result.fir.vaf["phi"]:.1f} %, steer {result.fir.vaf["delta"]:.1f} %; full model VAF
-{result.full.vaf:.2f} %, reduced model ({", ".join(result.reduced.free)}) VAF {result.reduced.vaf:.2f} %.
+FIR VAF: roll {figure_run["fir_vaf"]["phi"]:.1f} %, steer {figure_run["fir_vaf"]["delta"]:.1f} %; full model VAF
+{figure_run["full_vaf"]:.2f} %, reduced model ({", ".join(figure_run["reduced_free"])}) VAF {figure_run["reduced_vaf"]:.2f} %.
 
 ![Fig. 7]({figs["fig07"]})
 
@@ -347,7 +418,7 @@ two ends reach beyond it.*
 
 **The ends of the FIR.** The raw coefficients jump at the first lags and at the last ones, and a
 response at lag 0 from force to roll angle is not physical (the true one is
-{1e3 * float(np.abs(info["true_fir"][0, 0])):.2g} mrad/(N s) at the first lag). Against the true
+{1e3 * figure_run["true_fir_first"]:.2g} mrad/(N s) at the first lag). Against the true
 response (steer, as a fraction of its peak {fc["peak"]:.3g} rad/(N s)): the raw taps are off by up
 to {100 * fc["first"]:.0f} % at the first {_EDGE_FIRST} lags and {100 * fc["last"]:.0f} % in the
 last {fc["n_last"]} ({100 * _EDGE_LAST:.0f} %), against {100 * fc["mid"]:.1f} % RMS in between. A

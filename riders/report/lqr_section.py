@@ -6,10 +6,14 @@ import numpy as np
 
 from bikegym import Bicycle
 
-from ..lqr import LQR_GAIN_ORDER, gain_cost, inverse_lqr, lqr_gains
+from ..lqr import LQR_GAIN_ORDER, InverseLQRResult, gain_cost, inverse_lqr, lqr_gains
 from ..paper import RUN_IDS, TABLE3, TABLE4, TABLE5
 from .core import Context, Section, markdown_table
 from .figures import gain_schedule_figure, lqr_weights_figure
+
+#: The code an inverse LQR depends on (its cache key includes their source).
+LQR_MODULES = ("bikegym.bicycle", "bikegym.linear", "bikegym.kinematics", "riders.lqr", "riders.controller",
+               "riders.paper", "riders.loop", "riders.base", "riders.neuromuscular")  # fmt: skip
 
 #: Runs of the --quick report (the three of Table 2).
 QUICK_RUNS = (249, 252, 256)
@@ -25,11 +29,23 @@ def table5_from_table4(bicycle: Bicycle) -> dict[int, dict[str, float]]:
     }
 
 
-def _inverse(job: tuple[int, int, int]):
+def _inverse(job: tuple[int, int, int]) -> dict:
+    """The inverse LQR of run ``rid`` as a dict of its fields (JSON-ready for the result cache)."""
+    from dataclasses import asdict
+
     rid, n_starts, seed = job
-    return inverse_lqr(
-        Bicycle.schwab2013(), TABLE3[rid].speed, TABLE3[rid].gains, n_starts=n_starts, seed=seed
+    return asdict(
+        inverse_lqr(Bicycle.schwab2013(), TABLE3[rid].speed, TABLE3[rid].gains, n_starts=n_starts, seed=seed)
     )
+
+
+def _result(d: dict) -> InverseLQRResult:
+    d = dict(d)
+    for key in ("unconstrained", "bounds"):
+        d[key] = tuple(d[key])
+    for key in ("log10_xhat_paper", "log10_xhat_physical", "log10_range_paper", "starts_J"):
+        d[key] = np.asarray(d[key], dtype=float)
+    return InverseLQRResult(**d)
 
 
 def lqr_section(ctx: Context) -> Section:
@@ -37,7 +53,10 @@ def lqr_section(ctx: Context) -> Section:
     bike = Bicycle.schwab2013()
     n_starts = 32 if ctx.quick else 256
     runs = QUICK_RUNS if ctx.quick else RUN_IDS
-    results = dict(zip(runs, ctx.map(_inverse, [(rid, n_starts, ctx.seed) for rid in runs], "inverse LQR")))
+    jobs = [(rid, n_starts, ctx.seed) for rid in runs]
+    inputs = [{"task": "riders.report.lqr_section._inverse", "job": list(j)} for j in jobs]
+    out = ctx.map(_inverse, jobs, "inverse LQR", inputs=inputs, modules=LQR_MODULES)
+    results = {rid: _result(d) for rid, d in zip(runs, out)}
     ctx.cache["inverse_lqr"] = results
     from4 = table5_from_table4(bike)
 

@@ -9,12 +9,88 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
 
 from riders.evaluation import HELDOUT_SEED, HELDOUT_SPEEDS, EvalResult, evaluate_rider, format_summary
 
-__all__ = ["HELDOUT_SEED", "EvalResult", "evaluate_rider", "format_summary", "main"]
+__all__ = ["HELDOUT_SEED", "EvalResult", "evaluate_rider", "evaluate_ppo", "format_summary", "main"]
+
+#: The code a held-out evaluation case depends on (its cache key includes their source).
+EVALUATION_MODULES = (
+    "bikegym.bicycle",
+    "bikegym.linear",
+    "bikegym.kinematics",
+    "bikegym.envs",
+    "riders.base",
+    "riders.evaluation",
+    "riders.neuromuscular",
+    "riders.ppo",
+    "riders.rl",
+)
+_SCALARS = ("duration", "dt", "meta")
+
+
+def _load_ppo(source: str, dt: float | None):
+    from riders.ppo import PPORider
+
+    return PPORider.pretrained(dt=dt) if source == "pretrained" else PPORider.load(source, dt=dt)
+
+
+def _speed_case(job: tuple[str, float, int, float, int, float | None]) -> dict[str, Any]:
+    """The episodes of one speed (a pure function of the rider file and these numbers)."""
+    source, v, episodes, duration, seed, dt = job
+    result = evaluate_rider(_load_ppo(source, dt), [v], episodes, duration, seed, dt=dt)
+    return {f.name: getattr(result, f.name) for f in fields(result)}
+
+
+def evaluate_ppo(
+    source: str,
+    speeds: Sequence[float] = HELDOUT_SPEEDS,
+    episodes: int = 100,
+    duration: float = 60.0,
+    seed: int = HELDOUT_SEED,
+    dt: float | None = None,
+    runner: Any = None,
+) -> EvalResult:
+    """:func:`evaluate_rider` of a PPO rider file, one case per speed through ``runner``.
+
+    ``source`` is ``"pretrained"``, a run folder or a rider ``.npz``. Speed ``s`` gets the seeds
+    ``seed + s * episodes + j`` as in :func:`evaluate_rider`, so the result equals its; each
+    speed's episodes are one case of ``runner`` (:class:`riders.experiments.Runner`: executor and
+    result cache, keyed by the rider file's SHA-256 and these arguments).
+    """
+    from riders.experiments import Runner
+    from riders.identification.validation import _rider_digest
+
+    _load_ppo(source, dt)  # a bad rider file fails here, once, with its own message
+    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    speeds = [float(v) for v in speeds]
+    if not speeds or not all(math.isfinite(v) and v > 0 for v in speeds):
+        raise ValueError(f"speeds must be positive forward speeds [m/s], got {speeds!r}")
+    ep = int(episodes)
+    jobs = [(source, v, ep, float(duration), int(seed) + s * ep, dt) for s, v in enumerate(speeds)]
+    digest = _rider_digest(source)
+    inputs = [
+        {"task": "riders.rl.evaluation._speed_case", "job": list(j[1:]), "rider_file": digest} for j in jobs
+    ]
+    own = runner is None
+    runner = runner or Runner("local", workers=1, progress=False)
+    try:
+        parts = runner.run(_speed_case, jobs, inputs=inputs, modules=EVALUATION_MODULES, desc="evaluate")
+    finally:
+        if own:
+            runner.close()
+    names = [f.name for f in fields(EvalResult) if f.name not in _SCALARS]
+    arrays = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in names}
+    return EvalResult(**arrays, duration=float(parts[0]["duration"]), dt=float(parts[0]["dt"]),
+                      meta=dict(parts[0]["meta"]))  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -46,17 +122,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--json", default=None, help="also write the per-speed summary to this JSON file (default: none)"
     )
-    args = parser.parse_args(argv)
-    from riders.ppo import PPORider
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from riders.experiments import add_arguments, runner_from_args
 
-    rider = (
-        PPORider.pretrained(dt=args.dt)
-        if args.rider == "pretrained"
-        else PPORider.load(args.rider, dt=args.dt)
-    )
-    result = evaluate_rider(
-        rider, args.speeds, args.episodes, args.duration, args.seed, dt=args.dt, progress=True
-    )
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    runner = runner_from_args(args, parser, progress=not args.no_progress)
+    rider = _load_ppo(args.rider, args.dt)
+    try:
+        with runner:  # one case per speed: a local pool or a Dask cluster rides the speeds in parallel
+            result = evaluate_ppo(
+                args.rider, args.speeds, args.episodes, args.duration, args.seed, args.dt, runner=runner
+            )
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"rider: {args.rider} ({rider!r})")
     print(format_summary(result))
     if args.json:

@@ -1,0 +1,321 @@
+"""Batches of independent cases: one executor (local pool or Dask) and one result cache for all.
+
+:func:`run_cases` runs ``func(item)`` for every item through an executor
+(:mod:`.executor`: ``"local"``, ``"dask"``, ``"dask://HOST:PORT"``), reading every case it can
+from a :class:`~.cache.ResultCache` first and writing each new result to it as soon as it
+arrives (an interrupted batch loses only the cases that were running). :class:`Runner` bundles
+the executor, the cache and the progress setting, is what the commands build from their
+``--executor`` / ``--workers`` / ``--cache`` options (:func:`add_arguments`,
+:func:`runner_from_args`), and starts its pool or cluster only when a case must be computed.
+
+Example
+-------
+>>> from riders.experiments import Runner                                   # doctest: +SKIP
+>>> with Runner("dask", workers=2, cache="~/.cache/bikegym") as runner:    # doctest: +SKIP
+...     results = runner.run(func, items, inputs=[...], modules=["riders.identification"])
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from .cache import CacheError, CacheWarning, ResultCache, code_fingerprint, default_cache_dir, roundtrip
+from .executor import (
+    EXECUTOR_HELP,
+    DaskExecutor,
+    Executor,
+    ExecutorError,
+    LocalExecutor,
+    SerialExecutor,
+    default_workers,
+    make_executor,
+    parse_executor,
+)
+
+__all__ = [
+    "Runner",
+    "run_cases",
+    "add_arguments",
+    "runner_from_args",
+    "Executor",
+    "SerialExecutor",
+    "LocalExecutor",
+    "DaskExecutor",
+    "ExecutorError",
+    "make_executor",
+    "parse_executor",
+    "default_workers",
+    "ResultCache",
+    "CacheError",
+    "CacheWarning",
+    "code_fingerprint",
+    "default_cache_dir",
+]
+
+
+def _cacheable(result: Any) -> bool:
+    return not (isinstance(result, dict) and "error" in result)
+
+
+class Runner:
+    """Where and how batches of cases run: an executor (made on first use), a cache, progress bars.
+
+    Parameters
+    ----------
+    executor : str or Executor
+        ``"local"`` (default), ``"dask"``, ``"dask://HOST:PORT"`` or an executor object
+    workers : int, optional
+        processes of a local pool or LocalCluster (default: the cores; 1 with ``"local"``: this process)
+    cache : path, ResultCache or None
+        the result cache folder (None: no cache)
+    progress : bool
+        progress bars (with an ETA) for every batch
+    timeout : float
+        seconds to wait for a Dask scheduler
+    """
+
+    def __init__(
+        self,
+        executor: str | Executor = "local",
+        workers: int | None = None,
+        cache: str | os.PathLike | ResultCache | None = None,
+        progress: bool = True,
+        timeout: float = 10.0,
+    ) -> None:
+        if isinstance(executor, Executor):
+            self.spec = executor.name
+            self._executor: Executor | None = executor
+            self._owned = False
+        else:
+            parse_executor(executor)  # fail early on a bad name or address
+            self.spec = executor
+            self._executor = None
+            self._owned = True
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ExecutorError(f"workers must be a positive integer, got {workers!r}")
+        self.workers = workers
+        self.timeout = timeout
+        self.cache = cache if isinstance(cache, ResultCache) or cache is None else ResultCache(cache)
+        self.progress = progress
+        self.computed = 0
+        self.reused = 0
+
+    @property
+    def executor(self) -> Executor:
+        """The executor, started on first use."""
+        if self._executor is None:
+            self._executor = make_executor(self.spec, self.workers, self.timeout)
+        return self._executor
+
+    @property
+    def n_workers(self) -> int:
+        """How many cases run at once (without starting anything for a Dask scheduler)."""
+        if self._executor is not None:
+            return self._executor.workers
+        if self.spec == "local" or self.spec == "dask":
+            return self.workers or default_workers()
+        return self.workers or 1
+
+    def describe(self) -> str:
+        """E.g. ``"local pool of 2 processes, cache ~/.cache/bikegym"``."""
+        if self._executor is not None:
+            where = self._executor.describe()
+        elif self.spec == "local":
+            n = self.n_workers
+            where = "this process" if n <= 1 else f"local pool of {n} processes"
+        elif self.spec == "dask":
+            where = f"Dask LocalCluster of {self.n_workers} worker processes"
+        else:
+            where = f"Dask scheduler {self.spec}"
+        return where + (f", cache {self.cache.root}" if self.cache is not None else ", no cache")
+
+    def close(self) -> None:
+        """Close the pool or cluster this runner started."""
+        if self._executor is not None and self._owned:
+            self._executor.close()
+            self._executor = None
+
+    def __enter__(self) -> Runner:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def run(
+        self,
+        func: Callable[[Any], Any],
+        items: Sequence[Any],
+        inputs: Sequence[Any] | None = None,
+        modules: Sequence[Any] = (),
+        desc: str = "cases",
+        on_error: Callable[[Any, BaseException], Any] | None = None,
+        cacheable: Callable[[Any], bool] = _cacheable,
+    ) -> list[Any]:
+        """:func:`run_cases` with this runner's executor, cache and progress setting."""
+        return run_cases(
+            func, items, inputs=inputs, modules=modules, runner=self, desc=desc, on_error=on_error,
+            cacheable=cacheable,
+        )  # fmt: skip
+
+
+def run_cases(
+    func: Callable[[Any], Any],
+    items: Sequence[Any],
+    inputs: Sequence[Any] | None = None,
+    modules: Sequence[Any] = (),
+    runner: Runner | None = None,
+    desc: str = "cases",
+    on_error: Callable[[Any, BaseException], Any] | None = None,
+    cacheable: Callable[[Any], bool] = _cacheable,
+) -> list[Any]:
+    """``[func(x) for x in items]`` through ``runner``'s executor and cache, in the order of ``items``.
+
+    Parameters
+    ----------
+    func : callable
+        a module-level (picklable) function of one item; it must be a pure function of the item
+    items : sequence
+        the cases (picklable)
+    inputs : sequence, optional
+        per item, a JSON-like description of everything its result depends on besides the code
+        (the case, rider, seed, settings, the hash of a rider file); its content hash, with
+        :func:`code_fingerprint` of ``modules``, is the cache key. Without ``inputs`` (or without
+        a cache) nothing is cached.
+    modules : sequence of str, or one such sequence per item
+        modules and packages whose source the results depend on
+    runner : Runner, optional
+        default: a local pool of all cores, no cache
+    desc : str
+        label of the progress bar
+    on_error : callable, optional
+        ``on_error(item, exc)`` gives the result of a case that raised (default: re-raise)
+    cacheable : callable
+        which results are stored (default: all but dicts with an ``"error"`` key)
+
+    With a cache every result, fresh or cached, is returned as its JSON copy reads back
+    (:func:`.cache.roundtrip`: tuples become lists), so a batch gives the same objects either way.
+    """
+    from bikegym.progress import progress_bar
+
+    own = runner is None
+    runner = runner or Runner()
+    items = list(items)
+    n = len(items)
+    results: list[Any] = [None] * n
+    keys: list[str | None] = [None] * n
+    todo = list(range(n))
+    cache = runner.cache
+    if cache is not None and inputs is not None:
+        if len(inputs) != n:
+            raise ValueError(f"inputs must give one entry per item ({n}), got {len(inputs)}")
+        todo = []
+        per_item = _per_item_modules(modules, n)
+        for i, inp in enumerate(inputs):
+            keys[i] = cache.key(inp, per_item[i])
+            hit, value = cache.get(keys[i])
+            if hit:
+                results[i] = value
+            else:
+                todo.append(i)
+    reused = n - len(todo)
+    runner.reused += reused
+    bar = progress_bar(
+        total=n,
+        initial=reused,
+        desc=desc,
+        unit="case",
+        disable=not runner.progress,
+        leave=False,
+        smoothing=0.1,
+    )
+    try:
+        if reused and runner.progress:
+            bar.set_postfix_str(f"{reused} cached", refresh=False)
+        if todo:
+            t0 = time.perf_counter()
+            # one case and no pool running yet: not worth starting one (same numbers either way)
+            executor = (
+                SerialExecutor()
+                if len(todo) == 1 and runner.spec == "local" and runner._executor is None
+                else runner.executor
+            )
+            for j, result in executor.imap(func, [items[i] for i in todo], on_error):
+                i = todo[j]
+                if cache is not None and keys[i] is not None:
+                    if cacheable(result):
+                        cache.put(keys[i], result, inputs[i] if inputs is not None else None)
+                    result = roundtrip(result) if _encodable(result) else result
+                results[i] = result
+                runner.computed += 1
+                bar.update(1)
+            runner.last_batch_time = time.perf_counter() - t0
+    finally:
+        bar.close()
+        if own:
+            runner.close()
+    return results
+
+
+def _per_item_modules(modules: Any, n: int) -> list[tuple[str, ...]]:
+    mods = list(modules)
+    if mods and not isinstance(mods[0], str):
+        if len(mods) != n:
+            raise ValueError(f"modules must be one list for all items or one per item ({n}), got {len(mods)}")
+        return [tuple(m) for m in mods]
+    return [tuple(mods)] * n
+
+
+def _encodable(result: Any) -> bool:
+    try:
+        roundtrip(result)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+# ------------------------------------------------------------------------------- command options
+def add_arguments(parser: argparse.ArgumentParser, cache_default: str | None = "") -> None:
+    """Add ``--executor``, ``--workers``, ``--cache`` and ``--no-cache`` to a command's parser.
+
+    ``cache_default``: the folder used without ``--cache``; ``""`` (default):
+    :func:`.cache.default_cache_dir` (``$BIKEGYM_CACHE``, else ``~/.cache/bikegym``); None: no
+    cache unless ``--cache`` is given.
+    """
+    if cache_default == "":
+        cache_default = str(default_cache_dir())
+    parser.add_argument(
+        "--executor", default="local", metavar="{local,dask,dask://HOST:PORT}", help=EXECUTOR_HELP
+    )
+    parser.add_argument(
+        "--workers", type=int, default=None,
+        help=f"processes of the local pool or Dask LocalCluster (default: the cores, here {default_workers()})",
+    )  # fmt: skip
+    where = f"default {cache_default}" if cache_default else "default: no cache"
+    parser.add_argument(
+        "--cache", metavar="DIR", default=cache_default,
+        help=f"result cache folder: cases computed before with the same inputs and code are read back ({where})",
+    )  # fmt: skip
+    parser.add_argument("--no-cache", action="store_true", help="compute every case, read and write no cache")
+
+
+def runner_from_args(
+    args: argparse.Namespace, parser: argparse.ArgumentParser, progress: bool = True
+) -> Runner:
+    """The :class:`Runner` of a command's parsed options; a bad value exits 2 through ``parser.error``."""
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
+    try:
+        parse_executor(args.executor)
+    except ExecutorError as exc:
+        parser.error(f"--executor: {exc}")
+    cache = None
+    if args.cache and not getattr(args, "no_cache", False):
+        try:
+            cache = ResultCache(args.cache)
+        except CacheError as exc:
+            parser.error(f"--cache: {exc}")
+    return Runner(args.executor, workers=args.workers, cache=cache, progress=progress)

@@ -1,0 +1,358 @@
+"""Where a batch of independent cases runs: this process, a local process pool, or a Dask cluster.
+
+Every heavy job of the project (the identification validation, the rider comparison, the held-out
+PPO evaluation, the report) is a list of cases, each a pure function of its inputs. An executor
+runs ``func(item)`` for every item and yields ``(index, result)`` as each finishes:
+
+==========================  ====================================================================
+``"local"`` (default)       a process pool of ``workers`` spawned processes (``workers=1``: this
+                            process, no pool)
+``"dask"``                  a :class:`distributed.LocalCluster` of ``workers`` worker processes,
+                            one thread each, started here and closed at the end
+``"dask://HOST:PORT"``      an existing Dask scheduler (``dask scheduler`` / ``dask worker``
+                            started by hand, or dask-jobqueue's ``SLURMCluster``); see
+                            ``docs/scaling.md``
+==========================  ====================================================================
+
+Every case runs with one BLAS thread (:func:`bikegym.threads.single_threaded_blas`, called in
+the worker before each case), so a case gives the same numbers bit for bit on every executor.
+Dask is optional (the ``[cluster]`` extra, ``pip install -e ".[cluster]"``).
+
+Failures: an exception raised by ``func`` is passed to ``on_error(item, exc)``, whose return value
+becomes the case's result (re-raised when there is no ``on_error``). A worker process that dies
+mid-case (killed, out of memory) does not lose the batch: the local pool is restarted and the
+unfinished cases submitted again (``retries`` times); Dask's scheduler reschedules the tasks of a
+lost worker itself and gives up on a case that has killed ``distributed.scheduler.allowed-failures``
+(3) workers, which is then reported through ``on_error`` as a ``KilledWorker``.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import re
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "EXECUTOR_HELP",
+    "ExecutorError",
+    "Executor",
+    "SerialExecutor",
+    "LocalExecutor",
+    "DaskExecutor",
+    "parse_executor",
+    "make_executor",
+    "default_workers",
+]
+
+#: ``--help`` text of every command's ``--executor`` option.
+EXECUTOR_HELP = (
+    "where the cases run: 'local' (a process pool of --workers processes; default), 'dask' (a "
+    "Dask LocalCluster of --workers processes) or 'dask://HOST:PORT' (an existing Dask scheduler; "
+    "needs the [cluster] extra; see docs/scaling.md)"
+)
+
+_ADDRESS = re.compile(r"^(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>[0-9]{1,5})$")
+
+
+class ExecutorError(ValueError):
+    """A bad ``--executor`` value, a missing Dask install, or a scheduler that cannot be reached."""
+
+
+def default_workers() -> int:
+    """Processes a local executor uses by default: the cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class ExecutorSpec:
+    """A parsed ``--executor`` value: ``kind`` is "local", "dask" or "dask-address"."""
+
+    kind: str
+    address: str | None = None
+
+
+def parse_executor(spec: str) -> ExecutorSpec:
+    """Parse ``"local"``, ``"dask"`` or ``"dask://HOST:PORT"``; :class:`ExecutorError` otherwise."""
+    if not isinstance(spec, str):
+        raise ExecutorError(
+            f"executor must be a string ('local', 'dask' or 'dask://HOST:PORT'), got {spec!r}"
+        )
+    text = spec.strip()
+    if text == "local":
+        return ExecutorSpec("local")
+    if text == "dask":
+        return ExecutorSpec("dask")
+    for prefix in ("dask://", "tcp://"):
+        if text.startswith(prefix):
+            rest = text[len(prefix) :]
+            m = _ADDRESS.match(rest)
+            if m is None or not 0 < int(m["port"]) < 65536:
+                raise ExecutorError(
+                    f"executor {spec!r}: the scheduler address must be {prefix}HOST:PORT with a port "
+                    f"in 1-65535 (e.g. dask://127.0.0.1:8786), got {rest!r}"
+                )
+            return ExecutorSpec("dask-address", f"tcp://{m['host']}:{int(m['port'])}")
+    raise ExecutorError(
+        f"unknown executor {spec!r}: expected 'local', 'dask' or 'dask://HOST:PORT' (a Dask scheduler)"
+    )
+
+
+def _call(func: Callable[[Any], Any], item: Any) -> Any:
+    """Run one case with one BLAS thread (in a worker)."""
+    from bikegym.threads import single_threaded_blas
+
+    single_threaded_blas()
+    return func(item)
+
+
+class Executor:
+    """Runs ``func(item)`` for every item; a context manager (closes its pool or cluster)."""
+
+    name = "executor"
+    workers = 1
+
+    def imap(
+        self,
+        func: Callable[[Any], Any],
+        items: Sequence[Any],
+        on_error: Callable[[Any, BaseException], Any] | None = None,
+    ) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, func(items[index]))`` for every item, in the order they finish."""
+        raise NotImplementedError
+
+    def map(self, func: Callable[[Any], Any], items: Sequence[Any], on_error=None) -> list[Any]:
+        """``[func(x) for x in items]`` in order."""
+        out: list[Any] = [None] * len(items)
+        for i, r in self.imap(func, items, on_error):
+            out[i] = r
+        return out
+
+    def close(self) -> None:
+        """Release the pool or cluster (idempotent)."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def describe(self) -> str:
+        """A few words for logs and reports, e.g. ``"local pool of 2 processes"``."""
+        return self.name
+
+
+def _handle(on_error, item, exc):
+    if on_error is None:
+        raise exc
+    return on_error(item, exc)
+
+
+class SerialExecutor(Executor):
+    """Every case in this process, one after the other."""
+
+    name = "serial"
+
+    def imap(self, func, items, on_error=None):
+        for i, item in enumerate(items):
+            try:
+                result = _call(func, item)
+            except Exception as exc:  # reported per case
+                result = _handle(on_error, item, exc)
+            yield i, result
+
+    def describe(self) -> str:
+        return "this process"
+
+
+class LocalExecutor(Executor):
+    """A pool of ``workers`` spawned processes, reused by every batch until :meth:`close`.
+
+    A worker that dies (the pool is then broken) has the unfinished cases resubmitted to a fresh
+    pool, at most ``retries`` times; after that they go to ``on_error`` as the pool's error.
+    """
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None, retries: int = 1) -> None:
+        self.workers = default_workers() if workers is None else _check_workers(workers)
+        self.retries = int(retries)
+        self._pool = None
+
+    def _get_pool(self):
+        from concurrent.futures import ProcessPoolExecutor
+
+        from bikegym.threads import single_threaded_blas
+
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                self.workers, mp_context=mp.get_context("spawn"), initializer=single_threaded_blas
+            )
+        return self._pool
+
+    def imap(self, func, items, on_error=None):
+        from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        pending = set(range(len(items)))
+        attempts = 0
+        while pending:
+            pool = self._get_pool()
+            futures = {pool.submit(_call, func, items[i]): i for i in sorted(pending)}
+            broken: BaseException | None = None
+            waiting = set(futures)
+            while waiting:
+                done, waiting = wait(waiting, return_when=FIRST_COMPLETED)
+                for f in done:
+                    i = futures[f]
+                    try:
+                        result = f.result()
+                    except BrokenProcessPool as exc:  # a worker died: retry below
+                        broken = exc
+                        continue
+                    except Exception as exc:  # raised by the case itself
+                        result = _handle(on_error, items[i], exc)
+                    pending.discard(i)
+                    yield i, result
+            if broken is not None:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+                attempts += 1
+                if attempts > self.retries:
+                    for i in sorted(pending):
+                        exc = RuntimeError(f"a worker process died while running this case ({broken})")
+                        yield i, _handle(on_error, items[i], exc)
+                    return
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def describe(self) -> str:
+        return f"local pool of {self.workers} process{'es' if self.workers != 1 else ''}"
+
+
+class DaskExecutor(Executor):
+    """Cases as tasks of a Dask distributed scheduler (``address``), or of a LocalCluster it starts.
+
+    Parameters
+    ----------
+    address : str, optional
+        ``tcp://HOST:PORT`` of a running scheduler; None starts a :class:`distributed.LocalCluster`
+        of ``workers`` processes with one thread each
+    workers : int, optional
+        LocalCluster size (default: the cores); ignored with ``address``
+    timeout : float
+        seconds to wait for the scheduler before an :class:`ExecutorError`
+    retries : int
+        Dask's ``retries`` of a task that raised (a lost worker's tasks are rescheduled anyway)
+    """
+
+    name = "dask"
+
+    def __init__(
+        self, address: str | None = None, workers: int | None = None, timeout: float = 10.0, retries: int = 1
+    ) -> None:
+        try:
+            import distributed
+        except ImportError as exc:
+            raise ExecutorError(
+                'the Dask executors need the distributed package: pip install -e ".[cluster]" '
+                f"(or pip install distributed); {exc}"
+            ) from None
+        if not (isinstance(timeout, int | float) and math.isfinite(timeout) and timeout > 0):
+            raise ExecutorError(
+                f"the scheduler timeout must be a positive number of seconds, got {timeout!r}"
+            )
+        self.address = address
+        self.retries = int(retries)
+        self._cluster = None
+        if address is None:
+            import logging
+
+            self.workers = default_workers() if workers is None else _check_workers(workers)
+            self._cluster = distributed.LocalCluster(
+                n_workers=self.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            self.client = distributed.Client(self._cluster, timeout=timeout)
+        else:
+            try:
+                self.client = distributed.Client(address, timeout=timeout)
+            except (OSError, TimeoutError) as exc:
+                raise ExecutorError(
+                    f"could not reach the Dask scheduler at {address} within {timeout:g} s: {exc}. Is "
+                    "`dask scheduler` running there, and the port open? (docs/scaling.md)"
+                ) from None
+            self.workers = max(1, sum(self.client.nthreads().values()))
+
+    def imap(self, func, items, on_error=None):
+        from distributed import as_completed
+
+        futures = [self.client.submit(_call, func, item, pure=False, retries=self.retries) for item in items]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for f in as_completed(futures):
+                i = index[f.key]
+                if f.status == "finished":
+                    result = f.result()
+                else:  # raised in the task after its retries, or killed too many workers
+                    exc = f.exception()
+                    result = _handle(on_error, items[i], exc)
+                f.release()
+                yield i, result
+        finally:
+            for f in futures:
+                if not f.done():
+                    f.cancel()
+
+    def close(self) -> None:
+        client, self.client = getattr(self, "client", None), None
+        if client is not None:
+            client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def describe(self) -> str:
+        if self._cluster is not None:
+            return f"Dask LocalCluster of {self.workers} worker process{'es' if self.workers != 1 else ''}"
+        return f"Dask scheduler {self.address} ({self.workers} worker threads)"
+
+
+def _check_workers(workers: Any) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ExecutorError(f"workers must be a positive integer, got {workers!r}")
+    return workers
+
+
+def make_executor(
+    spec: str | Executor | None = "local", workers: int | None = None, timeout: float = 10.0
+) -> Executor:
+    """The executor named by ``spec`` (an :class:`Executor` is returned as it is).
+
+    ``"local"`` with ``workers=1`` runs in this process (:class:`SerialExecutor`).
+    Raises :class:`ExecutorError` for an unknown name, an address that does not parse, Dask not
+    installed, or a scheduler that does not answer within ``timeout`` seconds.
+    """
+    if isinstance(spec, Executor):
+        return spec
+    parsed = parse_executor("local" if spec is None else spec)
+    if workers is not None:
+        _check_workers(workers)
+    if parsed.kind == "local":
+        n = default_workers() if workers is None else workers
+        return SerialExecutor() if n <= 1 else LocalExecutor(n)
+    if parsed.kind == "dask":
+        return DaskExecutor(None, workers, timeout)
+    return DaskExecutor(parsed.address, timeout=timeout)

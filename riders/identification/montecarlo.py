@@ -1,0 +1,262 @@
+"""Monte Carlo of the identification method: its operating curve against the FIR VAF.
+
+:func:`monte_carlo_cases` draws ``n`` simulated riders around the speed-scheduled rider
+(:mod:`riders.schedule`), and :func:`run_monte_carlo` simulates and identifies each one like the
+validation (:func:`riders.identification.validation.run_case`: the env's random pulses, a
+remnant calibrated to a steer FIR VAF, the paper's identification) through the executor and the
+result cache of :mod:`riders.experiments`.
+
+The draw of case ``i`` (reproducible, independent of ``n``: the first 100 cases of a run with
+``n = 1000`` are the cases of a run with ``n = 100``, and are read back from the cache):
+
+* speed ``v`` uniform on 2-7.5 m/s (the schedule's range, :data:`riders.schedule.SPEED_RANGE`);
+* gains: the scheduled rider's four reduced gains at ``v`` (``kphi_p``, ``kphi_d``, ``kdelta_i``,
+  ``kdelta_d``), each multiplied by ``exp(GAIN_SPREAD * z)`` with ``z`` standard normal
+  (log-normal, about +-20 % for one standard deviation); a draw whose closed loop (with
+  ``G_nm``) is not stable with a margin (slowest eigenvalue's real part below
+  ``-MIN_DECAY`` 1/s) is drawn again;
+* target steer FIR VAF uniform on 50-95 % (the remnant level is calibrated to it per run); the
+  FIR VAF actually reached is what the results are binned by;
+* seed: ``seed`` (pulses and remnant noise of the case, see :func:`.validation.case_seeds`).
+
+:func:`operating_curve` bins the records by the FIR VAF on steer and gives, per bin, the rate of
+correct structure (the reduced model keeps exactly the four true gains), the rate within the
+validation's tolerance, and the gains' relative errors; :func:`operating_curve_figure` draws it
+with the paper's data range (70-80 % FIR VAF) marked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from riders.controller import GAIN_NAMES
+
+from .validation import (
+    VALIDATION_MODULES,
+    ValidationCase,
+    ValidationReport,
+    _worker,
+    case_inputs,
+)
+
+__all__ = [
+    "GAIN_SPREAD",
+    "VAF_RANGE",
+    "PAPER_VAF",
+    "MIN_DECAY",
+    "MonteCarloCase",
+    "monte_carlo_cases",
+    "run_monte_carlo",
+    "operating_curve",
+    "operating_curve_table",
+    "operating_curve_figure",
+]
+
+#: Standard deviation of the log of each gain's factor about the schedule (0.2: about +-20 %).
+GAIN_SPREAD = 0.2
+#: Range of the target steer FIR VAF (fractions).
+VAF_RANGE = (0.50, 0.95)
+#: The FIR VAF range [%] of the paper's measured data, marked on the figure.
+PAPER_VAF = (70.0, 80.0)
+#: Least decay rate [1/s] of a drawn rider's closed loop (its slowest mode).
+MIN_DECAY = 0.05
+#: The reduced gains the drawn riders have.
+REDUCED = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
+
+
+class MonteCarloCase(tuple):
+    """``(case, seed, target_fir_vaf)`` of one draw (a plain tuple, picklable)."""
+
+    __slots__ = ()
+
+    def __new__(cls, case: ValidationCase, seed: int, target: float) -> MonteCarloCase:
+        return super().__new__(cls, (case, int(seed), float(target)))
+
+    @property
+    def case(self) -> ValidationCase:
+        return self[0]
+
+    @property
+    def seed(self) -> int:
+        return self[1]
+
+    @property
+    def target(self) -> float:
+        return self[2]
+
+
+def _stable(gains: Mapping[str, float], speed: float) -> bool:
+    from riders.loop import closed_loop_eigenvalues
+
+    return bool(closed_loop_eigenvalues(None, gains, speed)[0].real < -MIN_DECAY)
+
+
+def monte_carlo_cases(n: int, seed: int = 0, spread: float = GAIN_SPREAD) -> list[MonteCarloCase]:
+    """The first ``n`` draws of the Monte Carlo (module docstring) for base ``seed``."""
+    from riders.schedule import SPEED_RANGE, default_schedule
+
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise ValueError(f"the number of Monte Carlo cases must be a positive integer, got {n!r}")
+    schedule = default_schedule()
+    out = []
+    for i in range(int(n)):
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 13, i]))
+        while True:
+            v = float(rng.uniform(*SPEED_RANGE))
+            base = schedule(v)
+            gains = {k: float(base.get(k, 0.0)) for k in GAIN_NAMES}
+            for k in REDUCED:
+                gains[k] = float(base[k] * math.exp(spread * rng.standard_normal()))
+            if _stable(gains, v):
+                break
+        target = float(rng.uniform(*VAF_RANGE))
+        case = ValidationCase(f"mc{seed}-{i:05d}", "gains", round(v, 6), gains=gains)
+        out.append(MonteCarloCase(case, int(seed) * 100_003 + i, target))
+    return out
+
+
+def run_monte_carlo(
+    n: int,
+    seed: int = 0,
+    settings: Any = None,
+    duration: float = 90.0,
+    runner: Any = None,
+    spread: float = GAIN_SPREAD,
+) -> ValidationReport:
+    """Simulate and identify the first ``n`` draws through ``runner`` (executor and cache)."""
+    import time
+
+    from riders.experiments import Runner
+
+    from .pipeline import IdentificationSettings
+
+    settings = settings or IdentificationSettings()
+    draws = monte_carlo_cases(n, seed, spread)
+    tasks = [(d.case, d.seed, asdict(settings), float(duration), d.target, None) for d in draws]
+    own = runner is None
+    runner = runner or Runner("local")
+    t0 = time.perf_counter()
+    try:
+        records = runner.run(
+            _worker, tasks, inputs=[case_inputs(*t) for t in tasks], modules=VALIDATION_MODULES,
+            desc="Monte Carlo",
+        )  # fmt: skip
+    finally:
+        if own:
+            runner.close()
+    for rec, d in zip(records, draws, strict=True):
+        rec["target_fir_vaf"] = d.target
+    config = {
+        "monte_carlo": int(n),
+        "seed": int(seed),
+        "gain_spread": spread,
+        "vaf_range": list(VAF_RANGE),
+        "duration": duration,
+        "executor": runner.describe(),
+        "settings": settings.to_json(),
+    }
+    return ValidationReport(records, config, time.perf_counter() - t0)
+
+
+def _max_error(rec: Mapping[str, Any]) -> float:
+    return max(abs(rec["relative_errors"][k]) for k in REDUCED)
+
+
+def operating_curve(
+    records: Sequence[Mapping[str, Any]], edges: Sequence[float] = tuple(range(45, 101, 5))
+) -> list[dict[str, Any]]:
+    """Per bin of steer FIR VAF [%] (``edges``): n, structure-correct and within-tolerance rates
+    [%] with Wilson 95 % intervals, and the median and 90th percentile of each gain's absolute
+    relative error [%] (reduced model; a removed gain counts as -100 %) and of the largest of them."""
+    recs = [r for r in records if "error" not in r and "structure_correct" in r]
+    fir = np.array([r["fir_vaf"]["delta"] for r in recs])
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = [r for r, f in zip(recs, fir) if lo <= f < hi]
+        row: dict[str, Any] = {"fir_vaf": [float(lo), float(hi)], "n": len(sel)}
+        if sel:
+            ok = sum(bool(r["structure_correct"]) for r in sel)
+            tol = sum(bool(r["structure_correct"] and r["within_tolerance"]) for r in sel)
+            row["structure_correct"] = 100.0 * ok / len(sel)
+            row["structure_correct_ci"] = _wilson(ok, len(sel))
+            row["within_tolerance"] = 100.0 * tol / len(sel)
+            for k in REDUCED:
+                e = np.abs([r["relative_errors"][k] for r in sel]) * 100
+                row[f"{k}_median"] = float(np.median(e))
+                row[f"{k}_p90"] = float(np.percentile(e, 90))
+            m = np.array([_max_error(r) for r in sel]) * 100
+            row["max_error_median"] = float(np.median(m))
+            row["max_error_p90"] = float(np.percentile(m, 90))
+        out.append(row)
+    return [r for r in out if r["n"]]
+
+
+def _wilson(k: int, n: int, z: float = 1.96) -> list[float]:
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return [100 * max(0.0, c - h), 100 * min(1.0, c + h)]
+
+
+def operating_curve_table(curve: Sequence[Mapping[str, Any]]) -> str:
+    """The operating curve as a Markdown table."""
+    head = ["FIR VAF steer [%]", "runs", "structure correct [%]", "95 % interval", "within tolerance [%]"]
+    head += [f"{k} median / p90 [%]" for k in REDUCED] + ["largest error median / p90 [%]"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in curve:
+        lo, hi = r["fir_vaf"]
+        cells = [f"{lo:.0f}-{hi:.0f}", str(r["n"]), f"{r['structure_correct']:.1f}",
+                 f"{r['structure_correct_ci'][0]:.0f}-{r['structure_correct_ci'][1]:.0f}",
+                 f"{r['within_tolerance']:.1f}"]  # fmt: skip
+        cells += [f"{r[f'{k}_median']:.1f} / {r[f'{k}_p90']:.1f}" for k in REDUCED]
+        cells.append(f"{r['max_error_median']:.1f} / {r['max_error_p90']:.1f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def operating_curve_figure(
+    records: Sequence[Mapping[str, Any]], curve: Sequence[Mapping[str, Any]] | None = None
+):
+    """Structure-correct rate and gain errors against the steer FIR VAF, the paper's range shaded."""
+    from .figures import _figure
+
+    curve = operating_curve(records) if curve is None else curve
+    recs = [r for r in records if "error" not in r and "structure_correct" in r]
+    fig, axes = _figure((12.0, 4.4), 1, 2)
+    ax1, ax2 = axes[0]
+    mid = np.array([0.5 * sum(r["fir_vaf"]) for r in curve])
+    for ax in (ax1, ax2):
+        ax.axvspan(*PAPER_VAF, color="0.88", zorder=0, label="the paper's data (FIR VAF 70-80 %)")
+        ax.set_xlabel("FIR VAF on steer [%]")
+        ax.grid(alpha=0.3)
+    rate = np.array([r["structure_correct"] for r in curve])
+    ci = np.array([r["structure_correct_ci"] for r in curve])
+    ax1.errorbar(mid, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate], fmt="o-", capsize=3,
+                 label="structure correct (95 % interval)")  # fmt: skip
+    ax1.plot(
+        mid,
+        [r["within_tolerance"] for r in curve],
+        "s--",
+        label="structure correct and gains within tolerance",
+    )
+    ax1.set_ylabel("runs [%]")
+    ax1.set_ylim(0, 102)
+    ax1.legend(fontsize=8, loc="lower right")
+    ax1.set_title(f"Reduced model structure ({len(recs)} simulated riders)")
+    fir = np.array([r["fir_vaf"]["delta"] for r in recs])
+    err = np.array([_max_error(r) for r in recs]) * 100
+    ok = np.array([bool(r["structure_correct"]) for r in recs])
+    ax2.semilogy(fir[ok], err[ok], ".", ms=3, color="C0", alpha=0.4, label="one run (structure correct)")
+    ax2.semilogy(fir[~ok], err[~ok], "x", ms=3, color="C3", alpha=0.6, label="one run (structure wrong)")
+    ax2.semilogy(mid, [r["max_error_median"] for r in curve], "k-", lw=2, label="median")
+    ax2.semilogy(mid, [r["max_error_p90"] for r in curve], "k--", lw=1.5, label="90th percentile")
+    ax2.set_ylabel("largest |relative error| of the four gains [%]")
+    ax2.legend(fontsize=8, loc="upper right")
+    ax2.set_title("Gain error (reduced model)")
+    return fig
