@@ -81,6 +81,7 @@ def test_readme_commands_use_the_venv(texts):
         if part.strip()
     ]
     assert len(commands) >= 5
+    commands += re.findall(r"`(python [^`]*)`", texts["README.md"])  # inline python commands too
     bare = [c for c in commands if re.match(r"(python|pip|pytest)\b", c)]
     assert not bare, f"README commands that need an activated venv: {bare}"
     # ... and nothing the README runs writes into the repository root.
