@@ -22,12 +22,13 @@ through a delay line of ``n_d`` control periods (see :mod:`riders.controller`).
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from bikegym.validation import integer, positive_number
 
 __all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
 
@@ -181,14 +182,8 @@ class LinearRider(Rider):
         name: str = "linear rider",
     ) -> None:
         self._set_system(Ad, Bd, Cd, Dd, inputs)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive control period [s], got {dt!r}")
-        if isinstance(n_delay, bool) or int(n_delay) != n_delay or n_delay < 0:
-            raise ValueError(
-                f"n_delay must be a non-negative integer number of control periods, got {n_delay!r}"
-            )
-        self.dt = float(dt)
-        self.n_delay = int(n_delay)
+        self.dt = positive_number(dt, "dt (control period)", "s")
+        self.n_delay = integer(n_delay, "n_delay (control periods of delay)", minimum=0)
         self.name = name
         self._z: NDArray | None = None
         self._buf: NDArray | None = None
@@ -370,9 +365,7 @@ def rollout(
     dt = float(base.dt)
     rider = _rider_for(rider, dt)
     if duration is not None:
-        duration = float(duration)
-        if not (math.isfinite(duration) and duration > 0):
-            raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        duration = positive_number(duration, "duration", "s")
     options: dict[str, Any] = {}
     if speed is not None:
         options["speed"] = speed

@@ -310,3 +310,14 @@ def test_sb3_evaluate_policy_accepts_the_riders():
         rewards, lengths = evaluate_policy(rider, venv, n_eval_episodes=4, return_episode_rewards=True)
         assert lengths == [400] * 4  # 2 s each, nobody fell
         assert all(r > 1.9 for r in rewards)  # alive reward 1 per second, small penalties
+
+
+def test_linear_rider_and_rollout_arguments_follow_the_validation_rules():
+    mats = (np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.zeros((1, 2)))
+    for kwargs, error in [({"dt": "0.005"}, TypeError), ({"dt": 0.0}, ValueError), ({"n_delay": True}, TypeError),
+                          ({"n_delay": 1.5}, ValueError), ({"n_delay": -1}, ValueError)]:  # fmt: skip
+        with pytest.raises(error, match="dt|n_delay"):
+            LinearRider(*mats, ("phi", "delta"), **{"dt": 0.005, **kwargs})
+    env = gym.make("bikegym/Treadmill-v0", speed=4.25)
+    with pytest.raises(ValueError, match="duration must be a positive finite number"):
+        rollout(env, IdentifiedRider.from_paper(252), duration=-1.0)
