@@ -184,3 +184,13 @@ def test_generator_reproduces_module():
 def test_parameters_validated():
     with pytest.raises(ValueError, match="force_x"):
         NonlinearBicycle(BicycleParameters.benchmark(), force_x=math.nan)
+
+
+@pytest.mark.parametrize("name", ["benchmark", "schwab2013"])
+def test_front_contact_force_carries_the_static_load(name):
+    """Upright at any speed: the ground carries g sum(m x) / w on the front wheel, nothing sideways."""
+    bike = NonlinearBicycle.from_name(name)
+    p = bike.params
+    load = p.g * (p.mB * p.xB + p.mH * p.xH + p.mF * p.w) / p.w  # moments about the rear contact
+    for v in (0.0, 5.0):
+        assert_allclose(bike.contact_force(bike.upright(v)), [0.0, 0.0, -load], rtol=1e-12, atol=1e-9)

@@ -219,6 +219,39 @@ class NonlinearBicycle:
         a3, a5, a8 = C @ np.array([a4, a6, a7]) - Adinv @ b
         return dict(u3=u3, u4=u4, u5=u5, u6=u6, u7=u7, u8=u8, u3p=a3, u4p=a4, u5p=a5, u6p=a6, u7p=a7, u8p=a8)
 
+    def contact_force(
+        self, x: ArrayLike, T_phi: float = 0.0, T_delta: float = 0.0, w: float = 0.0, mode: str = "hold"
+    ) -> NDArray[np.float64]:
+        """The ground's force on the front wheel at its contact [N], in the yaw frame (forward, right, down).
+
+        The multipliers ``lambda`` of ``M u' = f + A^T lambda``: from the dependent rows,
+        ``lambda = Ad^-T (M u' - f)_d``. The normal force (upward) is ``-lambda[2]``; the front
+        wheel would lift off where it is negative, which the model does not allow (it keeps the
+        wheel on the ground whatever the force).
+        """
+        hold = _check_mode(mode)
+        x, q5 = self._prepare(x, None)
+        A = g.constraint(self.p, x[0], q5, x[1])
+        D = g.dependent(A)
+        u4, u6, u7 = x[2], -x[7], x[3]
+        u3, u5, u8 = g.dependent_speeds(D, u4, u6, u7)
+        dyn = g.dynamics(self.p, x[0], q5, x[1], u3, u4, u5, u6, u7, u8, T_phi, T_delta, w)
+        if hold:
+            a4, a7, _ = g.accelerations_hold(D, dyn)
+            a6 = 0.0
+        else:
+            a4, a6, a7 = g.accelerations_coast(D, dyn)
+        C = np.array(D[:9]).reshape(3, 3)
+        Adinv = np.array(D[9:]).reshape(3, 3)
+        b = np.array(dyn[27:30])
+        a3, a5, a8 = C @ np.array([a4, a6, a7]) - Adinv @ b
+        M = np.zeros((6, 6))
+        M[np.triu_indices(6)] = dyn[:21]
+        M = M + np.triu(M, 1).T
+        f = np.array(dyn[21:27])
+        r = M @ np.array([a3, a4, a5, a6, a7, a8]) - f
+        return Adinv.T @ r[[0, 2, 5]]
+
     def linearize(self, speed: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(A, B)`` about upright straight running at ``speed`` [m/s], from the nonlinear equations.
 
