@@ -159,3 +159,32 @@ def test_zero_phase_lowpass():
         lowpass_zero_phase(slow, dt, cutoff=100.0)
     with pytest.raises(ValueError, match="too short"):
         lowpass_zero_phase(slow[:20], dt)
+
+
+def test_zero_phase_lowpass_with_a_cached_design_is_scipys_sosfiltfilt_bit_for_bit():
+    from scipy.signal import butter, sosfiltfilt
+
+    rng = np.random.default_rng(0)
+    for shape, axis in (((6000,), 0), ((6000, 3), 0), ((2, 3000), 1), ((769, 2), 0)):
+        x = rng.standard_normal(shape)
+        for order, cutoff in ((8, 10.0), (4, 5.0), (2, 30.0)):
+            expected = sosfiltfilt(butter(order, cutoff, fs=200.0, output="sos"), x, axis=axis)
+            for _ in range(2):  # designed, then from the cache
+                np.testing.assert_array_equal(
+                    lowpass_zero_phase(x, 0.005, cutoff, order, axis=axis), expected
+                )
+
+
+def test_projector_with_cached_spectra_is_the_fft_convolution_bit_for_bit():
+    import scipy.linalg
+
+    from riders.identification.fir import FIRProjector, _correlation
+
+    rng = np.random.default_rng(1)
+    for n, taps, lag in ((6000, 768, 1), (3000, 300, -20)):
+        w = rng.standard_normal(n)
+        projector = FIRProjector(w, taps, lag)
+        for x in (rng.standard_normal(n), rng.standard_normal((n, 3))):
+            c = scipy.linalg.cho_solve(projector._factor, _correlation(x, projector.w, projector.lags))
+            np.testing.assert_array_equal(projector.coefficients(x), c)
+            np.testing.assert_array_equal(projector(x), fir_simulate(c, projector.w, lag))

@@ -11,10 +11,11 @@ and the magnitude response is that of the filter squared (-6 dB at the cut-off).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import butter, sosfilt, sosfilt_zi
 
 __all__ = ["lowpass_zero_phase", "PAPER_ORDER", "PAPER_CUTOFF", "CODE_ORDER", "CODE_CUTOFF"]
 
@@ -60,11 +61,44 @@ def lowpass_zero_phase(
         raise ValueError(f"cutoff must lie in (0, {nyquist:g}) Hz (the Nyquist frequency), got {cutoff!r}")
     if isinstance(order, bool) or int(order) != order or order < 1:
         raise ValueError(f"filter order must be a positive integer, got {order!r}")
-    sos = butter(int(order), cutoff, btype="low", fs=1.0 / dt, output="sos")
+    sos, zi, edge = _design(int(order), float(cutoff), float(dt))
     padlen = 3 * (2 * len(sos) + 1)
     if x.shape[axis] <= padlen:
         raise ValueError(
             f"a signal of {x.shape[axis]} samples is too short for an order-{order} zero-phase filter "
             f"(needs more than {padlen})"
         )
-    return sosfiltfilt(sos, x, axis=axis)
+    return _sosfiltfilt(sos, zi, edge, x, axis)
+
+
+@lru_cache(maxsize=64)
+def _design(order: int, cutoff: float, dt: float) -> tuple[NDArray, NDArray, int]:
+    """The Butterworth sections, their steady-state initial conditions and the edge padding.
+
+    Designed once per (order, cut-off, dt): the gray-box fit smooths hundreds of model outputs
+    with the same filter, and the design cost more than the filtering (docs/identification.md).
+    """
+    sos = butter(order, cutoff, btype="low", fs=1.0 / dt, output="sos")
+    ntaps = 2 * len(sos) + 1 - min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    zi = sosfilt_zi(sos)
+    return sos, zi, 3 * ntaps
+
+
+def _sosfiltfilt(sos: NDArray, zi: NDArray, edge: int, x: NDArray, axis: int) -> NDArray:
+    """:func:`scipy.signal.sosfiltfilt` (odd padding of ``edge`` samples, the default) with the
+    sections' initial conditions ``zi`` given: the same operations in the same order, so the
+    same numbers bit for bit (tested), without designing them again."""
+    x = np.moveaxis(x, axis, 0)
+    if edge > 0:
+        left = 2 * x[0:1] - x[edge:0:-1]
+        right = 2 * x[-1:] - x[-2 : -(edge + 2) : -1]
+        ext = np.concatenate((left, x, right), axis=0)
+    else:
+        ext = x
+    z = zi.reshape([len(sos), 2] + [1] * (x.ndim - 1))
+    y, _ = sosfilt(sos, ext, axis=0, zi=z * ext[0:1])
+    y, _ = sosfilt(sos, y[::-1], axis=0, zi=z * y[-1:])
+    y = y[::-1]
+    if edge > 0:
+        y = y[edge:-edge]
+    return np.moveaxis(y, 0, axis)

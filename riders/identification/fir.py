@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import scipy.fft
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import fftconvolve
@@ -325,8 +326,13 @@ def fir_simulate(coefficients: ArrayLike, w: ArrayLike, first_lag: int = 1) -> N
     w = np.asarray(w, dtype=float)
     if g.ndim not in (1, 2) or w.ndim != 1:
         raise ValueError(f"coefficients must be (m,) or (m, p) and w (n,); got {g.shape} and {w.shape}")
-    n, m = w.size, g.shape[0]
     full = fftconvolve(w[:, None] if g.ndim == 2 else w, g, axes=0)  # full[k] = sum_j g_j w[k - j]
+    return _place(full, w.size, g, first_lag)
+
+
+def _place(full: NDArray, n: int, g: NDArray, first_lag: int) -> NDArray:
+    """The FIR output of :func:`fir_simulate` from the full convolution ``full = w * g``."""
+    m = g.shape[0]
     out = np.zeros((n,) + g.shape[1:])
     # y_hat[t] = full[t - first_lag] where 0 <= t - first_lag < n + m - 1
     lo, hi = max(first_lag, 0), min(n, n + m - 1 + first_lag)
@@ -356,15 +362,49 @@ class FIRProjector:
         self.lags = fir_lags(taps, first_lag)
         self.first_lag = int(first_lag)
         self._factor = _cholesky(self.w, self.lags)
+        n, m = self.w.size, self.lags.size
+        # the spectra of w, computed once: what _correlation and fir_simulate would compute each call
+        self._corr = _FixedConvolution(self.w[::-1, None], n, fixed_first=False)
+        self._sim = _FixedConvolution(self.w, m, fixed_first=True)
 
     def coefficients(self, x: ArrayLike) -> NDArray[np.float64]:
         """FIR coefficients fitted from ``w`` to ``x`` (shape (n,) or (n, p)): (m,) or (m, p)."""
         x = _check_output(x, self.w.size)
-        return scipy.linalg.cho_solve(self._factor, _correlation(x, self.w, self.lags), check_finite=False)
+        n = self.w.size
+        c = self._corr(x.reshape(n, -1))[self.lags + n - 1].reshape((self.lags.size,) + x.shape[1:])
+        return scipy.linalg.cho_solve(self._factor, c, check_finite=False)
 
     def __call__(self, x: ArrayLike) -> NDArray[np.float64]:
         """The FIR output ``W g_hat(x)``, same shape as ``x``."""
-        return fir_simulate(self.coefficients(x), self.w, self.first_lag)
+        g = self.coefficients(x)
+        return _place(self._sim(g), self.w.size, g, self.first_lag)
+
+
+class _FixedConvolution:
+    """``scipy.signal.fftconvolve`` along axis 0 with one operand fixed and its spectrum kept.
+
+    The same transforms, sizes and products as ``fftconvolve(fixed, a, axes=0)`` (``fixed_first``)
+    or ``fftconvolve(a, fixed, axes=0)``, hence the same numbers bit for bit (tested), with one
+    FFT fewer per call. ``fixed`` has shape (n,) or (n, 1); ``other`` is the length of ``a``.
+    """
+
+    def __init__(self, fixed: NDArray, other: int, fixed_first: bool) -> None:
+        self.fixed = fixed
+        self.length = fixed.shape[0] + int(other) - 1
+        self.fshape = [scipy.fft.next_fast_len(self.length, True)]
+        self.fixed_first = fixed_first
+        self._spectra: dict[int, NDArray] = {}
+
+    def __call__(self, a: NDArray) -> NDArray:
+        f = self.fixed
+        if f.ndim != a.ndim:  # fftconvolve's operands have the same dimensions: (n,) against (m, p)
+            f = f[:, None] if a.ndim == 2 else f[:, 0]
+        spec = self._spectra.get(a.ndim)
+        if spec is None:
+            spec = self._spectra[a.ndim] = scipy.fft.rfftn(f, self.fshape, axes=[0])
+        sp = scipy.fft.rfftn(a, self.fshape, axes=[0])
+        ret = scipy.fft.irfftn(spec * sp if self.fixed_first else sp * spec, self.fshape, axes=[0])
+        return ret[: self.length]
 
 
 def fir_remnant(y: ArrayLike, y_fir: ArrayLike) -> NDArray[np.float64]:
