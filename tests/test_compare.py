@@ -85,7 +85,7 @@ def test_stacked_riders_give_each_run_its_own_gains():
 
 def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_path):
     # runs 252 and 253 share a speed (4.25 m/s): rows are per run, not per speed
-    # 12 s: the first pulse comes 5-10 s after the start
+    # 12 s: the first pulse comes 5.7-10.3 s after the start
     settings = CompareSettings.quick(
         runs=(252, 253), duration=12.0, identify_duration=20.0, inverse_lqr_starts=4
     )

@@ -622,3 +622,28 @@ def test_one_place_for_the_arguments_and_their_defaults():
         assert values[name] == default, name
     # the config carries them: a default env's config equals one built from the defaults
     assert TreadmillEnv().config.weights == DEFAULT_WEIGHTS
+
+
+def test_the_env_reports_leaving_the_linear_range_per_step_and_per_episode():
+    """|phi|, |delta| or |psi| above LINEAR_RANGE = 0.35 rad: info["beyond_linear"] at that step,
+    info["left_linear_range"] from then to the episode's end (and in the log), cleared by reset."""
+    from bikegym.envs.rewards import LINEAR_RANGE
+
+    assert LINEAR_RANGE == 0.35
+    env = TreadmillEnv(speed=2.0, pulses=None, record=True, terminate_off_belt=False, initial_noise=0.01)
+    env.reset(seed=1)  # uncontrolled at 2 m/s: the capsize grows until the fall at 45 deg
+    beyond, left, states = [], [], []
+    terminated = False
+    while not terminated:
+        _, _, terminated, _, info = env.step(np.zeros(1))
+        beyond.append(info["beyond_linear"])
+        left.append(info["left_linear_range"])
+        states.append([info["phi"], info["delta"], info["psi"]])
+    states = np.abs(np.array(states))
+    assert_array_equal(beyond, (states > 0.35).any(axis=1))
+    assert_array_equal(left, np.logical_or.accumulate(beyond))
+    assert not beyond[0] and beyond[-1] and left[-1] and info["fallen"]
+    assert env.run_log().metadata["left_linear_range"] is True
+    env.reset(seed=1, options={"pulses": []})
+    _, _, _, _, info = env.step(np.zeros(1))
+    assert info["left_linear_range"] is False and env.run_log().metadata["left_linear_range"] is False

@@ -15,7 +15,7 @@ from bikegym.envs import OBS_NAMES, TreadmillEnv, TreadmillVectorEnv
 ENV_ID = "bikegym/Treadmill-v0"
 # Every random path at once: speeds drawn per reset, initial noise, sensor noise, frequent
 # pulses, and a control period of 4 physics steps.
-BUSY = dict(speed=(2.0, 7.0), dt=0.02, pulse_interval=(0.3, 0.6), initial_noise=0.01, obs_noise=0.01)
+BUSY = dict(speed=(2.0, 7.0), dt=0.02, pulse_interval=(0.35, 0.65), initial_noise=0.01, obs_noise=0.01)
 
 
 def _compare(a, b, what):
@@ -50,14 +50,16 @@ def test_equals_sync_vector_env_of_single_envs_exactly(mode, settings):
     _compare(vec.reset(seed=3), ref.reset(seed=3), "reset")
     rng = np.random.default_rng(0)
     scale = np.array([[60.0], [60.0], [60.0], [0.5], [0.5], [0.5]])  # beyond the bound (clipped), small
-    terminations = truncations = 0
+    terminations = truncations = beyond = 0
     for step in range(300):
         actions = (scale * rng.uniform(-1, 1, (n, 1))).astype(np.float32)
         out_vec, out_ref = vec.step(actions), ref.step(actions)
         _compare(out_vec, out_ref, f"step {step}")
         terminations += out_vec[2].sum()
         truncations += out_vec[3].sum()
+        beyond += out_vec[4]["left_linear_range"].sum()
     assert terminations > 10 and truncations > 3  # both ends and their autoresets were exercised
+    assert beyond > 10  # and the linear-range flags
     if mode == AutoresetMode.SAME_STEP:
         assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
 

@@ -94,8 +94,10 @@ ENV_DEFAULTS: Mapping[str, Any] = MappingProxyType(
         "max_roll": math.radians(45.0),  # fall threshold [rad]
         "terminate_off_belt": True,
         "pulses": "random",  # "random", None, or [(start_s, duration_s, peak_N), ...]
-        "pulse_peak": _PULSES.peak,  # [N]
-        "pulse_duration": _PULSES.duration,  # [s]
+        "pulse_shape": _PULSES.shape,  # "measured" or "half_sine"
+        "pulse_impulse": _PULSES.impulse,  # [N s] triangular (low, mode, high)
+        "pulse_width": _PULSES.width,  # [s] above 5 % of the peak
+        "pulse_peak": _PULSES.peak,  # [N] range that narrows the width, or None
         "pulse_interval": _PULSES.interval,  # [s]
         "initial_noise": 0.0,  # [rad, rad/s]
         "obs_noise": 0.0,  # standard deviation(s) in OBS_UNITS
@@ -201,14 +203,18 @@ def _pulse_setting(kw: Mapping[str, Any]) -> PulseDistribution | NDArray | None:
     if isinstance(pulses, str):
         if pulses != "random":
             raise ValueError(
-                f"pulses must be 'random', None or a list of (start_s, duration_s, peak_N), got {pulses!r}"
+                f"pulses must be 'random', None or a list of pulses (start_s, duration_s, peak_N), got {pulses!r}"
             )
         dist = PulseDistribution(
-            peak=kw["pulse_peak"], duration=kw["pulse_duration"], interval=kw["pulse_interval"]
+            impulse=kw["pulse_impulse"],
+            width=kw["pulse_width"],
+            peak=kw["pulse_peak"],
+            interval=kw["pulse_interval"],
+            shape=kw["pulse_shape"],
         )
-        if dist.duration[0] < PHYSICS_DT:
+        if dist.width[0] < PHYSICS_DT:
             raise ValueError(
-                f"pulse duration low must be at least the physics step {PHYSICS_DT} s, got {kw['pulse_duration']!r}"
+                f"pulse width low must be at least the physics step {PHYSICS_DT} s, got {kw['pulse_width']!r}"
             )
         return dist
     return validate_pulses(pulses)
@@ -354,7 +360,7 @@ def draw_episode(
     config : TreadmillConfig
     speed : float, optional
         a validated speed [m/s] from ``options``
-    pulses : ndarray (P, 3) or None, optional
+    pulses : ndarray (P, 4) or None, optional
         a validated schedule from ``options`` (``None`` for no pulses); default the config's
     track : bool
         make the episode's :class:`~.perturbations.PulseTrack` (it draws nothing when made, so
@@ -373,20 +379,20 @@ def draw_episode(
         return EpisodeStart(speed, x0, noise_seed, None)
     source = config.pulses if isinstance(pulses, str) else pulses
     if source is None:
-        source = np.zeros((0, 3))
+        source = np.zeros((0, 4))
     return EpisodeStart(speed, x0, noise_seed, PulseTrack(source, config.physics_dt))
 
 
 def reset_pulses(options: Mapping[str, Any]) -> NDArray | str:
     """The validated pulse schedule from reset ``options``, or ``"config"`` when not given.
 
-    ``options["pulses"]`` is a list of ``(start_s, duration_s, peak_N)``; ``[]`` or ``None``
-    means no perturbation in this episode.
+    ``options["pulses"]`` is a list of pulses (:func:`~.perturbations.validate_pulses`); ``[]`` or
+    ``None`` means no perturbation in this episode.
     """
     if "pulses" not in options:
         return "config"
     if options["pulses"] is None:
-        return np.zeros((0, 3))
+        return np.zeros((0, 4))
     return validate_pulses(options["pulses"])
 
 

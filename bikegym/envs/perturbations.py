@@ -1,40 +1,80 @@
-"""Lateral force pulses at the seat post: schedules, their random draw, and their sampling.
+"""Lateral force pulses at the seat post: shapes, schedules, their random draw, and their sampling.
 
-A pulse ``(start, duration, peak)`` is a half sine of the seat-post force ``w`` [N]::
+A pulse ``(start, duration, peak, shape)`` is a push of the seat-post force ``w`` [N] that is
+non-zero only for ``start <= t < start + duration``::
 
-    w(t) = peak * sin(pi (t - start) / duration)   for start <= t < start + duration, else 0
+    w(t) = peak * g((t - start) / duration)
 
-with ``start`` [s] measured from the env's reset, ``duration`` [s] > 0, and ``peak`` [N] of
-either sign (positive pushes the bicycle to the right). A schedule is a sequence of pulses
-sorted by start and not overlapping (``start[i+1] >= start[i] + duration[i]``).
+with ``start`` [s] from the env's reset, ``duration`` [s] > 0, ``peak`` [N] of either sign
+(positive pushes the bicycle to the right) and ``g`` one of two unit shapes on ``[0, 1)``, each
+with the maximum 1:
 
-Default random schedule (:class:`PulseDistribution`), like the paper's experiments
-(Schwab et al. 2013, "Experiments"; docs/reference.md, "The experiments"):
+* ``"half_sine"`` (code 0): ``g(s) = sin(pi s)``; impulse ``2 peak duration / pi``;
+* ``"measured"`` (code 1): a short spike on a decaying plateau, as the pulses of the measured
+  run 105 (``bikegym.data.run105()``, see ``docs/environment.md``)::
 
-============  ======================================  =====
-quantity      distribution                            unit
-============  ======================================  =====
-``|peak|``    uniform on ``peak = (150, 280)``        N
-sign          +1 or -1 with probability 1/2 each      --
-duration      uniform on ``duration = (0.15, 0.25)``  s
-interval      uniform on ``interval = (5, 10)``       s
-============  ======================================  =====
+      g(s) = (s**a (1 - s)**b + c exp(-(s - m)**2 / (2 sigma**2))) / G
 
-The interval is the time from one pulse's start to the next one's; the first pulse starts one
-interval after the reset. The pulses are drawn one at a time from the env's ``np_random``
-(:func:`draw_pulse`) as the episode reaches them (:class:`PulseTrack`), so an episode of any
-length has them.
+  with ``b = 2`` (the plateau falls quadratically to zero at the pulse's end), ``a, c, m,
+  sigma`` of :data:`MEASURED_SHAPE` fitted by least squares to run 105's 8 pulses
+  (:func:`bikegym.envs.pulse_fit.fit_measured_shape`: RMS residual 9.4 N, largest 38 N, on
+  pulses of RMS 91 N) and ``G`` its maximum; a spike at 15 % of the duration (standard
+  deviation 3 % of it, 7-9 ms) on a plateau that rises like ``s**0.79``; its impulse is
+  ``peak * duration * SHAPE_AREA[1]`` (``SHAPE_AREA[1]`` = 0.357).
+
+The impulse ``J`` (the force's integral, [N s]) is ``peak * duration * SHAPE_AREA[shape]``; a
+pulse can be given by it (:meth:`Pulse.from_impulse`, or ``{"impulse": ...}`` in a schedule).
+A pulse's *width* is the time its force exceeds 5 % of its peak, ``SHAPE_WIDTH[shape] *
+duration``: 0.968 of the duration for the half sine, 0.858 for the measured shape.
+
+A schedule is a sequence of pulses sorted by start and not overlapping (``start[i+1] >=
+start[i] + duration[i]``), each given as
+
+* ``(start_s, duration_s, peak_N)``: a half sine (the schedules of earlier versions);
+* ``(start_s, duration_s, peak_N, shape)``: ``shape`` a name or code of :data:`SHAPES`;
+* a dict with ``start``, ``duration``, exactly one of ``peak`` [N] or ``impulse`` [N s]
+  (signed, non-zero) and optionally ``shape`` (default ``"half_sine"``).
+
+It is held as an array of rows ``(start, duration, peak, shape code)``. A pulse lasts at most
+:data:`MAX_PULSE_DURATION` (10 s: a longer push is not a pulse, and its samples would be held
+in memory); a pulse starting later than :data:`MAX_START` [s] (2**52 physics steps, 713,000
+years) never begins.
+
+Default random schedule (:class:`PulseDistribution`), calibrated to run 105's 8 pulses
+(impulse 16.1-24.4 N s, mean 19.5 N s; width 0.21-0.285 s; peak 162-273 N; starts 5.7-10.3 s
+apart):
+
+============  =====================================================================  ======
+quantity      distribution                                                           unit
+============  =====================================================================  ======
+interval      uniform on ``interval = (5.7, 10.3)``                                  s
+``|J|``       triangular on ``impulse = (16.1, 18.1, 24.4)`` (low, mode, high):      N s
+              the measured range, the mode making the mean 19.53 N s, run 105's
+width         uniform on ``width = (0.21, 0.29)`` narrowed, for this ``|J|``, to the  s
+              widths that keep the peak in ``peak = (160, 275)``
+sign          +1 or -1 with probability 1/2 each                                     --
+shape         ``shape = "measured"``                                                 --
+============  =====================================================================  ======
+
+so the peak is ``|J| * SHAPE_WIDTH / (width * SHAPE_AREA)`` (2.40 ``|J|`` / width for the
+measured shape) and the duration ``width / SHAPE_WIDTH``. Drawing the width in the window the
+peak range leaves makes larger impulses wider, as measured (run 105's correlation of impulse
+and width is 0.78). The interval is the time from one pulse's start to the next one's; the
+first pulse starts one interval after the reset. The pulses are drawn one at a time from the
+env's ``np_random`` (:func:`draw_pulse`) as the episode reaches them (:class:`PulseTrack`), so
+an episode of any length has them.
 
 **Sampling.** The env holds the force constant over each physics step ``[k h, (k + 1) h)`` at
 its value at the step's midpoint ``(k + 1/2) h`` (:func:`sample_pulse`); this held value is the
-``w`` that the physics sees and the log records.
+``w`` that the physics sees and the log records. Its sum times ``h`` is the pulse's impulse to
+second order in ``h`` (for the measured shape, whose spike's standard deviation is 7-9 ms, within 0.5 %).
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -45,6 +85,14 @@ __all__ = [
     "Pulse",
     "PulseDistribution",
     "PulseTrack",
+    "SHAPES",
+    "SHAPE_AREA",
+    "SHAPE_WIDTH",
+    "MEASURED_SHAPE",
+    "MAX_PULSE_DURATION",
+    "MAX_START",
+    "shape_values",
+    "shape_code",
     "draw_pulse",
     "draw_schedule",
     "validate_pulses",
@@ -58,26 +106,110 @@ __all__ = [
 
 #: Sample index used for "no further pulse".
 NO_PULSE = 2**62
+#: Names of the pulse shapes; a shape's code is its index.
+SHAPES = ("half_sine", "measured")
+#: Parameters ``a, b, c, m, sigma`` of the measured-like shape (module docstring), the least
+#: squares fit to run 105 (:func:`bikegym.envs.pulse_fit.fit_measured_shape`).
+MEASURED_SHAPE = {"a": 0.7915, "b": 2.0, "c": 0.1694, "m": 0.1501, "sigma": 0.02974}
+#: Longest pulse [s].
+MAX_PULSE_DURATION = 10.0
+#: Latest start of a pulse that begins [s] (2**52 physics steps of 5 ms); later ones never do.
+MAX_START = 2.0**52 * 0.005
+
+
+def _measured_raw(s: NDArray, shape: Mapping[str, float]) -> NDArray:
+    a, b, c, m, sigma = (shape[k] for k in ("a", "b", "c", "m", "sigma"))
+    return s**a * (1.0 - s) ** b + c * np.exp(-0.5 * ((s - m) / sigma) ** 2)
+
+
+@functools.lru_cache(maxsize=8)
+def _measured_constants(params: tuple[float, ...]) -> tuple[float, float, float]:
+    """Maximum, area of the unit-peak shape, and its width above 5 %, on a grid of 2e5 + 1 points."""
+    shape = dict(zip(("a", "b", "c", "m", "sigma"), params))
+    s = np.linspace(0.0, 1.0, 200_001)
+    g = _measured_raw(s, shape)
+    top = float(g.max())
+    unit = g / top
+    area = float(np.sum((unit[1:] + unit[:-1]) * 0.5) / (len(s) - 1))
+    above = s[unit > 0.05]
+    return top, area, float(above[-1] - above[0])
+
+
+def shape_values(s: ArrayLike, shape: Mapping[str, float] | None = None) -> tuple[NDArray, float]:
+    """The measured-like shape with the parameters ``shape`` (default :data:`MEASURED_SHAPE`).
+
+    Returns ``(g(s), A)``: the unit-peak shape at ``s`` (0 outside ``[0, 1)``) and its area
+    ``A = integral of g over [0, 1]``.
+    """
+    shape = MEASURED_SHAPE if shape is None else shape
+    s = np.asarray(s, dtype=float)
+    top, area, _ = _measured_constants(tuple(float(shape[k]) for k in ("a", "b", "c", "m", "sigma")))
+    inside = (s >= 0) & (s < 1)
+    sc = np.where(inside, s, 0.5)
+    return np.where(inside, _measured_raw(sc, shape) / top, 0.0), area
+
+
+_MEASURED = _measured_constants(tuple(MEASURED_SHAPE.values()))
+#: Area of each unit-peak shape over its unit duration (impulse = peak * duration * area).
+SHAPE_AREA = (2.0 / math.pi, _MEASURED[1])
+#: Fraction of the duration during which each shape exceeds 5 % of its peak.
+SHAPE_WIDTH = (1.0 - 2.0 * math.asin(0.05) / math.pi, _MEASURED[2])
+
+
+def shape_code(shape: object) -> int:
+    """The code (index in :data:`SHAPES`) of a shape given by name or code, else ``ValueError``."""
+    if isinstance(shape, str):
+        if shape in SHAPES:
+            return SHAPES.index(shape)
+    elif isinstance(shape, int | float | np.integer | np.floating) and not isinstance(shape, bool):
+        if float(shape) in (0.0, 1.0):
+            return int(shape)
+    raise ValueError(f"pulse shape must be one of {list(SHAPES)} (or its code 0, 1), got {shape!r}")
+
+
+def _unit_shape(code: int, s: NDArray) -> NDArray:
+    if code == 0:
+        return np.sin(np.pi * s)
+    return _measured_raw(s, MEASURED_SHAPE) / _MEASURED[0]
 
 
 class Pulse(NamedTuple):
-    """One half-sine pulse of the seat-post force."""
+    """One pulse of the seat-post force (see the module docstring)."""
 
     start: float  # [s] after reset
     duration: float  # [s]
     peak: float  # [N], signed
+    shape: int = 0  # code in SHAPES: 0 half sine, 1 measured
+
+    @property
+    def impulse(self) -> float:
+        """The force's integral over the pulse [N s], signed."""
+        return self.peak * self.duration * SHAPE_AREA[int(self.shape)]
+
+    @classmethod
+    def from_impulse(
+        cls, start: float, duration: float, impulse: float, shape: str | int = "half_sine"
+    ) -> Pulse:
+        """The pulse of ``shape`` carrying ``impulse`` [N s] (signed, non-zero) over ``duration`` [s]."""
+        code = shape_code(shape)
+        row = validate_pulses([{"start": start, "duration": duration, "impulse": impulse, "shape": code}])
+        return cls(float(row[0, 0]), float(row[0, 1]), float(row[0, 2]), code)
 
 
-def _range(name: str, value: object, minimum: float, strict: bool) -> tuple[float, float]:
+def _range(name: str, value: object, minimum: float, strict: bool, size: int = 2) -> tuple[float, ...]:
+    what = "(low, high)" if size == 2 else "(low, mode, high)"
     try:
-        lo, hi = (float(v) for v in value)  # type: ignore[union-attr]
+        values = tuple(float(v) for v in value)  # type: ignore[union-attr]
+        if len(values) != size:
+            raise ValueError
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high) of numbers, got {value!r}") from None
+        raise ValueError(f"{name} must be {what}, {size} numbers, got {value!r}") from None
+    lo = values[0]
     bad_lo = lo <= minimum if strict else lo < minimum
-    if not (math.isfinite(lo) and math.isfinite(hi)) or bad_lo or hi < lo:
+    if not all(math.isfinite(v) for v in values) or bad_lo or list(values) != sorted(values):
         bound = f"> {minimum}" if strict else f">= {minimum}"
-        raise ValueError(f"{name} must be a finite range (low, high) with {bound} low <= high, got {value!r}")
-    return lo, hi
+        raise ValueError(f"{name} must be finite {what} with {bound} low <= ... <= high, got {value!r}")
+    return values
 
 
 @dataclass(frozen=True)
@@ -86,41 +218,110 @@ class PulseDistribution:
 
     Parameters
     ----------
-    peak : (float, float)
-        range of the peak magnitude [N], 0 <= low <= high
-    duration : (float, float)
-        range of the duration [s], 0 < low <= high
+    impulse : (float, float, float)
+        low, mode and high of the triangular distribution of ``|J|`` [N s], 0 < low <= mode <= high
+        (low == high: a fixed impulse)
+    width : (float, float)
+        range of the width above 5 % of the peak [s], 0 < low <= high
+    peak : (float, float) or None
+        range of ``|peak|`` [N] that narrows the width drawn for each impulse; it must leave a
+        width for every impulse of the range. None: no narrowing
     interval : (float, float)
-        range of the time from one pulse's start to the next [s]; low >= duration high, so
-        that pulses never overlap
+        range of the time from one pulse's start to the next [s]; low >= the longest duration,
+        so that pulses never overlap
+    shape : str
+        one of :data:`SHAPES`
     """
 
-    peak: tuple[float, float] = (150.0, 280.0)  # [N]
-    duration: tuple[float, float] = (0.15, 0.25)  # [s]
-    interval: tuple[float, float] = (5.0, 10.0)  # [s]
+    impulse: tuple[float, ...] = (16.1, 18.1, 24.4)  # [N s]
+    width: tuple[float, ...] = (0.21, 0.29)  # [s]
+    peak: tuple[float, ...] | None = (160.0, 275.0)  # [N]
+    interval: tuple[float, ...] = (5.7, 10.3)  # [s]
+    shape: str = "measured"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "peak", _range("pulse peak", self.peak, 0.0, strict=False))
-        object.__setattr__(self, "duration", _range("pulse duration", self.duration, 0.0, strict=True))
+        code = shape_code(self.shape)
+        object.__setattr__(self, "shape", SHAPES[code])
+        impulse = _range("pulse impulse", self.impulse, 0.0, strict=True, size=3)
+        width = _range("pulse width", self.width, 0.0, strict=True)
+        object.__setattr__(self, "impulse", impulse)
+        object.__setattr__(self, "width", width)
         object.__setattr__(self, "interval", _range("pulse interval", self.interval, 0.0, strict=True))
+        if self.duration[1] > MAX_PULSE_DURATION:
+            raise ValueError(
+                f"pulse width high {width[1]!r} s gives {self.duration[1]:.6g} s pulses of shape "
+                f"{self.shape!r}, longer than the longest pulse {MAX_PULSE_DURATION} s"
+            )
+        if self.peak is not None:
+            peak = _range("pulse peak", self.peak, 0.0, strict=True)
+            object.__setattr__(self, "peak", peak)
+            k = self.peak_factor
+            # the window [max(w_lo, k J / p_hi), min(w_hi, k J / p_lo)] is empty for no J
+            lo_ok = k * impulse[0] / peak[0] >= width[0]
+            hi_ok = k * impulse[2] / peak[1] <= width[1]
+            if not (lo_ok and hi_ok):
+                reach = (k * impulse[0] / width[1], k * impulse[2] / width[0])
+                raise ValueError(
+                    f"pulse peak range {peak!r} N leaves no width in {width!r} s for some impulse in "
+                    f"{impulse[0]!r}-{impulse[2]!r} N s: {self.shape} pulses of these impulses and "
+                    f"widths peak at {reach[0]:.4g}-{reach[1]:.4g} N (set the peak range to None or wider)"
+                )
         if self.interval[0] < self.duration[1]:
             raise ValueError(
                 f"pulse interval low ({self.interval[0]} s) must be at least the longest pulse "
-                f"duration ({self.duration[1]} s) so that pulses do not overlap"
+                f"duration ({self.duration[1]:.6g} s) so that pulses do not overlap"
             )
+
+    @property
+    def code(self) -> int:
+        """The shape's code."""
+        return SHAPES.index(self.shape)
+
+    @property
+    def duration(self) -> tuple[float, float]:
+        """Range of the pulse durations [s]: the widths over :data:`SHAPE_WIDTH`."""
+        f = SHAPE_WIDTH[self.code]
+        return self.width[0] / f, self.width[1] / f
+
+    @property
+    def peak_factor(self) -> float:
+        """``|peak| = peak_factor * |J| / width`` [1]: ``SHAPE_WIDTH / SHAPE_AREA`` of the shape."""
+        return SHAPE_WIDTH[self.code] / SHAPE_AREA[self.code]
+
+    @property
+    def impulse_mean(self) -> float:
+        """Mean of ``|J|`` [N s]."""
+        return sum(self.impulse) / 3.0
+
+
+def _triangular(u: float, lo: float, mode: float, hi: float) -> float:
+    """The inverse distribution function of the triangular distribution at ``u``."""
+    if hi == lo:
+        return lo
+    if u * (hi - lo) < mode - lo:
+        return lo + math.sqrt(u * (hi - lo) * (mode - lo))
+    return hi - math.sqrt((1.0 - u) * (hi - lo) * (hi - mode))
 
 
 def draw_pulse(rng: np.random.Generator, previous_start: float, dist: PulseDistribution) -> Pulse:
     """Draw the pulse after one that started at ``previous_start`` [s] (0 for the first).
 
-    Draws four uniforms ``u = rng.random(4)``: the interval, the duration, the peak magnitude,
-    and the sign (``+`` if ``u[3] < 0.5``).
+    Draws four uniforms ``u = rng.random(4)``: the interval, the impulse magnitude (by the
+    triangular distribution's inverse), the width in its window, and the sign (``+`` if
+    ``u[3] < 0.5``).
     """
     u0, u1, u2, u3 = rng.random(4).tolist()
     interval = dist.interval[0] + (dist.interval[1] - dist.interval[0]) * u0
-    duration = dist.duration[0] + (dist.duration[1] - dist.duration[0]) * u1
-    magnitude = dist.peak[0] + (dist.peak[1] - dist.peak[0]) * u2
-    return Pulse(previous_start + interval, duration, magnitude if u3 < 0.5 else -magnitude)
+    impulse = _triangular(u1, *dist.impulse)
+    lo, hi = dist.width
+    if dist.peak is not None:
+        k = dist.peak_factor
+        lo, hi = max(lo, k * impulse / dist.peak[1]), min(hi, k * impulse / dist.peak[0])
+    width = lo + (hi - lo) * u2
+    code = dist.code
+    duration = width / SHAPE_WIDTH[code]
+    magnitude = impulse / (duration * SHAPE_AREA[code])
+    return Pulse(previous_start + interval, duration, magnitude if u3 < 0.5 else -magnitude, code)
 
 
 def draw_schedule(rng: np.random.Generator, horizon: float, dist: PulseDistribution | None = None) -> NDArray:
@@ -128,58 +329,107 @@ def draw_schedule(rng: np.random.Generator, horizon: float, dist: PulseDistribut
 
     Returns
     -------
-    ndarray, shape (P, 3)
-        rows ``(start [s], duration [s], peak [N])``
+    ndarray, shape (P, 4)
+        rows ``(start [s], duration [s], peak [N], shape code)``
     """
     dist = PulseDistribution() if dist is None else dist
     pulses, start = [], 0.0
     while True:
         pulse = draw_pulse(rng, start, dist)
         if pulse.start >= horizon:
-            return np.array(pulses, dtype=float).reshape(-1, 3)
+            return np.array(pulses, dtype=float).reshape(-1, 4)
         pulses.append(pulse)
         start = pulse.start
 
 
+_FORMS = "(start_s, duration_s, peak_N[, shape]) or {'start', 'duration', 'peak' or 'impulse'[, 'shape']}"
+
+
+def _pulse_row(i: int, p: object) -> NDArray:
+    if isinstance(p, Mapping):
+        keys = set(p)
+        allowed = {"start", "duration", "peak", "impulse", "shape"}
+        if not keys <= allowed or not {"start", "duration"} <= keys or len(keys & {"peak", "impulse"}) != 1:
+            raise ValueError(
+                f"pulse {i} as a dict needs 'start', 'duration', exactly one of 'peak' or 'impulse', and "
+                f"optionally 'shape'; got keys {sorted(map(str, keys))}"
+            )
+        code = shape_code(p.get("shape", "half_sine"))
+        fields = [p["start"], p["duration"], p.get("peak", p.get("impulse"))]
+    else:
+        if isinstance(p, str | bytes):
+            raise ValueError(f"pulse {i} must be {_FORMS}, got {p!r}")
+        try:
+            fields = list(p)  # type: ignore[call-overload]
+        except TypeError:
+            raise ValueError(f"pulse {i} must be {_FORMS}, got {p!r}") from None
+        if len(fields) not in (3, 4):
+            raise ValueError(
+                f"pulse {i} must be a triple (start_s, duration_s, peak_N) or {_FORMS}, got {p!r}"
+            )
+        code = shape_code(fields[3]) if len(fields) == 4 else 0
+        fields = fields[:3]
+    try:
+        row = np.array([*fields, code], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"pulse {i} must be {_FORMS} numbers, got {p!r}") from None
+    if row.shape != (4,) or not np.all(np.isfinite(row)):
+        raise ValueError(f"pulse {i} must be finite numbers, got {p!r}")
+    start, duration, value = (float(x) for x in row[:3])
+    if start < 0:
+        raise ValueError(f"pulse {i} starts before the reset (start_s = {start!r} < 0)")
+    if duration <= 0:
+        raise ValueError(f"pulse {i} needs a positive duration_s, got {duration!r}")
+    if duration > MAX_PULSE_DURATION:
+        raise ValueError(
+            f"pulse {i} lasts {duration!r} s, longer than the longest pulse {MAX_PULSE_DURATION} s "
+            "(a sustained push is not a pulse)"
+        )
+    if isinstance(p, Mapping) and "impulse" in p:
+        if value == 0:
+            raise ValueError(
+                f"pulse {i} needs a non-zero impulse [N s] (its sign is the direction), got {value!r}"
+            )
+        row[2] = value / (duration * SHAPE_AREA[code])
+    return row
+
+
 def validate_pulses(pulses: object) -> NDArray:
-    """Check a pulse schedule and return it as an array of shape (P, 3).
+    """Check a pulse schedule and return it as an array of rows ``(start, duration, peak, shape)``.
+
+    Returns
+    -------
+    ndarray, shape (P, 4)
 
     Raises
     ------
     ValueError
-        naming the pulse, if it is not a triple of finite numbers, ``start < 0``,
-        ``duration <= 0``, or the schedule is not sorted by start without overlaps.
+        naming the pulse, if it is not one of the forms of the module docstring, not finite,
+        ``start < 0``, ``duration <= 0`` or above :data:`MAX_PULSE_DURATION`, a zero impulse, an
+        unknown shape, or the schedule is not sorted by start without overlaps.
     """
-    if isinstance(pulses, str | bytes) or not isinstance(pulses, Sequence | np.ndarray):
-        raise ValueError(
-            f"pulses must be a sequence of (start_s, duration_s, peak_N) triples, got {pulses!r}"
-        )
-    rows = []
+    if isinstance(pulses, str | bytes | Mapping) or not isinstance(pulses, Sequence | np.ndarray):
+        raise ValueError(f"pulses must be a sequence of pulses {_FORMS}, got {pulses!r}")
+    rows: list[NDArray] = []
     for i, p in enumerate(pulses):
-        try:
-            row = np.asarray(p, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"pulse {i} must be (start_s, duration_s, peak_N) numbers, got {p!r}") from None
-        if row.shape != (3,):
-            raise ValueError(f"pulse {i} must be a triple (start_s, duration_s, peak_N), got {p!r}")
-        if not np.all(np.isfinite(row)):
-            raise ValueError(f"pulse {i} must be finite, got {p!r}")
-        start, duration, _ = row
-        if start < 0:
-            raise ValueError(f"pulse {i} starts before the reset (start_s = {start!r} < 0)")
-        if duration <= 0:
-            raise ValueError(f"pulse {i} needs a positive duration_s, got {duration!r}")
+        row = _pulse_row(i, p)
+        start = float(row[0])
         if rows and start < rows[-1][0] + rows[-1][1]:
             raise ValueError(
                 f"pulse {i} (start {start!r} s) overlaps or precedes pulse {i - 1}, which ends at "
-                f"{rows[-1][0] + rows[-1][1]!r} s: pulses must be sorted by start and not overlap"
+                f"{float(rows[-1][0] + rows[-1][1])!r} s: pulses must be sorted by start and not overlap"
             )
         rows.append(row)
-    return np.array(rows, dtype=float).reshape(-1, 3)
+    return np.array(rows, dtype=float).reshape(-1, 4)
 
 
 def _first_midpoint_at_or_after(time: float, h: float) -> int:
-    """Smallest k >= 0 with (k + 1/2) h >= time, in the floating point of :func:`sample_pulse`."""
+    """Smallest k >= 0 with (k + 1/2) h >= time, in the floating point of :func:`sample_pulse`.
+
+    :data:`NO_PULSE` for a time beyond 2**52 steps, where steps are no longer exact floats.
+    """
+    if time / h > 2.0**52:
+        return NO_PULSE
     k = max(0, math.ceil(time / h - 0.5))
     while k > 0 and (k - 1 + 0.5) * h >= time:
         k -= 1
@@ -191,18 +441,24 @@ def _first_midpoint_at_or_after(time: float, h: float) -> int:
 def pulse_steps(start: float, duration: float, physics_dt: float) -> tuple[int, int]:
     """The physics steps ``k0 <= k < k_end`` whose midpoints ``(k + 1/2) h`` lie in the pulse."""
     k0 = _first_midpoint_at_or_after(start, physics_dt)
+    if k0 == NO_PULSE:
+        return NO_PULSE, NO_PULSE
     return k0, max(k0, _first_midpoint_at_or_after(start + duration, physics_dt))
 
 
 def pulse_values(
-    start: float, duration: float, peak: float, k0: int, k_end: int, physics_dt: float
+    start: float, duration: float, peak: float, k0: int, k_end: int, physics_dt: float, shape: int = 0
 ) -> NDArray:
-    """The half sine at the midpoints of steps ``k0 .. k_end - 1`` [N], shape (k_end - k0,)."""
+    """The pulse at the midpoints of steps ``k0 .. k_end - 1`` [N], shape (k_end - k0,)."""
     tm = (np.arange(k0, k_end) + 0.5) * physics_dt
-    return peak * np.sin(np.pi * ((tm - start) / duration))
+    if shape == 0:
+        return peak * np.sin(np.pi * ((tm - start) / duration))
+    return peak * _unit_shape(int(shape), (tm - start) / duration)
 
 
-def sample_pulse(start: float, duration: float, peak: float, physics_dt: float) -> tuple[int, NDArray]:
+def sample_pulse(
+    start: float, duration: float, peak: float, physics_dt: float, shape: int = 0
+) -> tuple[int, NDArray]:
     """The held force samples of one pulse: its midpoint values on the physics grid.
 
     Parameters
@@ -213,6 +469,8 @@ def sample_pulse(start: float, duration: float, peak: float, physics_dt: float) 
         [N]
     physics_dt : float
         physics step ``h`` [s]
+    shape : int
+        the shape's code (0 half sine, 1 measured)
 
     Returns
     -------
@@ -225,14 +483,14 @@ def sample_pulse(start: float, duration: float, peak: float, physics_dt: float) 
     k0, k_end = pulse_steps(start, duration, physics_dt)
     if k_end == k0:
         return NO_PULSE, np.zeros(0)
-    return k0, pulse_values(start, duration, peak, k0, k_end, physics_dt)
+    return k0, pulse_values(start, duration, peak, k0, k_end, physics_dt, int(shape))
 
 
 def sampled_force(pulses: ArrayLike, num_samples: int, physics_dt: float) -> NDArray:
     """The held force ``w[k]`` [N], shape (num_samples,), that the env applies for a schedule."""
     w = np.zeros(int(num_samples))
-    for start, duration, peak in validate_pulses(pulses):
-        k0, values = sample_pulse(start, duration, peak, physics_dt)
+    for start, duration, peak, shape in validate_pulses(pulses):
+        k0, values = sample_pulse(start, duration, peak, physics_dt, int(shape))
         if k0 < num_samples:
             n = min(len(values), num_samples - k0)
             w[k0 : k0 + n] = values[:n]
@@ -240,12 +498,17 @@ def sampled_force(pulses: ArrayLike, num_samples: int, physics_dt: float) -> NDA
 
 
 def pulse_force(t: ArrayLike, pulses: ArrayLike) -> NDArray:
-    """The continuous-time half-sine force ``w(t)`` [N] of a schedule at times ``t`` [s]."""
+    """The continuous-time force ``w(t)`` [N] of a schedule at times ``t`` [s]."""
     t = np.asarray(t, dtype=float)
     w = np.zeros(t.shape)
-    for start, duration, peak in validate_pulses(pulses):
+    for start, duration, peak, shape in validate_pulses(pulses):
         inside = (t >= start) & (t < start + duration)
-        w = np.where(inside, peak * np.sin(np.pi * ((t - start) / duration)), w)
+        s = np.where(inside, (t - start) / duration, 0.5)
+        if shape == 0:
+            value = peak * np.sin(np.pi * ((t - start) / duration))
+        else:
+            value = peak * _unit_shape(int(shape), s)
+        w = np.where(inside, value, w)
     return w
 
 
@@ -266,7 +529,7 @@ class PulseTrack:
 
     Parameters
     ----------
-    source : PulseDistribution or ndarray, shape (P, 3)
+    source : PulseDistribution or ndarray, shape (P, 4)
         random pulses, or a fixed (validated) schedule
     physics_dt : float
         [s]
@@ -290,7 +553,10 @@ class PulseTrack:
             self._dist, self._fixed = source, None
             self.k0 = self.k_end = self.first_step(source, h)
         else:
-            self._dist, self._fixed = None, [Pulse(*p) for p in np.asarray(source).tolist()]
+            self._dist, self._fixed = (
+                None,
+                [Pulse(p[0], p[1], p[2], int(p[3])) for p in np.asarray(source).reshape(-1, 4).tolist()],
+            )
             self.k0 = self.k_end = NO_PULSE
             self.advance(None)
 
@@ -326,5 +592,7 @@ class PulseTrack:
             return np.zeros(0)
         if self._values is None:
             p = self.pulses[-1]
-            self._values = pulse_values(p.start, p.duration, p.peak, self.k0, self.k_end, self.physics_dt)
+            self._values = pulse_values(
+                p.start, p.duration, p.peak, self.k0, self.k_end, self.physics_dt, p.shape
+            )
         return self._values

@@ -17,6 +17,13 @@ With the default weights a step on the belt pays at least ``dt * (1 - 0.5 - 0.1 
 > 0 for ``|psi| < 0.89 rad``, so staying up and on the belt always beats falling, and the
 rider that does it near the centre with little torque is paid most (at most 1 per second).
 
+**Validity of the linear model** (:func:`beyond_linear`): the env integrates the linearised
+Whipple equations, which hold for small angles. A step's state is *beyond the linear range*
+when ``|phi|``, ``|delta|`` or ``|psi|`` exceeds :data:`LINEAR_RANGE` = 0.35 rad (20 deg), where
+the small-angle terms of the exact kinematics and dynamics are 2-4 % off (``sin`` 2.0 %, ``tan``
+4.2 %, ``1 - cos`` against ``x**2 / 2`` 1.0 %); the heading enters through ``y_P' = v sin psi``
+(linearised ``v psi``). Being beyond it ends nothing: the envs report it in ``info``.
+
 The functions use ``*``, ``+`` and ``abs`` only, so they work on floats (single env) and on
 arrays of shape (N,) (batched env) and give identical bits for identical inputs.
 """
@@ -25,12 +32,22 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["REWARD_TERMS", "DEFAULT_WEIGHTS", "reward_terms", "weighted_reward", "episode_end"]
+__all__ = [
+    "REWARD_TERMS",
+    "DEFAULT_WEIGHTS",
+    "LINEAR_RANGE",
+    "reward_terms",
+    "weighted_reward",
+    "episode_end",
+    "beyond_linear",
+]
 
 #: Names of the reward terms, also the names of their weight arguments.
 REWARD_TERMS = ("alive_reward", "lateral_reward", "heading_reward", "effort_reward")
 #: Default weight of each term.
 DEFAULT_WEIGHTS = {"alive_reward": 1.0, "lateral_reward": 0.5, "heading_reward": 0.5, "effort_reward": 0.1}
+#: Largest |phi|, |delta|, |psi| [rad] within which the linear model is taken as valid.
+LINEAR_RANGE = 0.35
 
 
 def reward_terms(
@@ -93,3 +110,8 @@ def episode_end(
     off_belt = (abs(y_P) > half) | (abs(y_Q) > half)
     terminated = (fallen | off_belt) if terminate_off_belt else fallen
     return terminated, fallen, off_belt
+
+
+def beyond_linear(phi: Any, delta: Any, psi: Any) -> Any:
+    """Whether ``|phi|``, ``|delta|`` or ``|psi|`` [rad] exceeds :data:`LINEAR_RANGE` (bool or array)."""
+    return (abs(phi) > LINEAR_RANGE) | (abs(delta) > LINEAR_RANGE) | (abs(psi) > LINEAR_RANGE)

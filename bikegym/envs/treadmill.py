@@ -29,7 +29,7 @@ from .config import (
 from .dynamics import ModelCache, front_contact, transition
 from .physics import NonlinearSingle
 from .render import HumanViewer, render_frame
-from .rewards import episode_end, reward_terms, weighted_reward
+from .rewards import beyond_linear, episode_end, reward_terms, weighted_reward
 
 __all__ = ["TreadmillEnv", "check_action"]
 
@@ -148,19 +148,27 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Perturbations
 
-    Half-sine pulses of the seat-post force (:mod:`bikegym.envs.perturbations`), by default
-    drawn from ``np_random``: peak 150-280 N of random sign, 0.15-0.25 s long, one every
-    5-10 s (``pulse_peak``, ``pulse_duration``, ``pulse_interval``), each drawn when the
-    episode reaches it. ``pulses=None`` switches
-    them off and a list of ``(start_s, duration_s, peak_N)`` fixes them for every episode;
-    ``reset(options={"pulses": [...]})`` fixes them for one episode (``[]``: none).
+    Pulses of the seat-post force (:mod:`bikegym.envs.perturbations`), by default drawn from
+    ``np_random`` as calibrated to the measured run 105: the measured-like shape (a spike on a
+    decaying plateau, ``pulse_shape``), an impulse of 16.1-24.4 N s (triangular, mean
+    19.5 N s, ``pulse_impulse``) of random sign, 0.21-0.29 s wide above 5 % of the peak
+    (``pulse_width``) and peaking at 160-275 N (``pulse_peak``), one every 5.7-10.3 s
+    (``pulse_interval``), each drawn when the episode reaches it. ``pulses=None`` switches
+    them off and a list of pulses fixes them for every episode: ``(start_s, duration_s,
+    peak_N)`` is a half sine, ``(start_s, duration_s, peak_N, shape)`` or ``{"start": ...,
+    "duration": ..., "impulse": ..., "shape": "measured"}`` another shape or a pulse given by
+    its impulse; ``reset(options={"pulses": [...]})`` fixes them for one episode (``[]``: none).
 
     ## Info
 
     After ``step``: the true state by name (``phi, delta, phi_dot, delta_dot, psi, y_P,
     y_Q``), ``v`` [m/s], ``t`` [s since reset], ``w`` (the seat-post force [N], mean over the
     step), ``T_delta`` (the applied torque [N m]), ``action_clipped`` [N m], ``fallen``,
-    ``off_belt`` (bools) and ``reward_terms`` (dict). After ``reset``: the state, ``v`` and ``t``.
+    ``off_belt``, ``beyond_linear`` (this step's ``|phi|``, ``|delta|`` or ``|psi|`` is above
+    0.35 rad, beyond the linear model's validity range, ``bikegym.envs.rewards.LINEAR_RANGE``),
+    ``left_linear_range`` (it was at some step of this episode) (bools) and ``reward_terms``
+    (dict). After ``reset``: the state, ``v`` and ``t``. The log's metadata has
+    ``left_linear_range`` too.
 
     ## Arguments
 
@@ -178,7 +186,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         max_roll=math.radians(45),  # fall threshold [rad]
         terminate_off_belt=True,
         pulses="random",            # "random", None, or [(start_s, duration_s, peak_N), ...]
-        pulse_peak=(150.0, 280.0), pulse_duration=(0.15, 0.25), pulse_interval=(5.0, 10.0),
+        pulse_shape="measured",     # or "half_sine" (then pulse_peak=None: see docs/environment.md)
+        pulse_impulse=(16.1, 18.1, 24.4), pulse_width=(0.21, 0.29), pulse_peak=(160.0, 275.0),
+        pulse_interval=(5.7, 10.3),
         initial_noise=0.0, obs_noise=0.0,
         alive_reward=1.0, lateral_reward=0.5, heading_reward=0.5, effort_reward=0.1,
         record=False,               # keep the 200 Hz RunLog of the episode: env.unwrapped.run_log()
@@ -206,7 +216,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ``dt`` (control period [s]), ``physics_dt`` (0.005 s), ``bicycle``, ``config`` (the
     validated settings), ``v`` (this episode's speed [m/s]), ``state`` (the six states, a copy),
-    ``t`` (time since reset [s]), ``pulses`` (the episode's pulses drawn so far, shape (P, 3)),
+    ``t`` (time since reset [s]), ``pulses`` (the episode's pulses drawn so far, rows
+    ``(start_s, duration_s, peak_N, shape code)``, shape (P, 4)),
     ``model()`` (this episode's ``(Ad, Bd_T, Bd_w)``), ``record`` (may be switched before a reset).
 
     ## Logging
@@ -308,6 +319,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._noise_i = 0
         self._rows: list[tuple] = []
         self._w_last, self._T_last = 0.0, 0.0
+        self._left_linear = False
         self._last_frame_t = -math.inf
         obs = self._observe()
         info = self._state_info()
@@ -364,6 +376,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )
         terms = reward_terms(terminated, y_P, y_Q, psi, T, cfg.belt_width, bound)
         reward = weighted_reward(terms, self._weights, cfg.dt)
+        beyond = beyond_linear(phi, x[1], psi)
+        self._left_linear = self._left_linear | beyond
         obs = self._observe(y_Q)
         info = self._state_info(y_Q)
         info["w"] = self._w_last
@@ -371,6 +385,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info["action_clipped"] = T - requested
         info["fallen"] = fallen
         info["off_belt"] = off_belt
+        info["beyond_linear"] = beyond
+        info["left_linear_range"] = self._left_linear
         info["reward_terms"] = terms
         if self.render_mode == "human" and k * self.physics_dt - self._last_frame_t >= 1.0 / HUMAN_FPS:
             self.render()
@@ -417,8 +433,11 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     @property
     def pulses(self) -> NDArray:
-        """The pulses drawn (or loaded) so far this episode, the next one included, shape (P, 3)."""
-        return np.array(self._track.pulses, dtype=float).reshape(-1, 3)
+        """The pulses drawn (or loaded) so far this episode, the next one included, shape (P, 4).
+
+        Rows ``(start_s, duration_s, peak_N, shape code)`` (0 half sine, 1 measured).
+        """
+        return np.array(self._track.pulses, dtype=float).reshape(-1, 4)
 
     def model(self) -> tuple[NDArray, NDArray, NDArray]:
         """This episode's ``(Ad, Bd_T, Bd_w)`` (see :func:`bikegym.envs.discrete_model`)."""
@@ -452,6 +471,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "belt_width": cfg.belt_width,
             "max_torque": cfg.max_torque,
             "pulses": [list(p) for p in self._track.pulses if p.start < end],
+            "left_linear_range": bool(self._left_linear),
         }
         meta.update(metadata)
         columns = {

@@ -33,7 +33,7 @@ from .dynamics import BatchModel, ModelCache, front_contact, transition_batch
 from .perturbations import PulseDistribution, PulseTrack, validate_pulses
 from .physics import NonlinearBatch
 from .render import render_frame
-from .rewards import episode_end, reward_terms, weighted_reward
+from .rewards import beyond_linear, episode_end, reward_terms, weighted_reward
 
 __all__ = ["TreadmillVectorEnv"]
 
@@ -57,7 +57,7 @@ def _is_schedule(value: object) -> bool:
         return value.ndim == 2 or (value.ndim == 1 and value.size == 0)
     if isinstance(value, str) or not isinstance(value, Sequence):
         return False
-    return all(isinstance(p, Sequence | np.ndarray) and not isinstance(p, str) for p in value)
+    return all(isinstance(p, Sequence | np.ndarray | Mapping) and not isinstance(p, str) for p in value)
 
 
 def _fill(out: dict, values: Mapping[str, Any], mask: NDArray, off: NDArray | None, in_place: bool) -> None:
@@ -224,6 +224,7 @@ class TreadmillVectorEnv(VectorEnv):
         self._T_last = np.zeros(n)
         self._obs = np.zeros((n, len(OBS_NAMES)), dtype=np.float32)
         self._done = np.zeros(n, dtype=bool)
+        self._left_linear = np.zeros(n, dtype=bool)  # left the linear range this episode
         self._all = np.arange(n)
         self._every = np.ones(n, dtype=bool)  # the info mask of entries that every sub-env has
         self._every.setflags(write=False)
@@ -312,7 +313,7 @@ class TreadmillVectorEnv(VectorEnv):
             return None
         value = opts["pulses"]
         if value is None:
-            return [np.zeros((0, 3))] * self.num_envs
+            return [np.zeros((0, 4))] * self.num_envs
         per_env = (
             isinstance(value, Sequence)
             and not isinstance(value, str)
@@ -395,6 +396,9 @@ class TreadmillVectorEnv(VectorEnv):
         else:
             x0 = np.zeros((len(index), 6))
         self._steps[idx] = 0
+        left = self._left_linear.copy()  # (handed out in info: never written into)
+        left[idx] = False
+        self._left_linear = left
         if write_state:
             x = self._x.copy()
             x[:, idx] = x0.T
@@ -489,7 +493,11 @@ class TreadmillVectorEnv(VectorEnv):
         terms = reward_terms(terminated, y_P, y_Q, psi, T, cfg.belt_width, bound)
         reward = weighted_reward(terms, cfg.weights, cfg.dt)
         action_clipped = T - requested
+        beyond = beyond_linear(phi, delta, psi)
+        left = self._left_linear | beyond
         if any_waiting:  # a reset sub-env's step: reward 0, no flags, no step info
+            beyond[resetting] = False
+            left[resetting] = False
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
@@ -500,9 +508,12 @@ class TreadmillVectorEnv(VectorEnv):
             "action_clipped": action_clipped,
             "fallen": fallen,
             "off_belt": off_belt,
+            "beyond_linear": beyond,
+            "left_linear_range": left,
             "reward_terms": terms,
         }  # fresh arrays: _batch zeroes the reset sub-envs' entries in place
         done = terminated | truncated
+        self._left_linear = left  # a new array each step; a reset replaces it by a copy
         if mode == AutoresetMode.SAME_STEP and done.any():
             ended = np.flatnonzero(done)
             final_obs = np.full(self.num_envs, None, dtype=object)
@@ -643,9 +654,9 @@ class TreadmillVectorEnv(VectorEnv):
         return (self._G - self._origin) * self.physics_dt
 
     def pulses(self, i: int) -> NDArray:
-        """The pulses that sub-env ``i`` met so far this episode, shape (P, 3)."""
+        """The pulses that sub-env ``i`` met so far this episode, shape (P, 4) (as ``TreadmillEnv.pulses``)."""
         track = self._tracks[i]
-        return np.array([] if track is None else track.pulses, dtype=float).reshape(-1, 3)
+        return np.array([] if track is None else track.pulses, dtype=float).reshape(-1, 4)
 
     # -- rendering --------------------------------------------------------------------------------
     def render(self) -> tuple[NDArray[np.uint8], ...] | None:
