@@ -31,12 +31,14 @@ def _sections() -> list[Callable[[Context], Section]]:
     from .identification_section import identification_section
     from .lqr_section import lqr_section
     from .riders_section import riders_section
+    from .run105_section import run105_section
 
     return [
         bicycle_section,
         riders_section,
         lqr_section,
         identification_section,
+        run105_section,
         compare_section,
         filmstrip_section,
     ]
