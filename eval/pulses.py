@@ -74,7 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ours, theirs = pulse_statistics(*simulated), pulse_statistics(measured)
     count = sum(len(r) for r in simulated)
     units = {"impulse": "N s", "width": "s", "peak": "N", "interval": "s"}
-    head = f"{'':16}{'run 105 (' + str(len(measured)) + ' pulses)':>30}{'env (' + str(count) + ' pulses)':>30}"
+    head = (
+        f"{'':16}{'run 105 (' + str(len(measured)) + ' pulses)':>30}{'env (' + str(count) + ' pulses)':>30}"
+    )
     print(
         f"pulse statistics, min / mean / max; env: {args.shape} shape, seeds {args.seed}-{args.seed + args.episodes - 1}"
     )

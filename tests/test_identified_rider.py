@@ -258,10 +258,10 @@ def test_without_a_rider_the_bicycle_falls():
 
 @pytest.mark.slow
 def test_paper_riders_sweep_and_belt():
-    """Full sweep (15 runs x 10 seeds x 60 s): no falls for the identified and LQR riders, and with
-    the outer loop the rear wheel stays on the 1 m belt in >= 95 % of episodes at every speed.
-    Numbers are in docs/riders.md."""
-    ns = 10
+    """Full sweep (15 runs x 20 seeds x 60 s, the calibrated default pulses): no falls for the
+    identified and LQR riders, and with the outer loop both wheel contacts stay on the 1 m belt in
+    >= 95 % of episodes at every speed (issue 11 §5, linear model). Numbers are in docs/riders.md."""
+    ns = 20
     ids = list(paper.RUN_IDS)
     speeds = np.repeat(SPEEDS, ns)
     seeds = np.tile(np.arange(ns), len(ids)) + 1000
@@ -286,10 +286,10 @@ def test_paper_riders_sweep_and_belt():
         env_kwargs=RIDE_ON_OFF_BELT,
     )
     assert not outer.fallen.any()
-    rear = outer.on_belt(0.5, "rear").reshape(len(ids), ns).mean(axis=1)
-    assert np.all(rear >= 0.95), dict(zip(ids, rear, strict=True))
+    both = outer.on_belt(0.5, "both").reshape(len(ids), ns).mean(axis=1)
+    assert np.all(both >= 0.95), dict(zip(ids, both, strict=True))
     # without the outer loop the riders drift off (the paper's riders have no position feedback)
-    assert plain.on_belt(0.5, "rear").mean() < 0.9
+    assert plain.on_belt(0.5, "both").mean() < 0.9
 
 
 @pytest.mark.rl

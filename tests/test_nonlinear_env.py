@@ -17,7 +17,7 @@ from bikegym.envs import TreadmillEnv, TreadmillVectorEnv
 from riders import IdentifiedRider
 
 ENV_ID = "bikegym/Treadmill-v0"
-BUSY = dict(speed=(2.0, 7.0), dt=0.02, pulse_interval=(0.3, 0.6), initial_noise=0.01, obs_noise=0.01)
+BUSY = dict(speed=(2.0, 7.0), dt=0.02, pulse_interval=(0.35, 0.65), initial_noise=0.01, obs_noise=0.01)
 STATE_KEYS = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "w", "T_delta")
 
 

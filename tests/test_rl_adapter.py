@@ -242,7 +242,7 @@ def test_adapter_passes_sb3_vecenv_checks(sb3):
         episodes += sum("episode" in info for info in infos)  # VecMonitor saw the episode ends
     assert episodes >= 6
     assert venv.get_attr("dt") == [0.02] * 6
-    assert venv.env_method("pulses", 0, indices=[0, 1])[0].shape[1] == 3
+    assert venv.env_method("pulses", 0, indices=[0, 1])[0].shape[1] == 4  # (start, duration, peak, shape)
     assert venv.env_is_wrapped(gym.Wrapper) == [False] * 6
     assert sb3.Adapter(ScaledAction(vector_env(2), 10.0)).env_is_wrapped(ScaledAction) == [True, True]
     with pytest.raises(ValueError, match="all sub-envs"):

@@ -376,7 +376,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )
         terms = reward_terms(terminated, y_P, y_Q, psi, T, cfg.belt_width, bound)
         reward = weighted_reward(terms, self._weights, cfg.dt)
-        beyond = beyond_linear(phi, x[1], psi)
+        beyond = beyond_linear(x[0], x[1], psi)
         self._left_linear = self._left_linear | beyond
         obs = self._observe(y_Q)
         info = self._state_info(y_Q)

@@ -493,7 +493,7 @@ class TreadmillVectorEnv(VectorEnv):
         terms = reward_terms(terminated, y_P, y_Q, psi, T, cfg.belt_width, bound)
         reward = weighted_reward(terms, cfg.weights, cfg.dt)
         action_clipped = T - requested
-        beyond = beyond_linear(phi, delta, psi)
+        beyond = beyond_linear(x[0], delta, psi)
         left = self._left_linear | beyond
         if any_waiting:  # a reset sub-env's step: reward 0, no flags, no step info
             beyond[resetting] = False

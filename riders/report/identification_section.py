@@ -358,7 +358,8 @@ def identification_section(ctx: Context) -> Section:
     body = f"""
 **What was computed.** The paper's perturbation experiment was simulated in the treadmill env with
 riders whose gains are known, and the paper's identification was re-run on the logs. Each run:
-{duration:g} s at 200 Hz, the env's random seat-post pulses (150-280 N, 0.15-0.25 s, every 5-10 s),
+{duration:g} s at 200 Hz, the env's random seat-post pulses (calibrated to the measured run 105: 16.1-24.4 N s, peaks
+160-275 N, every 5.7-10.3 s),
 off-belt termination off, and a rider remnant (white noise shaped like `G_nm`, 2nd-order low pass
 at 2.17 Hz, added to the rider's torque) whose level is calibrated per run so that the FIR VAF on
 steer is about 70 % (the paper's data: 60-80 %). Identification (`riders.identification.identify`):

@@ -22,8 +22,8 @@ def identify_run105(progress: bool = False) -> dict[str, Any]:
     from bikegym import Bicycle
     from bikegym.data import run105_path
 
-    from ..closed_loop import closed_loop_eigenvalues
     from ..identification import identify
+    from ..loop import closed_loop_eigenvalues
 
     result = identify(run105_path(), progress=progress)
     reduced = result.reduced
