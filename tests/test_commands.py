@@ -24,6 +24,7 @@ WRAPPERS = {
     "eval/nonlinear.py": "bikegym-nonlinear",
     "eval/humanlike_study.py": "bikegym-humanlike-study",
     "train/tune.py": "bikegym-tune-ppo",
+    "eval/pulses.py": "bikegym-pulses",
 }
 
 

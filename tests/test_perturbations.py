@@ -364,19 +364,9 @@ def test_fixed_schedules_of_every_form_reach_both_envs_alike():
     assert_array_equal(np.array(ws), log["w"])
 
 
-def _pulses_command():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "eval" / "pulses.py"
-    spec = importlib.util.spec_from_file_location("eval_pulses", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_pulses_command_prints_both_sides(capsys):
-    main = _pulses_command().main
+    from riders.cli.pulses import main
+
     assert main(["--episodes", "2", "--duration", "30", "--seed", "4"]) == 0
     out = capsys.readouterr().out
     lines = {line.split("[")[0].strip(): line for line in out.splitlines()}
@@ -385,4 +375,4 @@ def test_pulses_command_prints_both_sides(capsys):
     assert_allclose(impulse[:3], (16.1, 19.5, 24.4), atol=0.05)  # run 105
     assert 16.0 <= impulse[3] <= impulse[4] <= impulse[5] <= 24.5  # the env's
     assert main(["--duration", "-1"]) == 2
-    assert "duration must be positive" in capsys.readouterr().err
+    assert "duration must be a positive" in capsys.readouterr().err

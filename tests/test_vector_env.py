@@ -334,8 +334,8 @@ def test_model_cache_returns_the_discrete_model_of_each_speed_in_order():
 )
 def test_a_refused_reset_leaves_every_sub_env_as_it_was(reset_kwargs, error, message):
     envs, twin = (
-        TreadmillVectorEnv(3, pulse_interval=(0.3, 0.5)),
-        TreadmillVectorEnv(3, pulse_interval=(0.3, 0.5)),
+        TreadmillVectorEnv(3, pulse_interval=(0.35, 0.55)),
+        TreadmillVectorEnv(3, pulse_interval=(0.35, 0.55)),
     )
     actions = np.full((3, 1), 0.5, dtype=np.float32)
     for e in (envs, twin):
