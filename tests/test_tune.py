@@ -183,6 +183,7 @@ def test_an_unwritable_storage_is_named(tmp_path):
         ("unwritable storage", "storage .* cannot be written"),
         ("no file", "search space file .* does not exist"),
         ("no eval", "eval.freq"),
+        ("not a journal", "storage .* is not an Optuna journal file"),
     ],
 )
 def test_the_command_exits_2_naming_the_problem(tmp_path, capsys, case, message):
@@ -198,6 +199,8 @@ def test_the_command_exits_2_naming_the_problem(tmp_path, capsys, case, message)
         storage = tmp_path / "a_file" / "study.log"
     elif case == "no eval":
         overrides.append("eval.freq=0")
+    elif case == "not a journal":
+        storage.write_text("not a journal\n")
     path = write_space(tmp_path / "space.yaml", space)
     if case == "no file":
         path = tmp_path / "nothing.yaml"
@@ -208,7 +211,9 @@ def test_the_command_exits_2_naming_the_problem(tmp_path, capsys, case, message)
     assert err.startswith("error: ") and "Traceback" not in err
     assert re.search(message, err), err
     assert not (tmp_path / "out").exists()  # nothing written before the inputs are checked
-    if case != "unwritable storage":
+    if case == "not a journal":
+        assert storage.read_text() == "not a journal\n"  # left as it was
+    elif case != "unwritable storage":
         assert not storage.exists()
 
 

@@ -334,6 +334,19 @@ def journal_storage(path: str | os.PathLike) -> Any:
         raise StorageError(f"storage {str(path)!r} cannot be written: {exc.strerror or exc}") from None
     if not os.access(path, os.W_OK):  # pragma: no cover - root can write anything
         raise StorageError(f"storage {str(path)!r} is not writable")
+    if existed and path.stat().st_size:
+        # Optuna would append to any file before failing to read it: check that it is a journal
+        with open(path, "rb") as f:
+            first = f.readline()
+        try:
+            record = json.loads(first)
+        except ValueError:
+            record = None
+        if not (isinstance(record, dict) and "op_code" in record):
+            raise StorageError(
+                f"storage {str(path)!r} is not an Optuna journal file (its first line is not a journal "
+                "record); give a new file or the journal of a study"
+            )
     try:
         from optuna.storages.journal import JournalFileBackend
 
@@ -507,14 +520,20 @@ def run_study(
         raise StorageError(f"--out {str(out)!r} is a file: expected a folder")
     store = journal_storage(storage)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        study_name=study_name,
-        storage=store,
-        sampler=make_sampler(seed),
-        pruner=_make_pruner(pruner, config),
-        direction="maximize",
-        load_if_exists=True,
-    )
+    try:
+        study = optuna.create_study(
+            study_name=study_name,
+            storage=store,
+            sampler=make_sampler(seed),
+            pruner=_make_pruner(pruner, config),
+            direction="maximize",
+            load_if_exists=True,
+        )
+    except (ValueError, OSError) as exc:  # a file that is not a journal (JSONDecodeError), a minimising study
+        raise StorageError(
+            f"storage {str(storage)!r} cannot hold the study {study_name!r}: {type(exc).__name__}: {exc} "
+            "(expected an Optuna journal file, with this study maximising survival)"
+        ) from None
     space_json, config_json = _space_record(config, space)
     if "search_space" not in study.user_attrs:
         study.set_user_attr("search_space", space_json)
