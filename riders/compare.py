@@ -17,7 +17,10 @@ the linear riders of the runs are stacked, one per batch row) with the same seed
 perturbation pulses, for every rider. By default the env does not terminate when a wheel leaves
 the belt (``terminate_off_belt=False``), so a rider that drifts off, as the paper's riders without
 a lateral-position loop do, is still measured; the table reports both the *upright* rate (no
-fall) and the *on-belt* rate (no fall and both contacts within the belt throughout).
+fall) and the *on-belt* rate (no fall and both contacts within the belt throughout), and beside
+them the *nonlin* rate: episodes whose state left the linear model's validity range
+(``|phi|``, ``|delta|`` or ``|psi|`` above 0.35 rad at some step, the env's
+``info["beyond_linear"]``), where the linear env's numbers stop being trustworthy.
 
 Statistics per run (true state, over the time ridden): RMS roll, steer and lateral offset
 ``y_P``, RMS and peak steer torque, and the quadratic cost ``x'Qx + u'Ru`` per second with
@@ -89,6 +92,7 @@ COLUMNS = (
     ("rider", "rider", "", "s"),
     ("upright", "upright", "%", ".0f"),
     ("on_belt", "on belt", "%", ".0f"),
+    ("beyond_linear", "nonlin", "%", ".0f"),
     ("rms_phi", "RMS roll", "deg", ".3f"),
     ("rms_delta", "RMS steer", "deg", ".3f"),
     ("rms_y", "RMS y_P", "m", ".3f"),
@@ -370,6 +374,7 @@ def _rider_case(job: tuple[dict[str, Any], str, dict[int, dict[str, Any]]]) -> l
                 "episodes": row["episodes"],
                 "upright": 100.0 * float(np.mean(~result.fallen[m])),
                 "on_belt": 100.0 * float(np.mean(on_belt)),
+                "beyond_linear": 100.0 * float(np.mean(result.beyond_linear[m])),
                 "rms_phi": math.degrees(row["rms_phi"]),
                 "rms_delta": math.degrees(row["rms_delta"]),
                 "rms_y": row["rms_y"],

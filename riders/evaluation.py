@@ -12,7 +12,9 @@ departure and an episode that the env ends because a wheel left the belt is not 
 Statistics per episode, over its control steps until it ended (``steps``):
 
 * ``fallen``, ``off_belt`` (and the first times ``t_fall``, ``t_off_belt`` [s], ``inf`` where
-  not), ``terminated`` (the env ended it), ``survived`` (rode ``duration`` without falling and,
+  not), ``beyond_linear`` (the env's ``info["beyond_linear"]``: ``|phi|``, ``|delta|`` or ``|psi|``
+  above 0.35 rad, beyond the linear model's validity range, at some step; ``t_beyond_linear``
+  the first time), ``terminated`` (the env ended it), ``survived`` (rode ``duration`` without falling and,
   where the env terminates off the belt, without leaving it);
 * RMS roll ``phi`` [rad], steer ``delta`` [rad], rear-contact offset ``y_P`` [m] and applied
   torque [N m]; the largest ``|phi|``, ``|y_P|``, ``|y_Q|`` and ``|T_delta|``;
@@ -70,11 +72,13 @@ _ARRAYS = (
     "survived",
     "fallen",
     "off_belt",
+    "beyond_linear",
     "terminated",
     "time",
     "steps",
     "t_fall",
     "t_off_belt",
+    "t_beyond_linear",
     "rms_phi",
     "rms_delta",
     "rms_y",
@@ -101,14 +105,18 @@ class EvalResult:
         rode ``duration`` without falling (and, where the env terminates there, without leaving the belt)
     fallen, off_belt : ndarray of bool
         the env's ``info["fallen"]`` / ``info["off_belt"]`` at some step ridden
+    beyond_linear : ndarray of bool
+        the env's ``info["beyond_linear"]`` at some step ridden: the state left the linear
+        model's validity range (``bikegym.envs.rewards.LINEAR_RANGE``)
     terminated : ndarray of bool
         the env ended the episode (a fall, or a wheel off the belt with ``terminate_off_belt``)
     time : ndarray
         time ridden [s] (``duration`` if it was not ended)
     steps : ndarray of int
         control steps ridden
-    t_fall, t_off_belt : ndarray
-        first time [s] of the fall / of a contact beyond the belt edge (``inf``: never)
+    t_fall, t_off_belt, t_beyond_linear : ndarray
+        first time [s] of the fall / of a contact beyond the belt edge / of a state beyond the
+        linear range (``inf``: never)
     rms_phi, rms_delta, rms_y, rms_torque : ndarray
         [rad, rad, m (``y_P``), N m (applied)]
     peak_torque : ndarray
@@ -128,11 +136,13 @@ class EvalResult:
     survived: NDArray
     fallen: NDArray
     off_belt: NDArray
+    beyond_linear: NDArray
     terminated: NDArray
     time: NDArray
     steps: NDArray
     t_fall: NDArray
     t_off_belt: NDArray
+    t_beyond_linear: NDArray
     rms_phi: NDArray
     rms_delta: NDArray
     rms_y: NDArray
@@ -203,6 +213,7 @@ class EvalResult:
             "on_belt": float(np.mean(~self.fallen[m] & ~self.off_belt[m])),
             "falls": int(self.fallen[m].sum()),
             "off_belt": int((self.off_belt[m] & ~self.fallen[m]).sum()),
+            "beyond_linear": int(self.beyond_linear[m].sum()),
             "mean_time": float(self.time[m].mean()),
             "rms_phi": pooled(self.rms_phi),
             "rms_delta": pooled(self.rms_delta),
@@ -227,7 +238,10 @@ class EvalResult:
     def from_dict(cls, data: Mapping[str, Any]) -> EvalResult:
         """The inverse of :meth:`to_dict`."""
         kinds: dict[str, Any] = {"seed": np.int64, "steps": np.int64}
-        kinds.update({k: np.bool_ for k in ("survived", "fallen", "off_belt", "terminated")})
+        kinds.update({k: np.bool_ for k in ("survived", "fallen", "off_belt", "beyond_linear", "terminated")})
+        missing = [name for name in _ARRAYS if name not in data]
+        if missing:
+            raise ValueError(f"EvalResult.from_dict: missing {missing} (a result of an older bikegym?)")
         arrays = {name: np.asarray(data[name], dtype=kinds.get(name, np.float64)) for name in _ARRAYS}
         return cls(**arrays, duration=float(data["duration"]), dt=float(data["dt"]), meta=dict(data["meta"]))
 
@@ -362,6 +376,8 @@ def evaluate_episodes(
     terminated_any = np.zeros(n, dtype=bool)
     t_fall = np.full(n, np.inf)
     t_off = np.full(n, np.inf)
+    beyond = np.zeros(n, dtype=bool)
+    t_beyond = np.full(n, np.inf)
     s_phi, s_delta, s_y, s_T, s_cost = (np.zeros(n) for _ in range(5))
     peak, max_phi, max_yP, max_yQ = (np.zeros(n) for _ in range(4))
     int_delta = np.zeros(n)
@@ -401,8 +417,11 @@ def evaluate_episodes(
             off_now = a & np.asarray(info["off_belt"], dtype=bool)
             t_fall = np.where(fell_now & ~fallen, t, t_fall)
             t_off = np.where(off_now & ~off, t, t_off)
+            beyond_now = a & np.asarray(info["beyond_linear"], dtype=bool)
+            t_beyond = np.where(beyond_now & ~beyond, t, t_beyond)
             fallen |= fell_now
             off |= off_now
+            beyond |= beyond_now
             terminated_any |= a & np.asarray(terminated, dtype=bool)
             alive = a & ~(np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool))
             if bar is not None:
@@ -422,11 +441,13 @@ def evaluate_episodes(
         survived=survived,
         fallen=fallen,
         off_belt=off,
+        beyond_linear=beyond,
         terminated=terminated_any,
         time=count * dt,
         steps=count,
         t_fall=t_fall,
         t_off_belt=t_off,
+        t_beyond_linear=t_beyond,
         rms_phi=np.sqrt(s_phi / cnt),
         rms_delta=np.sqrt(s_delta / cnt),
         rms_y=np.sqrt(s_y / cnt),
@@ -495,20 +516,22 @@ def evaluate_rider(
 def format_summary(result: EvalResult) -> str:
     """A plain-text table of :meth:`EvalResult.summary`."""
     head = (
-        f"{'speed':>6} {'episodes':>8} {'survival':>9} {'falls':>6} {'off belt':>8} {'RMS phi':>8} "
+        f"{'speed':>6} {'episodes':>8} {'survival':>9} {'falls':>6} {'off belt':>8} {'nonlin':>6} {'RMS phi':>8} "
         f"{'RMS delta':>9} {'RMS y_P':>8} {'RMS T':>7} {'peak T':>7}"
     )
     lines = [
         head,
-        f"{'[m/s]':>6} {'':>8} {'[%]':>9} {'':>6} {'':>8} {'[deg]':>8} {'[deg]':>9} {'[m]':>8} {'[N m]':>7} {'[N m]':>7}",
+        f"{'[m/s]':>6} {'':>8} {'[%]':>9} {'':>6} {'':>8} {'':>6} {'[deg]':>8} {'[deg]':>9} {'[m]':>8} {'[N m]':>7} {'[N m]':>7}",
     ]
     for r in result.summary():
         lines.append(
             f"{r['speed']:6.2f} {r['episodes']:8d} {100 * r['survival']:9.1f} {r['falls']:6d} {r['off_belt']:8d} "
+            f"{r['beyond_linear']:6d} "
             f"{math.degrees(r['rms_phi']):8.3f} {math.degrees(r['rms_delta']):9.3f} {r['rms_y']:8.3f} "
             f"{r['rms_torque']:7.2f} {r['peak_torque']:7.2f}"
         )
     lines.append(
-        f"all: {100 * result.survival():.1f} % of {len(result.speed)} episodes survived {result.duration:g} s"
+        f"all: {100 * result.survival():.1f} % of {len(result.speed)} episodes survived {result.duration:g} s; "
+        f"nonlin: {int(result.beyond_linear.sum())} left the linear range (|phi|, |delta| or |psi| > 0.35 rad)"
     )
     return "\n".join(lines)

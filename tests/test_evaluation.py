@@ -78,6 +78,34 @@ def test_a_fall_is_a_fall():
     assert result.t_fall[0] == pytest.approx(result.time[0]) and result.max_abs_phi[0] > np.radians(45.0)
 
 
+def test_leaving_the_linear_range_is_counted_beside_falls_and_off_belt():
+    """A fall passes through |phi| = 0.35 rad first: beyond_linear, earlier than the fall; a paper
+    rider after one calibrated-size pulse stays within the range; the summary counts them."""
+    result = evaluate_episodes(
+        Still(),
+        [2.0, 2.0],
+        [3, 4],
+        duration=30.0,
+        env_kwargs={"pulses": [(0.2, 0.2, 200.0)], "terminate_off_belt": False},
+    )
+    assert result.beyond_linear.all() and result.fallen.all()
+    assert np.all(result.t_beyond_linear < result.t_fall)
+    ridden = evaluate_episodes(
+        IdentifiedRider.from_paper(252),
+        [paper.RUN_SPEEDS[252]],
+        [0],
+        duration=10.0,
+        env_kwargs={"pulses": [{"start": 0.5, "duration": 0.3, "impulse": 20.0, "shape": "measured"}]},
+    )
+    assert not ridden.beyond_linear[0] and ridden.t_beyond_linear[0] == np.inf
+    assert result.summarize(np.ones(2, dtype=bool))["beyond_linear"] == 2
+    assert ridden.summarize(np.ones(1, dtype=bool))["beyond_linear"] == 0
+    data = result.to_dict()
+    del data["beyond_linear"]
+    with pytest.raises(ValueError, match="beyond_linear"):
+        EvalResult.from_dict(data)
+
+
 def test_a_pure_function_of_rider_settings_and_seeds_returning_plain_data():
     rider = IdentifiedRider.from_paper(252)
     kwargs = {"pulse_interval": (0.5, 1.0), "obs_noise": 0.001, "initial_noise": 0.01}

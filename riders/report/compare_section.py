@@ -97,7 +97,8 @@ def compare_section(ctx: Context) -> Section:
         rows = [r for r in result.rows if r["rider"] == kind]
         overall.append(
             (RIDER_LABELS[kind], np.mean([r["upright"] for r in rows]), np.mean([r["on_belt"] for r in rows]),
-             min(r["on_belt"] for r in rows), np.mean([r["rms_torque"] for r in rows]))
+             min(r["on_belt"] for r in rows), np.mean([r["beyond_linear"] for r in rows]),
+             np.mean([r["rms_torque"] for r in rows]))
         )  # fmt: skip
     figs = [rel[k] for k in ("png", "gains_png") if k in rel]
     body = f"""
@@ -107,7 +108,9 @@ same seeded perturbation schedules ({settings.episodes} episodes of {settings.du
 and rider, the env's default random seat-post pulses, control at {1 / settings.dt:.0f} Hz). The
 env does not end an episode when a wheel leaves the belt here, so that riders without position
 feedback (the paper's) are measured too: *upright* counts episodes without a fall, *on belt*
-those in which both wheel contacts also stayed on the 1 m belt throughout. The cost is
+those in which both wheel contacts also stayed on the 1 m belt throughout, *beyond linear*
+those whose `|phi|`, `|delta|` or `|psi|` exceeded 0.35 rad at some step, beyond the linear
+model's validity range (the env's `info["beyond_linear"]`). The cost is
 `x'Qx + u'Ru` per second with the run's own Table 4 weights (what the human rider at that speed
 appears to minimise). The PPO rider is the shipped one (`riders.PPORider.pretrained()`); it was
 then identified like a human: a {settings.identify_duration:g} s perturbation run at 200 Hz,
@@ -115,7 +118,7 @@ the paper's FIR + gray-box pipeline and reduction.
 
 Averages over the runs:
 
-{markdown_table(["rider", "upright [%]", "on belt [%]", "on belt, worst run [%]", "RMS torque [N m]"], overall)}
+{markdown_table(["rider", "upright [%]", "on belt [%]", "on belt, worst run [%]", "beyond linear [%]", "RMS torque [N m]"], overall)}
 
 Per run:
 
@@ -126,7 +129,10 @@ Files: [`compare.csv`]({rel["csv"]}), [`compare.json`]({rel["json"]}).
 {_drift_text(result)}
 """ + "".join(f"\n![comparison]({f})\n" for f in figs)
     ppo_rows = [r for r in result.rows if r["rider"] == "ppo"]
-    summary = [f"{label}: upright {up:.0f} %, on belt {ob:.0f} %" for label, up, ob, *_ in overall]
+    summary = [
+        f"{label}: upright {up:.0f} %, on belt {ob:.0f} %, beyond linear {bl:.0f} %"
+        for label, up, ob, _, bl, _ in overall
+    ]
     if ppo_rows and result.identification:
         summary.append(
             "PPO identified with reduced-model VAF "
