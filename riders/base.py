@@ -39,8 +39,6 @@ OBS_INDEX = {
     name: i for i, name in enumerate(("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v"))
 }
 
-RiderState = tuple[NDArray[np.float64], NDArray[np.float64]]
-
 
 def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:
     obs = np.asarray(observation, dtype=np.float64)

@@ -83,12 +83,49 @@ def test_stacked_riders_give_each_run_its_own_gains():
         make_rider("pid", runs, 1, 0.005)
 
 
-def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_path):
+def _pulse_forces(kind: str, settings: CompareSettings, speeds, seed: int):
+    """The seat-post force w [N] that each episode of the comparison's env (built as evaluate_rider
+    builds it, same seeds) applies while ridden by the rider ``kind``, and a mask of the samples
+    before the episode's first end."""
+    from bikegym.envs.vector import TreadmillVectorEnv
+
+    rider = make_rider(kind, settings.runs, settings.episodes, settings.dt, settings.ppo)
+    n, steps = len(speeds), round(settings.duration / settings.dt)
+    env = TreadmillVectorEnv(
+        n, max_episode_steps=steps, autoreset_mode="NextStep", speed=(min(speeds), max(speeds)),
+        dt=settings.dt, terminate_off_belt=settings.terminate_off_belt,
+    )  # fmt: skip
+    obs, _ = env.reset(seed=[seed + i for i in range(n)], options={"speed": np.asarray(speeds)})
+    forces, live = [], []
+    alive = np.ones(n, dtype=bool)
+    start = np.ones(n, dtype=bool)
+    for _ in range(steps):
+        action, _ = rider.predict(obs, episode_start=start, deterministic=True)
+        start[:] = False
+        obs, _, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32).reshape(n, 1))
+        forces.append(np.array(info.get("w", np.zeros(n))))
+        live.append(alive.copy())
+        alive &= ~(terminated | truncated)
+    env.close()
+    return np.array(forces), np.array(live)
+
+
+def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_path, monkeypatch):
     # runs 252 and 253 share a speed (4.25 m/s): rows are per run, not per speed
     # 12 s: the first pulse comes 5.7-10.3 s after the start
     settings = CompareSettings.quick(
         runs=(252, 253), duration=12.0, identify_duration=20.0, inverse_lqr_starts=4
     )
+    from riders.rl import evaluation
+
+    calls = []
+    real = evaluation.evaluate_rider
+
+    def recording(rider, speeds, episodes, duration, seed, **kwargs):
+        calls.append((tuple(speeds), episodes, duration, seed, repr(kwargs.get("env_kwargs"))))
+        return real(rider, speeds, episodes, duration, seed, **kwargs)
+
+    monkeypatch.setattr(evaluation, "evaluate_rider", recording)
     result = run_comparison(settings, progress=False)
     assert [(r["run"], r["rider"]) for r in result.rows] == [
         (run, k) for k in RIDER_KINDS for run in (252, 253)
@@ -105,8 +142,16 @@ def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_
     lqr, inv = result.row(252, "lqr"), result.row(252, "inverse_lqr")
     assert inv["rms_phi"] == pytest.approx(lqr["rms_phi"], rel=0.5)
     assert result.inverse_lqr[252]["J"] <= paper.TABLE4[252].J * 1.01
-    # every rider met the same perturbations: the same seeds, so the same pulses
-    assert len({r["episodes"] for r in result.rows}) == 1
+    # every rider met the same perturbations: the same speeds, seeds and env, so the same pulses,
+    # which depend on the seed alone, not on what the rider does
+    assert len(calls) == len(RIDER_KINDS) and len(set(calls)) == 1
+    speeds, episodes, _, seed, _ = calls[0]
+    batch = [v for v in speeds for _ in range(episodes)]
+    (w_lqr, live_lqr), (w_ppo, live_ppo) = (_pulse_forces(k, settings, batch, seed) for k in ("lqr", "ppo"))
+    both = live_lqr & live_ppo
+    assert both.mean() > 0.9  # both riders ride (almost) every episode to its end
+    assert (np.abs(np.where(both, w_lqr, 0.0)).max(axis=0) > 10.0).all()  # a pulse in every episode
+    assert_allclose(w_ppo[both], w_lqr[both], rtol=0, atol=0)  # two different riders, the same pulses
     # identification of the learned rider
     (entry,) = result.identification
     assert entry["run"] == 252 and entry["samples"] == 4000

@@ -132,20 +132,33 @@ def test_bad_runs_give_clear_errors(tmp_path):
         identify(good, speed=4.0, delay=0.0123)
 
 
+@pytest.fixture(scope="module")
+def noise_free_table3():
+    """Every Table 3 rider's noise-free run identified once, shared by the tests below."""
+    return {run: identify(_noise_free_log(run), speed=paper.RUN_SPEEDS[run]) for run in paper.RUN_IDS}
+
+
 @pytest.mark.slow
-def test_noise_free_runs_of_all_table3_riders():
+def test_noise_free_runs_of_all_table3_riders(noise_free_table3):
     """Every Table 3 rider: the model with the true structure on the reduction path has the true
-    gains to 1e-3, and (except run 248) it is the reduced model. For run 248 (2.15 m/s) the
-    small kphi_p = 5.17 carries so little of the response that the 90 % rule removes it."""
-    for run in paper.RUN_IDS:
-        res = identify(_noise_free_log(run), speed=paper.RUN_SPEEDS[run])
+    gains to 1e-3, and (except run 248, the strict xfail below) it is the reduced model."""
+    for run, res in noise_free_table3.items():
         true_step = [s for s in res.reduction.steps if sorted(s.free) == sorted(TRUE_KEPT)]
         assert true_step, run
         assert _max_rel_error(true_step[0].gains, run) < 1e-3, run
         if run != 248:
             assert res.reduced.free == TRUE_KEPT, run
-        else:
-            assert "kphi_p" not in res.reduced.free and res.reduced.vaf > 90.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="a known limit of the paper's 90 % rule (docs/identification.md): for run 248 (2.15 m/s) "
+    "the small kphi_p = 5.17 carries so little of the response that the reduction removes it, even "
+    "without noise (VAF 99.85 -> 98.66 %)",
+)
+def test_noise_free_run_248_keeps_its_structure(noise_free_table3):
+    assert noise_free_table3[248].reduced.free == TRUE_KEPT
 
 
 @pytest.mark.parametrize(

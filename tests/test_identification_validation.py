@@ -98,18 +98,33 @@ def test_one_table3_rider_with_the_paper_like_remnant():
     assert "table3-252" in table and "ok" in table
 
 
-@pytest.mark.slow
-def test_the_15_table3_riders():
-    """The issue's claim over the 15 Table 3 riders (seed 0, in parallel). It does not hold for
-    every run (docs/identification.md, 3 seeds): run 248's kphi_p = 5.17 carries too little of
-    the response for the 90 % rule to keep it; at a 70 % FIR VAF kphi_p scatters by about 5 %
-    RMS, so about one run in ten misses the 10 % band, and an over-parameterised full fit can
-    send the reduction down a wrong branch (run 192, seed 0). This pins that picture."""
+@pytest.fixture(scope="module")
+def table3_records():
+    """The 15 Table 3 riders identified once (seed 0, in parallel), shared by the tests below."""
     cases = [c for c in paper_cases() if c.kind == "table3" and not c.delay]
     report = validate_runs(cases, seeds=(0,), processes=2, progress=False)
     assert not report.errors()
-    recs = {r["case"]: r for r in report.records}
-    assert not recs["table3-248"]["structure_correct"]
+    return {r["case"]: r for r in report.records}
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="a known limit of the method (docs/identification.md): run 248's kphi_p = 5.17 (2.15 m/s) "
+    "carries too little of the response for the 90 % rule to keep it, so its reduced model lacks kphi_p",
+)
+def test_run_248_keeps_its_structure(table3_records):
+    assert table3_records["table3-248"]["structure_correct"]
+
+
+@pytest.mark.slow
+def test_the_15_table3_riders(table3_records):
+    """The issue's claim over the other 14 Table 3 riders (seed 0). It does not hold for every
+    run (docs/identification.md, 3 seeds): at a 70 % FIR VAF kphi_p scatters by about 5 % RMS, so
+    about one run in ten misses the 10 % band, and an over-parameterised full fit can send the
+    reduction down a wrong branch (run 192, seed 0). This states how far it holds; run 248 is the
+    strict xfail above."""
+    recs = table3_records
     others = [r for name, r in recs.items() if name != "table3-248"]
     structure = [r["case"] for r in others if not r["structure_correct"]]
     tolerance = [r["case"] for r in others if r["structure_correct"] and not r["within_tolerance"]]

@@ -12,7 +12,7 @@ from typing import Any
 
 from .core import Context, Section, write_report
 
-__all__ = ["build_report", "SECTIONS", "Context", "Section"]
+__all__ = ["build_report", "Context", "Section"]
 
 TITLE = "bikegym: Schwab et al. (2013) reproduced"
 PREAMBLE = """\
@@ -42,9 +42,6 @@ def _sections() -> list[Callable[[Context], Section]]:
         compare_section,
         filmstrip_section,
     ]
-
-
-SECTIONS = _sections
 
 
 def build_report(

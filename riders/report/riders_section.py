@@ -107,18 +107,14 @@ only **{n_stable_printed} of 15** are. This is why the package follows the origi
         f"Table 3 eigenvalues recomputed within {worst:.3f} 1/s for all 15 runs",
         f"stable with G_nm: {n_stable_nm}/15 (zeta = 1/sqrt 2), {n_stable_printed}/15 (printed zeta = sqrt 2)",
     ]
-    figures: list[str] = []
-    schedule = _schedule_part(ctx)
-    if schedule is not None:
-        body += schedule[0]
-        figures += schedule[1]
-        summary += schedule[2]
+    schedule_body, figures, schedule_summary = _schedule_part(ctx)
+    body += schedule_body
+    summary += schedule_summary
     return Section(title="The identified riders", body=body, figures=figures, summary=summary)
 
 
-def _schedule_part(ctx: Context):
-    """The gain-vs-speed fit (Fig. 13 equivalent), from :mod:`riders.schedule`."""
-    from ..schedule import ScheduledRider  # noqa: F401  (kept import-time cheap)
+def _schedule_part(ctx: Context) -> tuple[str, list[str], list[str]]:
+    """The gain-vs-speed fit (Fig. 13 equivalent), from :mod:`riders.schedule`: body, figures, summary."""
     from .figures import gain_schedule_figure, schedule_table
 
     text, rows_summary = schedule_table()
