@@ -6,12 +6,14 @@ them.
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = ["MEIJAARD2007", "SCHWAB2013_TABLE6_MATRICES", "SCHWAB2013_WEAVE_SPEED_FIG4"]
 
 #: Meijaard et al. 2007, Proc. R. Soc. A 463:1955. Canonical matrices of the benchmark (Section 3),
 #: Table 2 eigenvalues at v = 0..10 m/s as (weave real, weave imag, capsize, caster) and the
 #: four real roots at v = 0, and the weave and capsize speeds (Section 5).
-MEIJAARD2007 = {
+MEIJAARD2007: dict[str, Any] = {
     "M": [[80.81722, 2.31941332208709], [2.31941332208709, 0.29784188199686]],
     "C1": [[0.0, 33.86641391492494], [-0.85035641456978, 1.68540397397560]],
     "K0": [[-80.95, -2.59951685249872], [-2.59951685249872, -0.80329488458618]],

@@ -267,7 +267,9 @@ class RunLog:
     def save_npz(self, path: str | os.PathLike) -> Path:
         """Write the log as ``.npz`` (one array per column and ``__metadata__``); returns the path."""
         buf = io.BytesIO()
-        np.savez(buf, __metadata__=np.array(json.dumps(self.metadata, sort_keys=True)), **self.columns)
+        arrays: dict[str, Any] = {"__metadata__": np.array(json.dumps(self.metadata, sort_keys=True))}
+        arrays.update(self.columns)
+        np.savez(buf, **arrays)
         write_bytes_atomic(path, buf.getvalue())
         return Path(path)
 

@@ -294,6 +294,7 @@ class StackedRider(LinearRider):
                 raise ValueError(
                     f"rider {i} ({r.name!r}) differs in dt, inputs, delay or state size from rider 0 ({first.name!r})"
                 )
+        assert first.dt is not None  # a LinearRider always has its period
         super().__init__(first.Ad, first.Bd, first.Cd, first.Dd, first.inputs, first.dt, first.n_delay, name)
         self.riders = riders
         self._stack = (

@@ -511,8 +511,8 @@ def format_table(result: CompareResult) -> str:
         ]
         for e in result.identification:
             lin = e["ppo_linearised"]
-            cells = " | ".join(f"{lin[k]:.1f}" for k in LINEARISED_INPUTS)
-            lines.append(f"| {e['run']} | {e['speed']:.2f} | {cells} |")
+            gains = " | ".join(f"{lin[k]:.1f}" for k in LINEARISED_INPUTS)
+            lines.append(f"| {e['run']} | {e['speed']:.2f} | {gains} |")
     return "\n".join(lines)
 
 

@@ -422,10 +422,10 @@ def inverse_lqr(
     log_paper = p.copy()
     log_phys = p.copy()
     log_phys[4] = p[4] + math.log10(factor / _heading_factor(bike, v, "physical"))
-    x = 10.0**p
-    x[4] *= factor
-    k = _lqr_vector(A, B, x, 1.0)
-    lqr = as_gains(dict(zip(LQR_GAIN_ORDER, k.tolist(), strict=True)))
+    weights = np.power(10.0, np.asarray(p, dtype=float))
+    weights[4] *= factor
+    k_lqr = _lqr_vector(A, B, weights, 1.0)
+    lqr = as_gains(dict(zip(LQR_GAIN_ORDER, k_lqr.tolist(), strict=True)))
     return InverseLQRResult(
         speed=v,
         target=target,

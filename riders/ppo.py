@@ -102,8 +102,9 @@ _REQUIRED_META = (
 
 
 def _atomic_save_npz(path: Path, arrays: Mapping[str, NDArray]) -> None:
+    named: dict[str, Any] = dict(arrays)  # savez's own keyword arguments are typed apart
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        np.savez(f, **arrays)
+        np.savez(f, **named)
 
 
 def save_rider_file(

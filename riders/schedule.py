@@ -118,7 +118,7 @@ class GainSchedule:
             r2[name] = float(1.0 - np.sum(res**2) / ss) if ss > 0 else 1.0
         return cls(
             MappingProxyType(coefs),
-            tuple(speed_range),
+            (float(speed_range[0]), float(speed_range[1])),
             tuple(ids),
             MappingProxyType(rms),
             MappingProxyType(r2),

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -212,8 +213,8 @@ class HumanViewer:
 
     def __init__(self, title: str = "bikegym treadmill") -> None:
         self.title = title
-        self._fig = None
-        self._image = None
+        self._fig: Any = None  # matplotlib Figure and AxesImage once drawn
+        self._image: Any = None
         self._disabled = False
 
     def show(self, frame: NDArray[np.uint8]) -> None:
@@ -234,7 +235,7 @@ class HumanViewer:
             ax.set_axis_off()
             self._image = ax.imshow(frame)
         else:
-            self._image.set_data(frame)  # type: ignore[union-attr]
+            self._image.set_data(frame)
         import matplotlib.pyplot as plt
 
         self._fig.canvas.draw_idle()

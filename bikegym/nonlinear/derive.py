@@ -52,8 +52,8 @@ OUTPUT = Path(__file__).with_name("_generated.py")
 
 def derive():  # noqa: PLR0915 - one derivation, read top to bottom
     """The symbolic model: a dict of name -> (argument names, list of SymPy expressions)."""
-    import sympy as sm  # type: ignore[import-untyped]
-    import sympy.physics.mechanics as me  # type: ignore[import-untyped]
+    import sympy as sm
+    import sympy.physics.mechanics as me
 
     q3, q4, q5, q6, q7, q8 = me.dynamicsymbols("q3:9")
     u3, u4, u5, u6, u7, u8 = me.dynamicsymbols("u3:9")
@@ -274,7 +274,7 @@ DOCS = {
 def generate() -> str:
     """The text of ``_generated.py``."""
     import sympy as sm
-    from sympy.printing.pycode import PythonCodePrinter  # type: ignore[import-untyped]
+    from sympy.printing.pycode import PythonCodePrinter
 
     printer = PythonCodePrinter({"fully_qualified_modules": False, "standard": "python3"})
     parts = [HEADER.format(version=sm.__version__, names=PARAMETER_NAMES)]

@@ -127,7 +127,7 @@ def table(impulses: tuple[float, ...], duration: float, seconds: float) -> str:
         speed = IdentifiedRider.from_paper(run).speed
         for impulse in impulses:
             cells = []
-            rides = []
+            rides: list[dict[str, np.ndarray] | None] = []
             for model in ("linear", "nonlinear"):
                 try:
                     rides.append(ride(run, model, impulse, duration, seconds))

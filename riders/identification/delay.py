@@ -53,7 +53,7 @@ class DelayProfile:
     @property
     def delays(self) -> NDArray[np.float64]:
         """Delays tried [s], shape (k,)."""
-        return self.delay_steps * self.dt
+        return np.asarray(self.delay_steps * self.dt, dtype=np.float64)
 
     @property
     def vaf(self) -> NDArray[np.float64]:
@@ -97,7 +97,7 @@ class DelayProfile:
 
 def profile_delay(
     fit_at: Callable[[int, Sequence[Mapping[str, float]]], GrayBoxFit],
-    delay_steps: Sequence[int],
+    delay_steps: Sequence[int] | NDArray[np.int64],
     dt: float,
     start: Mapping[str, float] | None = None,
     callback: Callable[[int, GrayBoxFit | None], None] | None = None,

@@ -239,7 +239,7 @@ class FIRModel:
     @property
     def times(self) -> NDArray[np.float64]:
         """Lag of each coefficient [s], shape (m,)."""
-        return self.lags * self.dt
+        return np.asarray(self.lags * self.dt, dtype=np.float64)
 
     def simulate(self, w: ArrayLike) -> NDArray[np.float64]:
         """FIR output for the force ``w``, shape (n,) or (n, p) (see :func:`fir_simulate`)."""

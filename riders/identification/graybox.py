@@ -445,6 +445,7 @@ class GrayBoxProblem:
                 continue
             if h0 is None:
                 h0 = self._impulse(theta)
+                assert h0 is not None  # theta is stable (y0 above)
             if hp is not None:
                 cols[:, i] = (hp - h0) / step
             elif hm is not None:
@@ -714,7 +715,7 @@ def fit_graybox(
     for i in order:
         # Polish the best n_polish points; go on while the best result is stuck at the stability
         # boundary (the least-squares path to the optimum would cross an unstable region).
-        if n_done >= max(1, n_polish) and not _at_boundary(problem, best.x):
+        if n_done >= max(1, n_polish) and best is not None and not _at_boundary(problem, best.x):
             break
         if n_done >= max(1, n_polish) + MAX_EXTRA_POLISH:
             break
@@ -742,6 +743,8 @@ def fit_graybox(
     theta = best.x
     y = problem.predict(theta)
     assert y is not None  # every least-squares iterate is stable
+    response = problem.response(theta) if problem.transform is not None else y
+    assert response is not None
     J = problem.jacobian(theta, s, central=True)
     r = problem.target - y
     return GrayBoxFit(
@@ -754,7 +757,7 @@ def fit_graybox(
         cost=float(r @ r) / problem.n,
         covariance=parameter_covariance(J, r),
         output=y,
-        response=problem.response(theta) if problem.transform is not None else y,
+        response=response,
         spectral_radius=problem.spectral_radius(theta),
         nfev=problem.nfev,
         message=str(best.message),

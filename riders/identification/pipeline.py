@@ -20,7 +20,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -486,7 +486,7 @@ def identify(
         bar.update(1)
 
         def delay_profile(free: tuple[str, ...], start: Mapping[str, float]) -> DelayProfile:
-            def fit_at(nd: int, starts: list[Mapping[str, float]]) -> GrayBoxFit:
+            def fit_at(nd: int, starts: Sequence[Mapping[str, float]]) -> GrayBoxFit:
                 bar.set_postfix_str(f"delay {1e3 * nd * prep.dt:.0f} ms")
                 problem = GrayBoxProblem(loop, prep.w, target, free, {}, nd, transform)
                 # warm-started from the neighbouring delay: no random walk, one polish

@@ -18,7 +18,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -308,7 +308,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
             f"{path}: missing required column(s) {missing}; the file has {header} "
             f"(a run needs {list(REQUIRED_COLUMNS)}, optionally 'v')"
         )
-    return run_from_arrays(*(cols[c] for c in REQUIRED_COLUMNS), v=cols.get("v"), source=path)
+    return run_from_arrays(cols["t"], cols["phi"], cols["delta"], cols["w"], v=cols.get("v"), source=path)
 
 
 def as_run(data: Any) -> Run:
@@ -336,7 +336,8 @@ def as_run(data: Any) -> Run:
             f"run data of type {type(data).__name__} lacks the column(s) {missing}; "
             f"expected {list(REQUIRED_COLUMNS)} (and optionally 'v')"
         )
-    return run_from_arrays(*(get(c) for c in REQUIRED_COLUMNS), v=get("v", None), source=type(data).__name__)
+    t, phi, delta, w = (cast(ArrayLike, get(c)) for c in REQUIRED_COLUMNS)  # present: checked above
+    return run_from_arrays(t, phi, delta, w, v=get("v", None), source=type(data).__name__)
 
 
 def check_perturbed(

@@ -21,7 +21,7 @@ def format_polynomial(coefficients, variable: str = "v", digits: int = 4) -> str
     >>> format_polynomial([12.3, -0.9535, 0.0, 2.0])
     '12.3 - 0.9535 v + 2 v^3'
     """
-    terms = []
+    terms: list[str] = []
     for power, c in enumerate(np.asarray(coefficients, dtype=float)):
         if c == 0.0:
             continue

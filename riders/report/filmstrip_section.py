@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
@@ -20,15 +22,16 @@ def filmstrip(run_id: int = FILM_RUN, times=(0.9, 1.2, 1.5, 1.9, 2.4, 3.0, 3.8, 
     """Frames (rgb arrays, shape (400, 600, 3)) at ``times`` [s] of run ``run_id``'s rider after one pulse."""
     env = gym.make("bikegym/Treadmill-v0", speed=TABLE3[run_id].speed, render_mode="rgb_array",
                    terminate_off_belt=False)  # fmt: skip
-    rider = IdentifiedRider.from_paper(run_id, dt=env.unwrapped.dt)
+    base: Any = env.unwrapped
+    rider = IdentifiedRider.from_paper(run_id, dt=base.dt)
     obs, _ = env.reset(seed=seed, options={"pulses": [FILM_PULSE]})
     rider.reset()
-    wanted = set(np.round(np.asarray(times) / env.unwrapped.dt).astype(int).tolist())
+    wanted = set(np.round(np.asarray(times) / base.dt).astype(int).tolist())
     frames: list[np.ndarray] = []
     start = True
     for k in range(max(wanted) + 1):
         if k in wanted:
-            frames.append(env.render())
+            frames.append(np.asarray(env.render()))
         action, _ = rider.predict(obs, episode_start=np.array([start]))
         start = False
         obs, _, terminated, truncated, _ = env.step(action)

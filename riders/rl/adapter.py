@@ -104,7 +104,7 @@ class SB3VecEnvAdapter(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("SB3VecEnvAdapter: step_async must be called before step_wait")
-        actions = np.asarray(self._actions).reshape((self.num_envs, *self.action_space.shape))
+        actions = np.asarray(self._actions).reshape((self.num_envs, *(self.action_space.shape or ())))
         self._actions = None
         obs, reward, terminated, truncated, info = self.venv.step(actions)
         terminated = np.asarray(terminated, dtype=bool)
@@ -189,4 +189,4 @@ class SB3VecEnvAdapter(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         frames = self.venv.render()
-        return [None] * self.num_envs if frames is None else list(frames)
+        return [None] * self.num_envs if frames is None else [np.asarray(f) for f in frames]

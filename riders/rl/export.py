@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -54,7 +54,8 @@ def policy_arrays(model: PPO) -> tuple[str, dict[str, np.ndarray]]:
         raise ValueError(
             f"only MlpPolicy (FlattenExtractor) policies can be exported, got {type(policy.pi_features_extractor).__name__}"
         )
-    linears, acts = [], set()
+    linears: list[torch.nn.Linear] = []
+    acts: set[str] = set()
     for layer in net:
         if isinstance(layer, torch.nn.Linear):
             linears.append(layer)
@@ -65,7 +66,7 @@ def policy_arrays(model: PPO) -> tuple[str, dict[str, np.ndarray]]:
     if len(acts) > 1:
         raise ValueError(f"the policy mixes activations {sorted(acts)}")
     activation = acts.pop() if acts else "tanh"
-    linears.append(policy.action_net)
+    linears.append(cast(torch.nn.Linear, policy.action_net))
     arrays: dict[str, np.ndarray] = {}
     with torch.no_grad():
         for i, lin in enumerate(linears):
@@ -80,7 +81,7 @@ def rider_meta(
 ) -> dict[str, Any]:
     """The ``meta`` of a rider file trained with ``config``."""
     opt = config.options
-    meta = {
+    meta: dict[str, Any] = {
         "dt": config.env.dt,
         "torque_scale": opt.torque_scale,
         "activation": activation,
