@@ -25,6 +25,7 @@ WRAPPERS = {
     "eval/humanlike_study.py": "bikegym-humanlike-study",
     "train/tune.py": "bikegym-tune-ppo",
     "eval/pulses.py": "bikegym-pulses",
+    "eval/belt.py": "bikegym-belt",
 }
 
 

@@ -321,3 +321,17 @@ def test_linear_rider_and_rollout_arguments_follow_the_validation_rules():
     env = gym.make("bikegym/Treadmill-v0", speed=4.25)
     with pytest.raises(ValueError, match="duration must be a positive finite number"):
         rollout(env, IdentifiedRider.from_paper(252), duration=-1.0)
+
+
+def test_belt_command_measures_and_tables_every_run(tmp_path, capsys):
+    """eval/belt.py (bikegym-belt) on one seed per run: every run, every rider, the figure."""
+    from riders.cli.belt import main
+
+    out = tmp_path / "belt.png"
+    assert main(["--seeds", "1", "--figure", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    rows = [line for line in text.splitlines() if line.startswith("| ") and " / " in line]
+    assert len(rows) == len(paper.RUN_IDS)
+    assert all(line.split("|")[4].strip() == "1.00 / 1.00" for line in rows)  # identified + outer
+    assert out.stat().st_size > 10_000 and "falls 0" in text
+    assert main(["--figure", str(tmp_path / "x.pdf")]) == 2
