@@ -49,7 +49,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -83,7 +83,7 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: Named pre-trained riders besides the default (sub-folders of :data:`PRETRAINED_DIR`).
 PRETRAINED_VARIANTS = ("humanlike",)
 
-_ACTIVATIONS = {
+_ACTIVATIONS: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = {
     "tanh": np.tanh,
     "relu": lambda x: np.maximum(x, 0.0),
     "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, 0.0))),
@@ -295,7 +295,7 @@ def _config_dict(config: Any) -> tuple[dict[str, Any], str]:
 
     from .rl.config import config_to_dict, load_config
 
-    if dataclasses.is_dataclass(config):
+    if dataclasses.is_dataclass(type(config)):  # a TrainConfig
         return config_to_dict(config), "the given config"
     if isinstance(config, Mapping):
         return dict(config), "the given config"
@@ -351,13 +351,13 @@ class PPORider(Rider):
         seed: int | None = None,
         name: str = "PPO",
     ) -> None:
-        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        values: dict[str, NDArray[Any]] = {k: np.asarray(v) for k, v in arrays.items()}
         meta = {"format": FORMAT, "version": FORMAT_VERSION, **dict(meta)}
-        _validate(meta, arrays, "PPORider(meta, arrays)")
+        _validate(meta, values, "PPORider(meta, arrays)")
         self.meta = meta
         self.name = name
         self.train_dt = float(meta["dt"])
-        self.dt = self.train_dt if dt is None else float(dt)
+        self.dt: float = self.train_dt if dt is None else float(dt)
         self.hold = _hold_steps(self.train_dt, self.dt)
         self.torque_scale = float(meta["torque_scale"])
         nm = meta["neuromuscular"]
@@ -375,13 +375,13 @@ class PPORider(Rider):
         self._act_fn = _ACTIVATIONS[meta["activation"]]
         n = int(meta["n_layers"])
         self._layers = [
-            (arrays[f"w{i}"].astype(np.float64), arrays[f"b{i}"].astype(np.float64)) for i in range(n)
+            (values[f"w{i}"].astype(np.float64), values[f"b{i}"].astype(np.float64)) for i in range(n)
         ]
-        self._mean = arrays["obs_mean"].astype(np.float64)
-        self._inv_std = 1.0 / np.sqrt(arrays["obs_var"].astype(np.float64) + float(meta["epsilon"]))
+        self._mean = values["obs_mean"].astype(np.float64)
+        self._inv_std = 1.0 / np.sqrt(values["obs_var"].astype(np.float64) + float(meta["epsilon"]))
         self._clip_obs = float(meta["clip_obs"])
-        self._log_std = arrays["log_std"].astype(np.float64)
-        self._arrays = arrays
+        self._log_std = values["log_std"].astype(np.float64)
+        self._arrays = values
         self._seed = seed
         self._rng = np.random.default_rng(seed)
         self._sample = False
@@ -608,8 +608,10 @@ class PPORider(Rider):
         """
         parts = [self.sensed(obs)]
         if self.observe_lag:
+            assert self._lag is not None  # observe_lag needs the lag (checked on loading)
             parts.append(self._lag.z)
         if self.delay_steps and self.observe_delay:
+            assert self._pending is not None  # set up with the batch (_fresh)
             parts.append(self._pending[:, :: self.hold])
         return np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0]
 

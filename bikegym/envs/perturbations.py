@@ -74,9 +74,9 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -199,7 +199,7 @@ class Pulse(NamedTuple):
 def _range(name: str, value: object, minimum: float, strict: bool, size: int = 2) -> tuple[float, ...]:
     what = "(low, high)" if size == 2 else "(low, mode, high)"
     try:
-        values = tuple(float(v) for v in value)  # type: ignore[union-attr]
+        values = tuple(float(v) for v in cast(Iterable[Any], value))
         if len(values) != size:
             raise ValueError
     except (TypeError, ValueError):
@@ -333,11 +333,12 @@ def draw_schedule(rng: np.random.Generator, horizon: float, dist: PulseDistribut
         rows ``(start [s], duration [s], peak [N], shape code)``
     """
     dist = PulseDistribution() if dist is None else dist
-    pulses, start = [], 0.0
+    pulses: list[Pulse] = []
+    start = 0.0
     while True:
         pulse = draw_pulse(rng, start, dist)
         if pulse.start >= horizon:
-            return np.array(pulses, dtype=float).reshape(-1, 4)
+            return np.array(pulses, dtype=np.float64).reshape(-1, 4)
         pulses.append(pulse)
         start = pulse.start
 
@@ -549,6 +550,8 @@ class PulseTrack:
         self.pulses: list[Pulse] = []
         self._values: NDArray | None = None
         self._next = 0
+        self._dist: PulseDistribution | None
+        self._fixed: list[Pulse] | None
         if isinstance(source, PulseDistribution):
             self._dist, self._fixed = source, None
             self.k0 = self.k_end = self.first_step(source, h)
@@ -572,9 +575,10 @@ class PulseTrack:
         while True:
             if self._dist is not None:
                 previous = self.pulses[-1].start if self.pulses else 0.0
-                pulse = draw_pulse(rng, previous, self._dist)  # type: ignore[arg-type]
-            elif self._next < len(self._fixed):  # type: ignore[arg-type]
-                pulse = self._fixed[self._next]  # type: ignore[index]
+                assert rng is not None  # random pulses need the episode's generator
+                pulse = draw_pulse(rng, previous, self._dist)
+            elif self._fixed is not None and self._next < len(self._fixed):
+                pulse = self._fixed[self._next]
                 self._next += 1
             else:
                 self.k0 = self.k_end = NO_PULSE

@@ -45,8 +45,12 @@ def extract_pulses(
     t: ArrayLike, w: ArrayLike, detect: float = 50.0, level: float = 0.05
 ) -> list[MeasuredPulse]:
     """The pulses of the force record ``w`` [N] sampled at times ``t`` [s] (module docstring)."""
-    t = np.asarray(t, dtype=float)
-    w = np.asarray(w, dtype=float)
+    return _extract_pulses(np.asarray(t, dtype=float), np.asarray(w, dtype=float), detect, level)
+
+
+def _extract_pulses(
+    t: NDArray[np.float64], w: NDArray[np.float64], detect: float, level: float
+) -> list[MeasuredPulse]:
     if t.shape != w.shape or t.ndim != 1 or len(t) < 2:
         raise ValueError(f"t and w must be 1-D of one length >= 2, got shapes {t.shape} and {w.shape}")
     h = float(np.median(np.diff(t)))

@@ -27,6 +27,7 @@ from .config import (
     reset_pulses,
 )
 from .dynamics import ModelCache, front_contact, transition
+from .perturbations import PulseTrack
 from .physics import NonlinearSingle
 from .render import HumanViewer, render_frame
 from .rewards import beyond_linear, episode_end, reward_terms, weighted_reward
@@ -311,7 +312,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self._nl.reset(self.v, self._x)
         self._yq_rows: list[float] = []
         self._k = 0
-        self._track = start.track
+        assert start.track is not None  # draw_episode makes the track by default
+        self._track: PulseTrack = start.track
         self._load_pulse()
         if self._noise_std is not None:
             self._noise_rng = np.random.default_rng(start.noise_seed)

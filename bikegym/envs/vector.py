@@ -64,7 +64,8 @@ def _fill(out: dict, values: Mapping[str, Any], mask: NDArray, off: NDArray | No
     """Put ``values`` into ``out``, each with ``mask``, and zeroed at ``off`` (None: nowhere)."""
     for key, value in values.items():
         if type(value) is dict:
-            out[key] = inner = {}
+            inner: dict[str, Any] = {}
+            out[key] = inner
             _fill(inner, value, mask, off, in_place)
         else:
             if off is not None:
@@ -214,9 +215,8 @@ class TreadmillVectorEnv(VectorEnv):
         self._P0_on = np.zeros(0, dtype=np.int64)
         self._event = 0  # the clock's next step with an event (or earlier)
         self._steps = np.zeros(n, dtype=np.int64)
-        width = 2 + (
-            math.ceil(cfg.pulses.duration[1] / cfg.physics_dt) if hasattr(cfg.pulses, "duration") else 1
-        )
+        duration = getattr(cfg.pulses, "duration", None)  # a distribution's (low, high) [s]
+        width = 2 + (math.ceil(duration[1] / cfg.physics_dt) if duration is not None else 1)
         self._pbuf = np.zeros((n, width))
         self._noise = np.zeros((n, NOISE_CHUNK, len(OBS_NAMES))) if self._noise_std is not None else None
         self._noise_i = np.zeros(n, dtype=np.int64)
@@ -345,7 +345,7 @@ class TreadmillVectorEnv(VectorEnv):
         lazy = pulses is None and self._first_step is not None
         starts = [
             draw_episode(
-                rngs[i],  # type: ignore[arg-type]
+                rngs[i],
                 cfg,
                 None if speeds is None else float(speeds[i]),
                 "config" if pulses is None else pulses[i],
@@ -554,7 +554,7 @@ class TreadmillVectorEnv(VectorEnv):
             track = self._tracks[i]
             if track is None:  # made lazily, see _reset_envs
                 track = self._tracks[i] = PulseTrack(self.config.pulses, self.physics_dt)  # type: ignore[arg-type]
-            track.advance(self._rngs[i])  # type: ignore[arg-type]
+            track.advance(self._rngs[i])
             origin = int(self._origin[i])
             self._P0[i], self._PE[i] = origin + track.k0, origin + track.k_end
         P0 = self._P0
@@ -589,7 +589,7 @@ class TreadmillVectorEnv(VectorEnv):
             values = values[idx]
         refill = rows[self._noise_i[rows] == NOISE_CHUNK]
         for i in refill:
-            self._noise[i] = noise_chunk(self._noise_rngs[i])  # type: ignore[index,arg-type]
+            self._noise[i] = noise_chunk(self._noise_rngs[i])  # type: ignore[index]
         self._noise_i[refill] = 0
         z = self._noise[rows, self._noise_i[rows]]  # type: ignore[index]
         self._noise_i[rows] += 1
@@ -651,7 +651,7 @@ class TreadmillVectorEnv(VectorEnv):
     @property
     def t(self) -> NDArray[np.float64]:
         """Each sub-env's time since its reset [s], shape (N,)."""
-        return (self._G - self._origin) * self.physics_dt
+        return np.asarray((self._G - self._origin) * self.physics_dt, dtype=np.float64)
 
     def pulses(self, i: int) -> NDArray:
         """The pulses that sub-env ``i`` met so far this episode, shape (P, 4) (as ``TreadmillEnv.pulses``)."""

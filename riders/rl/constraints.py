@@ -183,6 +183,8 @@ def delay_steps(delay: float, dt: float) -> int:
     return int(n)
 
 
-def is_identity(mask: Sequence[bool], quantum: Sequence[float]) -> bool:
+def is_identity(
+    mask: Sequence[bool] | NDArray[np.bool_], quantum: Sequence[float] | NDArray[np.float64]
+) -> bool:
     """Whether sensing leaves the observation unchanged."""
     return bool(np.all(mask)) and not bool(np.any(np.asarray(quantum) > 0))

@@ -41,12 +41,13 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -97,6 +98,7 @@ def make_vector_env(config: TrainConfig, num_envs: int | None = None):
     env_cfg, opt = config.env, config.options
     n = env_cfg.num_envs if num_envs is None else int(num_envs)
     steps = int(round(env_cfg.duration / env_cfg.dt))
+    env: Any  # the vector env, then each wrapper around it
     try:
         env = TreadmillVectorEnv(
             n,
@@ -149,6 +151,7 @@ def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
     """
     nrm, opt = config.normalize, config.options
     offset = list(nrm.obs_offset or [0.0] * 8)
+    assert nrm.obs_scale is not None  # fixed scales: called only without running statistics
     scale = list(nrm.obs_scale)
     if opt.neuromuscular and opt.observe_lag:
         offset += [0.0, 0.0]
@@ -170,8 +173,8 @@ def policy_input_dim(config: TrainConfig) -> int:
 
 def make_training_env(config: TrainConfig, monitor_file: str | os.PathLike | None = None) -> VecNormalize:
     """``VecNormalize(VecMonitor(SB3VecEnvAdapter(make_vector_env(config))))``."""
-    venv = SB3VecEnvAdapter(make_vector_env(config))
-    venv = VecMonitor(venv, filename=None if monitor_file is None else str(monitor_file))
+    adapter = SB3VecEnvAdapter(make_vector_env(config))
+    venv = VecMonitor(adapter, filename=None if monitor_file is None else str(monitor_file))
     nrm = config.normalize
     return VecNormalize(
         venv,
@@ -231,6 +234,7 @@ def obs_statistics(env: VecNormalize | None, config: TrainConfig) -> dict[str, n
     """``obs_mean`` and ``obs_var`` of the rider file: running, fixed, or the identity."""
     nrm = config.normalize
     if nrm.obs and env is not None and env.norm_obs:
+        assert isinstance(env.obs_rms, RunningMeanStd)  # a Box observation space, not a dict
         return {
             "obs_mean": np.asarray(env.obs_rms.mean, dtype=np.float64).copy(),
             "obs_var": np.asarray(env.obs_rms.var, dtype=np.float64).copy(),
@@ -258,7 +262,7 @@ def _atomic_model_save(model: PPO, path: Path) -> None:
 
 def _atomic_stats_save(env: VecNormalize, path: Path) -> None:
     with atomic_path(path, suffix=".pkl") as tmp:
-        env.save(tmp)
+        env.save(str(tmp))
 
 
 def _limit_blas_threads(n: int) -> None:
@@ -334,8 +338,8 @@ class _RunCallback(BaseCallback):
         self.progress = progress
         self.wall_offset = wall_offset
         self.bar: Any = None  # a tqdm bar while training
-        self.next_eval = 0
-        self.next_ckpt = 0
+        self.next_eval: int | None = 0
+        self.next_ckpt: int | None = 0
         self.best = -1.0
         self.t0 = time.perf_counter()
         self.last_eval: float | None = None
@@ -381,7 +385,7 @@ class _RunCallback(BaseCallback):
     def evaluate(self) -> float:
         cfg = self.config.eval
         env = self.model.get_env()
-        rider = current_rider(self.model, env, self.config)
+        rider = current_rider(cast(PPO, self.model), cast(VecNormalize, env), self.config)
         kwargs = dict(self.config.env.kwargs)
         kwargs["obs_noise"] = self.config.options.sensor_noise
         result = evaluate_rider(rider, cfg.speeds, cfg.episodes, cfg.duration, cfg.seed, env_kwargs=kwargs)
@@ -419,7 +423,7 @@ class _RunCallback(BaseCallback):
     def checkpoint(self) -> None:
         n = self.model.num_timesteps
         env = self.model.get_env()
-        save_state(self.model, env, self.config, self.out, wall_s=self.wall())
+        save_state(cast(PPO, self.model), cast(VecNormalize, env), self.config, self.out, wall_s=self.wall())
         ck = self.out / "checkpoints"
         ck.mkdir(exist_ok=True)
         for name, target in (

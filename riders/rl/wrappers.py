@@ -263,6 +263,7 @@ class DelayWrapper(VectorWrapper):
         self.pending = np.zeros((self.num_envs, self.steps))
         if self.observe:
             inner = env.single_observation_space
+            assert inner.shape is not None  # a Box
             self.single_observation_space = spaces.Box(
                 -np.inf, np.inf, shape=(inner.shape[0] + self.steps,), dtype=np.float32
             )
@@ -270,7 +271,7 @@ class DelayWrapper(VectorWrapper):
 
     def _with_pending(self, obs: ArrayLike) -> NDArray:
         if not self.observe:
-            return obs
+            return np.asarray(obs)
         return np.concatenate([np.asarray(obs, dtype=np.float32), self.pending.astype(np.float32)], axis=1)
 
     def reset(self, *, seed=None, options=None):
@@ -328,10 +329,12 @@ class NeuromuscularLagWrapper(VectorWrapper):
     ) -> None:
         super().__init__(env)
         require_same_step(env, "NeuromuscularLagWrapper")
-        self.lag = NeuromuscularLag(self.num_envs, float(env.unwrapped.dt), wc, zeta)
+        base: Any = env.unwrapped
+        self.lag = NeuromuscularLag(self.num_envs, float(base.dt), wc, zeta)
         self.observe = bool(observe)
         if self.observe:
             inner = env.single_observation_space
+            assert inner.shape is not None  # a Box
             self.single_observation_space = spaces.Box(
                 -np.inf, np.inf, shape=(inner.shape[0] + 2,), dtype=np.float32
             )
@@ -339,7 +342,7 @@ class NeuromuscularLagWrapper(VectorWrapper):
 
     def _with_lag(self, obs: ArrayLike) -> NDArray:
         if not self.observe:
-            return obs
+            return np.asarray(obs)
         return np.concatenate([np.asarray(obs, dtype=np.float32), self.lag.z.astype(np.float32)], axis=1)
 
     def reset(self, *, seed=None, options=None):
@@ -459,7 +462,8 @@ class LQRCostReward(VectorWrapper):
             float(alive_bonus),
             float(fall_penalty),
         )
-        self.dt = float(env.unwrapped.dt)
+        base: Any = env.unwrapped
+        self.dt = float(base.dt)
         self._int_delta = np.zeros(self.num_envs)
         self._delta = np.zeros(self.num_envs)
         self._Q = np.broadcast_to(self.Q, (self.num_envs, 5, 5)).copy()  # per sub-env weights
