@@ -369,3 +369,11 @@ def test_vector_env_arguments_follow_the_single_env_rules():
     with pytest.warns(SpeedRangeWarning, match=r"sub-envs \[1, 3\]") as record:
         envs.reset(seed=0, options={"speed": [4.0, 20.0, 5.0, 0.1]})
     assert len(record) == 1  # one warning for the batch
+
+
+def test_a_nan_action_is_named_as_a_plain_number():
+    env = TreadmillVectorEnv(2)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"sub-env 1 got nan$") as exc:
+        env.step(np.array([[0.0], [np.nan]], dtype=np.float32))
+    assert "np.float" not in str(exc.value)

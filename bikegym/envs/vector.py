@@ -432,7 +432,9 @@ class TreadmillVectorEnv(VectorEnv):
         T = a[:, 0].astype(np.float64)
         if not np.isfinite(T).all():
             bad = int(np.flatnonzero(~np.isfinite(T))[0])
-            raise ValueError(f"actions must be finite (steer torques [N m]); sub-env {bad} got {T[bad]!r}")
+            raise ValueError(
+                f"actions must be finite (steer torques [N m]); sub-env {bad} got {float(T[bad])}"
+            )
         return T
 
     def step(

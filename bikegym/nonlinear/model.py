@@ -317,8 +317,8 @@ class NonlinearBicycle:
             y, q5, res = tuple(out[:8]), out[8], out[9]
             if not (res <= 1e-9 and abs(y[0]) < MAX_ROLL and all(math.isfinite(v) for v in y)):
                 raise ConstraintError(
-                    f"step {i}: the contact constraint failed (residual {res!r} m) at phi = {y[0]!r} rad, "
-                    f"delta = {y[1]!r} rad: the state is beyond the model"
+                    f"step {i}: the contact constraint failed (residual {float(res)} m) at phi = {float(y[0])} rad, "
+                    f"delta = {float(y[1])} rad: the state is beyond the model"
                 )
             states[i + 1], pitches[i + 1], residuals[i] = y, q5, res
         return states, pitches, residuals
