@@ -119,3 +119,19 @@ def test_the_named_defaults_are_the_library_defaults(monkeypatch):
     assert actions["filter_cutoff"].default == defaults.filter_cutoff
     parser = _parser("bikegym-validate", monkeypatch)
     assert f"(default: {defaults.criterion})" in {a.dest: a for a in parser._actions}["criterion"].help
+
+
+@pytest.mark.parametrize(
+    "name, argv, message",
+    [
+        ("bikegym-evaluate-ppo", ["--json", "{tmp}"], "--json '{tmp}' is a folder"),
+        ("bikegym-evaluate-ppo", ["--rider", "{tmp}/nothing.npz"], "does not exist"),
+        ("bikegym-compare", ["--out", "{tmp}/file"], "'{tmp}/file' is not a folder"),
+        ("bikegym-identify", ["{tmp}"], "is a folder"),
+    ],
+)
+def test_bad_paths_exit_2_with_one_line_before_any_work(name, argv, message, tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    code = _entry(name)([a.format(tmp=tmp_path) for a in argv] + ["--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and message.format(tmp=tmp_path) in err and len(err.strip().splitlines()) == 1, err

@@ -73,6 +73,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     changes = {k: v for k, v in changes.items() if v is not None}
     try:
+        from pathlib import Path
+
+        from bikegym.files import check_writable
+
+        check_writable(Path(args.out) / "compare.md", "--out")  # before the work
         settings = CompareSettings.quick(**changes) if args.quick else CompareSettings(**changes)
         with runner:
             result = run_comparison(settings, progress=not args.no_progress, runner=runner)

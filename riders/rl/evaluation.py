@@ -128,13 +128,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_arguments(parser)
     args = parser.parse_args(argv)
     runner = runner_from_args(args, parser, progress=not args.no_progress)
-    rider = _load_ppo(args.rider, args.dt)
+    from bikegym.files import check_writable
+
     try:
+        if args.json:
+            check_writable(args.json, "--json")  # before the work
+        rider = _load_ppo(args.rider, args.dt)
         with runner:  # one case per speed: a local pool or a Dask cluster rides the speeds in parallel
             result = evaluate_ppo(
                 args.rider, args.speeds, args.episodes, args.duration, args.seed, args.dt, runner=runner
             )
-    except ValueError as exc:
+    except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"rider: {args.rider} ({rider!r})")
