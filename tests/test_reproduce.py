@@ -26,10 +26,10 @@ def quick_report(tmp_path_factory):
 
 def test_every_section_and_figure_is_written(quick_report):
     out, stdout = quick_report
-    from riders.report import _sections
+    from riders.report import sections
 
     text = (out / "index.md").read_text()
-    n = len(_sections())
+    n = len(sections())
     headings = re.findall(r"^## (\d+)\. (.+)$", text, flags=re.M)
     assert [int(i) for i, _ in headings] == list(range(1, n + 1))
     figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)

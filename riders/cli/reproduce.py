@@ -79,9 +79,9 @@ def main(argv: list[str] | None = None) -> int:
             timings[names[i - 1]] = time.perf_counter() - clock[0]
         begin(i, n, make)
 
-    from riders.report import SECTIONS
+    from riders.report import sections
 
-    names = [make.__name__ for make in SECTIONS()]
+    names = [make.__name__ for make in sections()]
     print(f"cases run on {runner.describe()}", flush=True)
     try:
         with runner:

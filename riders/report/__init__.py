@@ -12,7 +12,7 @@ from typing import Any
 
 from .core import Context, Section, write_report
 
-__all__ = ["build_report", "Context", "Section"]
+__all__ = ["build_report", "sections", "Context", "Section"]
 
 TITLE = "bikegym: Schwab et al. (2013) reproduced"
 PREAMBLE = """\
@@ -24,7 +24,8 @@ control identification in bicycling using lateral force perturbation tests", Pro
 2013. Conventions: `docs/conventions.md`."""
 
 
-def _sections() -> list[Callable[[Context], Section]]:
+def sections() -> list[Callable[[Context], Section]]:
+    """The report's section functions, in order (imported when asked for)."""
     from .bicycle_section import bicycle_section
     from .compare_section import compare_section
     from .filmstrip_section import filmstrip_section
@@ -61,6 +62,6 @@ def build_report(
     (:class:`riders.experiments.Runner`: ``--executor``, ``--cache``) runs every batch of cases.
     """
     return write_report(
-        out, _sections(), TITLE, PREAMBLE, quick=quick, workers=workers, seed=seed,
+        out, sections(), TITLE, PREAMBLE, quick=quick, workers=workers, seed=seed,
         progress=progress, on_section=on_section, runner=runner, on_start=on_start,
     )  # fmt: skip
