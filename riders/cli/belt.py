@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 
 def _positive_int(text: str) -> int:
@@ -47,7 +48,7 @@ def _rider(kind: str, run: int):
     return ScheduledRider(speed=RUN_SPEEDS[run], outer_loop=kind.endswith("outer"))
 
 
-def measure(seeds: int, duration: float = 60.0, progress: bool = True) -> dict[str, object]:
+def measure(seeds: int, duration: float = 60.0, progress: bool = True) -> dict[str, Any]:
     """Per rider: the :class:`riders.evaluation.EvalResult` of 15 runs x ``seeds`` episodes."""
     import numpy as np
 
@@ -58,7 +59,7 @@ def measure(seeds: int, duration: float = 60.0, progress: bool = True) -> dict[s
 
     speeds = np.repeat([RUN_SPEEDS[r] for r in RUN_IDS], seeds)
     seed_list = np.tile(np.arange(seeds), len(RUN_IDS)) + 1000
-    out = {}
+    out: dict[str, Any] = {}
     for kind in progress_bar(RIDERS, desc="riders", unit="rider", disable=not progress):
         stack = LinearRider.stack([_rider(kind, r) for r in RUN_IDS for _ in range(seeds)])
         out[kind] = evaluate_episodes(
