@@ -165,7 +165,9 @@ def _fingerprint(modules: tuple[str, ...]) -> str:
     h.update(f"bikegym {bikegym.__version__}\n".encode())
     for name in sorted(set(modules)):
         for path in _module_files(name):
-            root = Path(importlib.util.find_spec(name.split(".")[0]).submodule_search_locations[0]).parent
+            spec = importlib.util.find_spec(name.split(".")[0])
+            assert spec is not None and spec.submodule_search_locations  # a package of this project
+            root = Path(spec.submodule_search_locations[0]).parent
             h.update(str(path.relative_to(root)).encode() + b"\n")
             h.update(path.read_bytes())
     bike = Bicycle.schwab2013()  # the physics every case rides on, as numbers

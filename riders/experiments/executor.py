@@ -226,8 +226,8 @@ class LocalExecutor(Executor):
                 attempts += 1
                 if attempts > self.retries:
                     for i in sorted(pending):
-                        exc = RuntimeError(f"a worker process died while running this case ({broken})")
-                        yield i, _handle(on_error, items[i], exc)
+                        died = RuntimeError(f"a worker process died while running this case ({broken})")
+                        yield i, _handle(on_error, items[i], died)
                     return
 
     def close(self) -> None:
@@ -274,6 +274,7 @@ class DaskExecutor(Executor):
         self.address = address
         self.retries = int(retries)
         self._cluster = None
+        self.client: Any = None  # a distributed.Client while open
         if address is None:
             import logging
 
