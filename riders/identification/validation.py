@@ -157,11 +157,14 @@ def make_rider(case: ValidationCase, dt: float = 0.005) -> tuple[Any, dict[str, 
     from riders import paper
     from riders.identified import IdentifiedRider
 
+    if case.kind in ("table3", "table2", "lqr"):
+        assert case.run_id is not None  # these kinds are cases of a paper run
+        run_id = case.run_id
     if case.kind == "table3":
-        g = as_gains(dict(paper.TABLE3[case.run_id].gains))
+        g = as_gains(dict(paper.TABLE3[run_id].gains))
         return IdentifiedRider(g, speed=case.speed, dt=dt, delay=case.delay, name=case.name), g
     if case.kind == "table2":
-        g = as_gains(dict(paper.paper_gains(case.run_id, "full")))
+        g = as_gains(dict(paper.paper_gains(run_id, "full")))
         return IdentifiedRider(g, speed=case.speed, dt=dt, delay=case.delay, name=case.name), g
     if case.kind == "gains":
         g = as_gains(dict(case.gains or {}))
@@ -169,17 +172,19 @@ def make_rider(case: ValidationCase, dt: float = 0.005) -> tuple[Any, dict[str, 
     if case.kind == "scheduled":
         from riders.schedule import ScheduledRider
 
-        rider = ScheduledRider(speed=case.speed, dt=dt, delay=case.delay, name=case.name)
-        return rider, as_gains(rider.gains_at(case.speed))
+        scheduled = ScheduledRider(speed=case.speed, dt=dt, delay=case.delay, name=case.name)
+        return scheduled, as_gains(scheduled.gains_at(case.speed))
     if case.kind == "lqr":
         from riders.lqr import LQRRider
 
-        rider = LQRRider.from_paper(case.run_id, dt=dt, name=case.name)
-        return rider, as_gains(dict(rider.gains))
+        lqr = LQRRider.from_paper(run_id, dt=dt, name=case.name)
+        return lqr, as_gains(dict(lqr.gains))
     from riders.ppo import PPORider
 
     if case.path == "pretrained":
         return PPORider.pretrained(dt=dt), None
+    if case.path is None:
+        raise ValueError(f"case {case.name!r} of kind {case.kind!r} needs a rider path")
     return PPORider.load(case.path, dt=dt, name=case.name), None
 
 
