@@ -181,6 +181,49 @@ def table(results: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+_SHORT = {
+    "kphi_p": "Pp",
+    "kphi_i": "Pi",
+    "kphi_d": "Pd",
+    "kphi_dd": "Pdd",
+    "kdelta_p": "Dp",
+    "kdelta_i": "Di",
+    "kdelta_d": "Dd",
+    "kdelta_dd": "Ddd",
+}
+
+
+def summary_table(results: dict[str, dict[str, Any]]) -> str:
+    """One row per rider: survival, torque, linearised gains at the middle speed, identified structure per speed.
+
+    Structure codes: P = roll (phi), D = steer (delta); p, i, d, dd = proportional, integral,
+    derivative, second derivative; the human riders' is ``Pp Pd Di Dd``.
+    """
+    head = (
+        "| rider | held-out survival [%] (2.2 m/s) | RMS T [N m] (2.2 / 7.3 m/s) | dT/dphi | dT/dphi_dot "
+        "| dT/ddelta_dot | dT/dpsi | identified reduced structure (VAF %) per speed | human-like speeds | steps | wall [s] |"
+    )
+    lines = [head, "|" + "---|" * 11]
+    for name, r in results.items():
+        summ = sorted(r["heldout"]["summary"], key=lambda x: x["speed"])
+        ident = sorted(r["identified"], key=lambda e: e["speed"])
+        mid = ident[len(ident) // 2]
+        lin = r["linearised"][str(mid["speed"])]
+        structs = "; ".join(
+            f"{e['speed']:.2f}: {' '.join(_SHORT[k] for k in e['reduced'])} ({e['reduced_vaf']:.0f})"
+            + (" fell" if "fell" in e.get("remnant", "") else "")
+            for e in ident
+        )
+        tr = r.get("training", {})
+        lines.append(
+            f"| {name} | {100 * r['heldout']['survival']:.1f} ({100 * summ[0]['survival']:.0f}) "
+            f"| {summ[0]['rms_torque']:.2f} / {summ[-1]['rms_torque']:.2f} "
+            f"| {lin['phi']:.0f} | {lin['phi_dot']:.0f} | {lin['delta_dot']:.1f} | {lin['psi']:.0f} | {structs} "
+            f"| {sum(e['pass'] for e in ident)}/{len(ident)} | {tr.get('num_timesteps', '')} | {tr.get('wall_s', '')} |"
+        )
+    return "\n".join(lines)
+
+
 def figure(
     results: dict[str, dict[str, Any]], path: Path, labels: dict[str, str] | None = None
 ) -> Path | None:
@@ -293,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
     (out / "study.json").write_text(json.dumps(results, indent=2))
-    (out / "study.md").write_text(table(results) + "\n")
+    (out / "study.md").write_text(summary_table(results) + "\n\n" + table(results) + "\n")
     if args.figure:
         import matplotlib
 
