@@ -10,6 +10,8 @@ Riders (:data:`RIDER_KINDS`), each at the exact speed of each run of the paper:
 ``inverse_lqr``    the LQR rider of our own inverse LQR of the Table 3 gains
                    (:func:`riders.lqr.inverse_lqr`, then :func:`riders.lqr.lqr_gains`)
 ``ppo``            the learned rider (:meth:`riders.PPORider.pretrained` by default)
+``humanlike``      the learned rider trained under human constraints
+                   (``riders.PPORider.pretrained("humanlike")``, ``docs/ppo.md``)
 =================  =============================================================================
 
 For each rider all runs are ridden in one batched env (:func:`riders.evaluation.evaluate_rider`;
@@ -74,7 +76,7 @@ __all__ = [
 ]
 
 #: The riders compared, in table order.
-RIDER_KINDS = ("identified", "scheduled", "lqr", "inverse_lqr", "ppo")
+RIDER_KINDS = ("identified", "scheduled", "lqr", "inverse_lqr", "ppo", "humanlike")
 #: Their labels in tables and figures.
 RIDER_LABELS = {
     "identified": "identified (Table 3)",
@@ -82,6 +84,7 @@ RIDER_LABELS = {
     "lqr": "LQR (Table 5)",
     "inverse_lqr": "inverse LQR",
     "ppo": "PPO",
+    "humanlike": "PPO human-like",
 }
 #: One run per speed group for the identification of the learned rider (2.2, 3.2, 4.3, 6.1, 7.3 m/s).
 IDENTIFY_RUNS = (250, 184, 252, 191, 255)
@@ -238,6 +241,12 @@ def make_rider(
         return per_row(lambda r: LQRRider(inverse[r]["gains"], dt=dt, speed=paper.RUN_SPEEDS[r]))
     if kind == "ppo":
         return _ppo_rider(ppo, dt)
+    if kind == "humanlike":
+        from .ppo import PPORider
+
+        rider = PPORider.pretrained("humanlike", dt=dt)
+        rider.name = RIDER_LABELS[kind]
+        return rider
     raise ValueError(f"unknown rider kind {kind!r}: expected one of {list(RIDER_KINDS)}")
 
 

@@ -101,6 +101,60 @@ def test_table4_cost_at_the_episodes_speed():
     assert_allclose(env._Q, table4_weights([2.2, 7.3]))
 
 
+# -------------------------------------------------------------------------- the rider file
+@pytest.fixture(scope="module")
+def humanlike():
+    return PPORider.pretrained("humanlike")
+
+
+def test_the_humanlike_rider_predicts_one_observation_and_a_batch(humanlike):
+    assert humanlike.neuromuscular and humanlike.delay == 0.04 and humanlike.max_torque == 30.0
+    obs = np.array([0.02, 0.01, 0.1, 0.0, 0.0, 0.1, 0.1, 4.0], dtype=np.float32)
+    a, state = humanlike.predict(obs, episode_start=[True])
+    assert a.shape == (1,) and len(state) == 4  # count, held command, lag state, pending commands
+    assert a[0] == 0.0  # the first command is still in the 40 ms delay line
+    batch = np.stack([obs, -obs])
+    batch[1, 7] = 4.0
+    b, state = humanlike.predict(batch, episode_start=[True, True])
+    assert b.shape == (2, 1) and state[3].shape == (2, 2)
+
+
+def test_episode_starts_reset_the_lag_and_the_delay_line():
+    rider = PPORider.pretrained("humanlike")
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(2, 8)) * [0.02, 0.02, 0.1, 0.2, 0.02, 0.1, 0.1, 0] + np.array([0] * 7 + [4.0])
+    for k in range(6):
+        _, state = rider.predict(obs, episode_start=np.array([k == 0, k == 0]))
+    assert np.all(state[3] != 0) and np.all(state[2] != 0)  # commands pending, lag moving
+    fresh = PPORider.pretrained("humanlike")
+    a, state = rider.predict(obs, episode_start=np.array([True, False]))
+    f, fstate = fresh.predict(obs[:1], episode_start=[True])
+    assert_allclose(a[0], f[0], rtol=1e-12)  # (a batch and a single row may differ in the last bit)
+    for s, fs in zip(state, fstate, strict=True):
+        assert_allclose(np.asarray(s)[0], np.asarray(fs)[0], rtol=1e-12, atol=1e-15)  # row 0 from rest
+    assert np.all(state[2][1] != 0)  # row 1 kept its state
+
+
+def test_the_humanlike_rider_rides_the_env_period_that_divides_its_own(humanlike):
+    fine = humanlike.with_dt(0.005)
+    assert fine.hold == 4 and fine.delay_steps == 8
+    with pytest.raises(ValueError, match="can ride an env whose period divides it"):
+        PPORider.pretrained("humanlike", dt=0.003)
+    with pytest.raises(ValueError, match="unknown pre-trained rider 'human'"):
+        PPORider.pretrained("human")
+
+
+def test_the_shipped_humanlike_rider_was_trained_by_the_committed_config():
+    config = load_config(HUMANLIKE_YAML)
+    assert load_config(HUMANLIKE_DIR / "config.yaml") == config  # the copy shipped beside the rider
+    meta, _ = load_rider_file(HUMANLIKE_DIR / "rider.npz")
+    assert meta["constraints"] == constraints_of(config_to_dict(config))
+    with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.04"):
+        PPORider.load(HUMANLIKE_DIR, config=PPO_YAML)
+    with pytest.raises(ValueError, match="records no human constraints"):
+        PPORider.load(PRETRAINED_DIR, config=HUMANLIKE_YAML)
+
+
 # ---------------------------------------------------------------------------------- training
 TINY = {
     "total_timesteps": 1024,
@@ -186,3 +240,34 @@ def test_a_rider_file_edited_to_other_constraints_than_its_config_is_refused(tin
         PPORider.load(path)
     with pytest.raises(ValueError, match="constraints do not match"):
         save_rider_file(tmp_path / "x.npz", {k: v for k, v in meta.items() if k != "format"}, arrays)
+
+
+@pytest.mark.rl
+def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_run):
+    """Held commands and the delay line at 0.005 s give the 0.02 s ride exactly (sampled alike).
+
+    The rider's lag is removed here (its policy's lag inputs dropped): the lag's period-mean
+    output at 0.02 s is a coarser torque than its 0.005 s one (``tests/test_ppo_rider.py``).
+    """
+    meta, arrays = load_rider_file(Path(tiny_run[1]) / "rider.npz")
+    meta["config"]["options"].update(neuromuscular=False, observe_lag=False)
+    meta.update(neuromuscular=None, observe_lag=False, constraints=constraints_of(meta["config"]))
+    keep = np.r_[0:8, 10 : arrays["obs_mean"].size]  # observation and pending commands, no lag state
+    arrays.update(
+        obs_mean=arrays["obs_mean"][keep], obs_var=arrays["obs_var"][keep], w0=arrays["w0"][:, keep]
+    )
+    coarse = PPORider(meta, arrays)
+    fine = coarse.with_dt(0.005)
+    assert coarse.delay_steps == 2 and fine.delay_steps == 8 and fine.neuromuscular is None
+    logs = []
+    for rider, dt in ((coarse, 0.02), (fine, 0.005)):
+        env = TreadmillVectorEnv(1, max_episode_steps=10_000, autoreset_mode="SameStep", dt=dt, speed=5.0)
+        obs, _ = env.reset(seed=[3])
+        phi = []
+        for k in range(int(round(1.5 / dt))):
+            T, _ = rider.predict(obs, episode_start=[k == 0])
+            obs, _, _, _, info = env.step(T)
+            phi.append(float(info["phi"][0]))
+        logs.append(np.array(phi))
+    assert np.abs(logs[0]).max() > 1e-3  # it moved
+    assert_allclose(logs[1][3::4], logs[0], rtol=1e-9, atol=1e-12)

@@ -1,7 +1,8 @@
 # The human-like PPO rider (PPORider.pretrained("humanlike")): train/ppo.yaml's hyperparameters with
 # human constraints (riders.rl.constraints; docs/ppo.md, "Human constraints"):
 #   the neuromuscular lag G_nm, a 40 ms sensing + transport delay, what a person senses (no front
-#   contact position; heading and lateral position coarse), sensor noise, a 30 N m torque bound.
+#   contact position), a 30 N m torque bound. (With sensor noise and a coarse heading and position
+#   as well it had not learned to ride after 1 M steps: docs/ppo.md, the variants study.)
 #   python train/ppo.py --config train/humanlike.yaml --out runs/humanlike
 bikegym/Treadmill-v0:
   seed: 0
@@ -23,13 +24,12 @@ bikegym/Treadmill-v0:
     observe_lag: true           # the policy also sees the lag state (an efference copy)
     wc: 13.634512116579701      # [rad/s], 2 pi 2.17 Hz
     zeta: 0.7071067811865475
-    # observation noise std [rad, rad, rad/s, rad/s, rad, m, m, m/s]
-    sensor_noise: [0.005, 0.005, 0.02, 0.05, 0.01, 0.02, 0.02, 0.0]
+    sensor_noise: 0.0           # observation noise std (one value or 8) [obs units]
     lqr_cost: null              # e.g. {schedule: true, keep_env_reward: true}: Table 4's cost at the episode's speed
     delay: 0.04                 # [s] sensing + transport delay (2 control periods)
     observe_delay: true         # the policy also sees its 2 pending commands
     sensed: [phi, delta, phi_dot, delta_dot, psi, y_P, v]   # what a person senses (no y_Q)
-    coarse: {psi: 0.02, y_P: 0.05}                          # resolution [rad, m]: heading ~1 deg, position 5 cm
+    coarse: {}                  # e.g. {psi: 0.02, y_P: 0.05}: resolution [rad, m] of a coarse heading and position
   normalize:
     obs: false                  # no running statistics: fixed physical scales below
     obs_scale: [0.1, 0.1, 0.5, 1.0, 0.1, 0.25, 0.25, 1.6]   # [rad, rad, rad/s, rad/s, rad, m, m, m/s]

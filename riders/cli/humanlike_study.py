@@ -79,7 +79,10 @@ def identify_rider(
             rms, log0 = calibrate_remnant(env, rider, seed, duration, target_vaf, unit)
             log = rollout(env, RemnantRider(rider, rms * unit), seed=seed, duration=duration)
             fell = bool(log.metadata.get("fallen", False))
-        except ValueError:  # the calibration's unit remnant made the rider fall (runs of unequal length)
+        except (
+            ValueError,
+            RuntimeError,
+        ):  # the calibration's unit remnant made the rider fall (runs of unequal length)
             fell = True
         if fell:  # the rider cannot ride with that remnant: identify its noise-free run
             rms, note = 0.0, "fell with the remnant; identified without one"
@@ -87,9 +90,28 @@ def identify_rider(
     finally:
         env.close()
     t0 = time.perf_counter()
+    fit = GainSchedule.fit()(v)
+    if log.metadata.get("fallen", False) and rms == 0.0:  # it falls even without a remnant
+        return {
+            "run": run,
+            "speed": v,
+            "fell": True,
+            "remnant_rms": 0.0,
+            "remnant": "fell even without a remnant after %.1f s: not identified" % (len(log.t) * PHYSICS_DT),
+            "reduced": {},
+            "reduced_vaf": math.nan,
+            "full": {},
+            "full_vaf": math.nan,
+            "human_fit": {k: float(fit[k]) for k in HUMAN},
+            "human_table3": dict(paper.table3_gains(run)),
+            "ratio_to_fit": {k: math.nan for k in HUMAN},
+            "human_structure": False,
+            "within_factor": False,
+            "pass": False,
+            "identify_s": 0.0,
+        }
     res = identify(log, speed=v, **dict(settings or {}))
     red = res.reduced
-    fit = GainSchedule.fit()(v)
     gains = {k: float(red.gains[k]) for k in red.free}
     ratio = {k: (gains[k] / fit[k] if k in gains and fit[k] else math.nan) for k in HUMAN}
     structure = set(red.free) == set(HUMAN)
@@ -210,8 +232,12 @@ def summary_table(results: dict[str, dict[str, Any]]) -> str:
         mid = ident[len(ident) // 2]
         lin = r["linearised"][str(mid["speed"])]
         structs = "; ".join(
-            f"{e['speed']:.2f}: {' '.join(_SHORT[k] for k in e['reduced'])} ({e['reduced_vaf']:.0f})"
-            + (" fell" if "fell" in e.get("remnant", "") else "")
+            (
+                f"{e['speed']:.2f}: {' '.join(_SHORT[k] for k in e['reduced'])} ({e['reduced_vaf']:.0f})"
+                + (" fell" if "fell" in e.get("remnant", "") else "")
+                if e["reduced"]
+                else f"{e['speed']:.2f}: falls, not identified"
+            )
             for e in ident
         )
         tr = r.get("training", {})

@@ -128,6 +128,10 @@ Files: [`compare.csv`]({rel["csv"]}), [`compare.json`]({rel["json"]}).
 
 {_drift_text(result)}
 """ + "".join(f"\n![comparison]({f})\n" for f in figs)
+    hl_text, hl_fig = humanlike_gains_text(ctx)
+    body += hl_text
+    if hl_fig:
+        figs.append(hl_fig)
     ppo_rows = [r for r in result.rows if r["rider"] == "ppo"]
     summary = [
         f"{label}: upright {up:.0f} %, on belt {ob:.0f} %, beyond linear {bl:.0f} %"
@@ -139,3 +143,47 @@ Files: [`compare.csv`]({rel["csv"]}), [`compare.json`]({rel["json"]}).
             + ", ".join(f"{e['ppo_reduced_vaf']:.0f} %" for e in result.identification)
         )
     return Section(title="Riders compared in the treadmill env", body=body, figures=figs, summary=summary)
+
+
+def humanlike_gains_text(ctx: Context) -> tuple[str, str | None]:
+    """The human-like rider's identified gains beside the human fit (its committed identification).
+
+    Returns the text and the relative path of its Fig. 13-like figure (None without matplotlib).
+    """
+    import json
+
+    from ..cli.humanlike_study import figure
+    from ..ppo import PRETRAINED_DIR
+
+    path = PRETRAINED_DIR / "humanlike" / "identified.json"
+    if not path.is_file():
+        return "", None
+    data = json.loads(path.read_text())
+    out = ctx.figure_dir / "compare" / "humanlike_gains.png"
+    fig = figure({"PPO human-like": data}, out)
+    rel = f"{ctx.figure_dir.name}/compare/{out.name}" if fig is not None else None
+    names = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
+    rows = []
+    for e in data["identified"]:
+        red = e["reduced"]
+        rows.append(
+            (f"{e['speed']:.2f}", ", ".join(red) or "-")
+            + tuple(f"{red[n]:.3g}" if n in red else "-" for n in names)
+            + tuple(f"{e['human_fit'][n]:.3g}" for n in names)
+            + (f"{e['reduced_vaf']:.1f}", "yes" if e["pass"] else "no")
+        )
+    head = ["speed [m/s]", "reduced model keeps"] + [f"{n} (rider)" for n in names]
+    head += [f"{n} (human fit)" for n in names] + ["VAF [%]", "human-like"]
+    return (
+        f"""
+**The human-like rider identified.** `riders.PPORider.pretrained("humanlike")` (`train/humanlike.yaml`:
+learned under human constraints, `docs/ppo.md`) identified by the paper's pipeline on 90 s, 200 Hz
+runs with a paper-like remnant (`{data.get("command", "eval/humanlike_study.py")}`), its reduced
+model beside the speed-scheduled fit of the human riders (Table 3); *human-like*: it keeps exactly
+`kphi_p, kphi_d, kdelta_i, kdelta_d`, each within a factor 1.5 of the fit, with VAF >= 90 %:
+
+{markdown_table(head, rows)}
+"""
+        + (f"\n![identified gains of the human-like rider against speed]({rel})\n" if rel else ""),
+        rel,
+    )

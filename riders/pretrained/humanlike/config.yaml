@@ -1,0 +1,65 @@
+# The human-like PPO rider (PPORider.pretrained("humanlike")): train/ppo.yaml's hyperparameters with
+# human constraints (riders.rl.constraints; docs/ppo.md, "Human constraints"):
+#   the neuromuscular lag G_nm, a 40 ms sensing + transport delay, what a person senses (no front
+#   contact position), a 30 N m torque bound. (With sensor noise and a coarse heading and position
+#   as well it had not learned to ride after 1 M steps: docs/ppo.md, the variants study.)
+#   python train/ppo.py --config train/humanlike.yaml --out runs/humanlike
+bikegym/Treadmill-v0:
+  seed: 0
+  total_timesteps: 2000000      # env steps, all sub-envs together (the goal: 99 % survival in <= 2 M)
+  torch_threads: 1
+  env:
+    num_envs: 64                # batched sub-envs (TreadmillVectorEnv)
+    dt: 0.02                    # control period [s]: 50 Hz, 4 physics steps of 5 ms
+    speed: [2.0, 7.5]           # [m/s], drawn uniformly at each episode start (in the observation)
+    duration: 60.0              # [s] per episode (3000 steps), as the held-out evaluation
+    kwargs:                     # further TreadmillEnv arguments
+      max_torque: 30.0          # [N m]: the torque bound (the identified riders peak at ~14 N m; 10 is too tight with the lag)
+      heading_reward: 50.0      # weights of the env's named reward terms (bikegym.envs.rewards)
+      lateral_reward: 5.0
+      effort_reward: 0.5
+  options:
+    torque_scale: 30.0          # [N m] per unit policy action
+    neuromuscular: true         # the command reaches the handlebar through G_nm
+    observe_lag: true           # the policy also sees the lag state (an efference copy)
+    wc: 13.634512116579701      # [rad/s], 2 pi 2.17 Hz
+    zeta: 0.7071067811865475
+    sensor_noise: 0.0           # observation noise std (one value or 8) [obs units]
+    lqr_cost: null              # e.g. {schedule: true, keep_env_reward: true}: Table 4's cost at the episode's speed
+    delay: 0.04                 # [s] sensing + transport delay (2 control periods)
+    observe_delay: true         # the policy also sees its 2 pending commands
+    sensed: [phi, delta, phi_dot, delta_dot, psi, y_P, v]   # what a person senses (no y_Q)
+    coarse: {}                  # e.g. {psi: 0.02, y_P: 0.05}: resolution [rad, m] of a coarse heading and position
+  normalize:
+    obs: false                  # no running statistics: fixed physical scales below
+    obs_scale: [0.1, 0.1, 0.5, 1.0, 0.1, 0.25, 0.25, 1.6]   # [rad, rad, rad/s, rad/s, rad, m, m, m/s]
+    obs_offset: [0, 0, 0, 0, 0, 0, 0, 4.75]
+    reward: true                # SB3 VecNormalize of the reward
+    clip_obs: 10.0
+    clip_reward: 10.0
+  ppo:
+    learning_rate: 3.0e-4
+    lr_schedule: linear
+    n_steps: 64
+    batch_size: 1024
+    n_epochs: 10
+    gamma: 0.995
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
+    vf_coef: 0.5
+    max_grad_norm: 0.5
+    target_kl: null
+    net_arch: [64, 64]
+    activation: tanh
+    log_std_init: -1.5
+    ortho_init: true
+  eval:
+    freq: 100000                # env steps between evaluations
+    episodes: 10                # per speed, seeds 1000000 + i
+    speeds: [2.2, 3.2, 4.3, 6.1, 7.3]
+    duration: 60.0
+    seed: 1000000
+  checkpoint:
+    freq: 250000
+    keep: 3
