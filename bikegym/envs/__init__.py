@@ -12,7 +12,15 @@ Modules: :mod:`~bikegym.envs.dynamics` (discretisation and transition),
 :mod:`~bikegym.envs.render` (frames). See ``docs/environment.md``.
 """
 
-from .config import OBS_NAMES, OBS_UNITS, TreadmillConfig, max_episode_steps
+from .config import (
+    ENV_DEFAULTS,
+    OBS_NAMES,
+    OBS_UNITS,
+    SPEED_RANGE,
+    SpeedRangeWarning,
+    TreadmillConfig,
+    max_episode_steps,
+)
 from .dynamics import PHYSICS_DT, STATE_NAMES, discrete_model, transition
 from .perturbations import Pulse, PulseDistribution, draw_schedule, pulse_force, sampled_force
 from .rewards import DEFAULT_WEIGHTS, REWARD_TERMS
@@ -23,6 +31,9 @@ __all__ = [
     "TreadmillEnv",
     "TreadmillVectorEnv",
     "TreadmillConfig",
+    "ENV_DEFAULTS",
+    "SPEED_RANGE",
+    "SpeedRangeWarning",
     "OBS_NAMES",
     "OBS_UNITS",
     "STATE_NAMES",
