@@ -154,11 +154,12 @@ class Runner:
         desc: str = "cases",
         on_error: Callable[[Any, BaseException], Any] | None = None,
         cacheable: Callable[[Any], bool] = _cacheable,
+        costs: Sequence[float] | None = None,
     ) -> list[Any]:
         """:func:`run_cases` with this runner's executor, cache and progress setting."""
         return run_cases(
             func, items, inputs=inputs, modules=modules, runner=self, desc=desc, on_error=on_error,
-            cacheable=cacheable,
+            cacheable=cacheable, costs=costs,
         )  # fmt: skip
 
 
@@ -171,6 +172,7 @@ def run_cases(
     desc: str = "cases",
     on_error: Callable[[Any, BaseException], Any] | None = None,
     cacheable: Callable[[Any], bool] = _cacheable,
+    costs: Sequence[float] | None = None,
 ) -> list[Any]:
     """``[func(x) for x in items]`` through ``runner``'s executor and cache, in the order of ``items``.
 
@@ -195,6 +197,9 @@ def run_cases(
         ``on_error(item, exc)`` gives the result of a case that raised (default: re-raise)
     cacheable : callable
         which results are stored (default: all but dicts with an ``"error"`` key)
+    costs : sequence of float, optional
+        a rough relative cost per item: the costliest are submitted first, so that a long case
+        does not start last and hold up the end of the batch (the results do not depend on it)
 
     With a cache every result, fresh or cached, is returned as its JSON copy reads back
     (:func:`.cache.roundtrip`: tuples become lists), so a batch gives the same objects either way.
@@ -221,6 +226,10 @@ def run_cases(
                 results[i] = value
             else:
                 todo.append(i)
+    if costs is not None:
+        if len(costs) != n:
+            raise ValueError(f"costs must give one entry per item ({n}), got {len(costs)}")
+        todo.sort(key=lambda i: -float(costs[i]))  # stable: equal costs keep their order
     reused = n - len(todo)
     runner.reused += reused
     bar = progress_bar(

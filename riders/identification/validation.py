@@ -667,6 +667,7 @@ def validate_runs(
             inputs=[case_inputs(*t) for t in tasks],
             modules=VALIDATION_MODULES,
             desc="validate",
+            costs=[6.0 if t[0].delay or t[0].kind == "ppo" else 1.0 for t in tasks],
         )
     finally:
         if own:

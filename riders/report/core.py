@@ -102,6 +102,7 @@ class Context:
         desc: str,
         inputs: Sequence[Any] | None = None,
         modules: Sequence[Any] = (),
+        costs: Sequence[float] | None = None,
     ) -> list[Any]:
         """``[func(x) for x in items]`` through :attr:`runner` (its executor and cache), with a progress bar.
 
@@ -109,7 +110,7 @@ class Context:
         With ``inputs`` (what each result depends on, see :func:`riders.experiments.run_cases`)
         the results are cached.
         """
-        return self.runner.run(func, items, inputs=inputs, modules=modules, desc=desc)
+        return self.runner.run(func, items, inputs=inputs, modules=modules, desc=desc, costs=costs)
 
     def save_figure(self, fig, name: str) -> str:
         """Save a matplotlib figure as PNG under the report; returns its relative path."""

@@ -264,7 +264,9 @@ def identification_section(ctx: Context) -> Section:
     ]  # fmt: skip
     modules = [VALIDATION_MODULES] * len(tasks) + [FIGURE_MODULES]
     t0 = time.perf_counter()
-    out = ctx.map(_job, jobs, "identification", inputs=inputs, modules=modules)
+    # the delay profiles and the figure run take several times a plain run: started first
+    costs = [6.0 if t[0].delay else 1.0 for t in tasks] + [3.0]
+    out = ctx.map(_job, jobs, "identification", inputs=inputs, modules=modules, costs=costs)
     config = {"cases": [asdict(c) for c in cases], "seeds": list(seeds), "duration": duration,
               "target_fir_vaf": 0.70, "remnant_rms": None, "executor": ctx.runner.describe(),
               "settings": settings.to_json()}  # fmt: skip
