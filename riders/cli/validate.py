@@ -172,7 +172,8 @@ def _monte_carlo(args, settings, runner) -> int:
         print(f"validate.py: error: {exc}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0
-    curve = operating_curve(report.records)
+    width = 5 if len(report.records) >= 400 else 10  # about 10 runs a bin or more
+    curve = operating_curve(report.records, edges=tuple(range(40, 101, width)))
     table = operating_curve_table(curve)
     failed = report.errors()
     text = (

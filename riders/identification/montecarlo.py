@@ -14,7 +14,8 @@ The draw of case ``i`` (reproducible, independent of ``n``: the first 100 cases 
   ``kdelta_d``), each multiplied by ``exp(GAIN_SPREAD * z)`` with ``z`` standard normal
   (log-normal, about +-20 % for one standard deviation); a draw whose closed loop (with
   ``G_nm``) is not stable with a margin (slowest eigenvalue's real part below
-  ``-MIN_DECAY`` 1/s) is drawn again;
+  ``-MIN_DECAY`` 1/s, in continuous time and as the sampled 200 Hz loop the env rides) is drawn
+  again;
 * target steer FIR VAF uniform on 50-95 % (the remnant level is calibrated to it per run); the
   FIR VAF actually reached is what the results are binned by;
 * seed: ``seed`` (pulses and remnant noise of the case, see :func:`.validation.case_seeds`).
@@ -91,9 +92,18 @@ class MonteCarloCase(tuple):
 
 
 def _stable(gains: Mapping[str, float], speed: float) -> bool:
+    """Stable with a margin both as the continuous loop and as the sampled one the env rides
+    (200 Hz, the rider discretised by itself: a rider just stable in continuous time can be
+    unstable sampled)."""
+    from bikegym import Bicycle
     from riders.loop import closed_loop_eigenvalues
 
-    return bool(closed_loop_eigenvalues(None, gains, speed)[0].real < -MIN_DECAY)
+    from .graybox import SampledLoop
+
+    if not closed_loop_eigenvalues(None, gains, speed)[0].real < -MIN_DECAY:
+        return False
+    loop = SampledLoop(Bicycle.schwab2013(), speed, 0.005)
+    return loop.spectral_radius(gains) < math.exp(-MIN_DECAY * 0.005)
 
 
 def monte_carlo_cases(n: int, seed: int = 0, spread: float = GAIN_SPREAD) -> list[MonteCarloCase]:
