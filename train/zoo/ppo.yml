@@ -1,5 +1,7 @@
 # rl-baselines3-zoo hyperparameters of the learned rider (the settings of train/ppo.yaml, zoo format):
-#   python -m rl_zoo3.train --algo ppo --env bikegym/Treadmill-v0 --gym-packages bikegym -conf train/zoo/ppo.yml
+#   OMP_NUM_THREADS=1 python -m rl_zoo3.train --algo ppo --env bikegym/Treadmill-v0 --gym-packages bikegym \
+#       -conf train/zoo/ppo.yml --num-threads 1
+# (one BLAS and one torch thread: a multi-threaded OpenBLAS makes the env's resets ~20x slower on a small CPU)
 # Plain YAML: nothing here is eval'd by zoo (policy_kwargs and normalize are mappings, not strings).
 # The rider of a zoo run: python -m riders.rl.zoo export logs/ppo/bikegym-Treadmill-v0_1 (docs/ppo.md).
 bikegym/Treadmill-v0:
