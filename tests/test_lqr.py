@@ -218,7 +218,7 @@ def test_no_hidden_import_cycles():
     )
     out = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True).stdout
     loaded = [m for m in out.split() if m != "riders.ppo"]
-    assert "riders.rl.lag" not in loaded and "riders.rl.training" not in loaded
+    assert "riders.rl.training" not in loaded and "riders.rl.wrappers" not in loaded
     for name in loaded:  # no module the rider loads imports it (at module level or in a function)
         spec = importlib.util.find_spec(name)
         tree = ast.parse(open(spec.origin, encoding="utf-8").read())

@@ -4,11 +4,13 @@ Modules (only :mod:`~riders.rl.adapter`, :mod:`~riders.rl.export` and :mod:`~rid
 need Stable-Baselines3 and torch, the ``[rl]`` extra; importing this package does not):
 
 * :mod:`riders.rl.config` -- the training configuration (YAML keyed by env id) and its validation;
-* :mod:`riders.rl.lag` -- moved to :mod:`riders.neuromuscular` (the names stay importable here);
 * :mod:`riders.rl.wrappers` -- batched training wrappers of the vector env: action scaling,
   neuromuscular lag, LQR-cost reward;
 * :mod:`riders.rl.adapter` -- an SB3 ``VecEnv`` over the batched Gymnasium vector env;
 * :mod:`riders.rl.export` -- an SB3 model and its ``VecNormalize`` statistics to a NumPy rider file;
-* :mod:`riders.rl.evaluation` -- batched survival evaluation of any rider on seeded episodes;
+* :mod:`riders.rl.evaluation` -- the held-out evaluation command (the evaluator is :mod:`riders.evaluation`);
 * :mod:`riders.rl.training` -- the training run (run folder, callbacks, resume).
+
+The neuromuscular lag that the learned riders may ride behind is :mod:`riders.neuromuscular`
+(the one lag block of every rider).
 """
