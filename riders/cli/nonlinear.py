@@ -21,8 +21,9 @@ With ``--bias SEEDS`` it simulates the paper's validation experiment (90 s, the 
 random pulses, the Table 3 rider plus a coloured remnant calibrated to a 70 % steer FIR VAF,
 :mod:`riders.identification.validation`) on the linear and on the nonlinear model of the
 Table 6 parameters, with the same pulses and remnant, identifies both logs with the linear
-model of those parameters, and prints each gain's relative error (full model) per run: the bias
-that the nonlinearity alone puts on the identified gains.
+model of those parameters fitting the true rider's structure (``free`` = its non-zero gains),
+and prints each gain's relative error per run: the bias that the nonlinearity alone puts on the
+identified gains, beside the linear model's own scatter on the same pulses and remnant.
 
 Usage::
 
@@ -237,7 +238,7 @@ def identification_bias(seeds: int, duration: float = 90.0, target_fir_vaf: floa
                     if rms is None:  # calibrated once, on the linear model: the same remnant for both
                         rms, _ = val.calibrate_remnant(env, rider, env_seed, duration, target_fir_vaf, unit)
                     log = rollout(env, val.RemnantRider(rider, rms * unit), seed=env_seed, duration=duration)
-                except ValueError:  # the calibration runs ended at different times: one fell
+                except (ValueError, RuntimeError):  # the bicycle fell during the calibration or the run
                     log = None
                 env.close()
                 if log is None or log.metadata.get("fallen") or len(log.t) < steps:
@@ -245,7 +246,8 @@ def identification_bias(seeds: int, duration: float = 90.0, target_fir_vaf: floa
                     if rms is None:
                         break
                     continue
-                found = val.identify(log, speed=case.speed, bicycle=table6).full.gains
+                free = tuple(k for k in GAIN_NAMES if true[k] != 0)  # type: ignore[index]
+                found = val.identify(log, speed=case.speed, bicycle=table6, free=free).full.gains
                 cells = [
                     f"{(found[k] - true[k]) / true[k]:+.1%}" if true[k] != 0 else "-"  # type: ignore[index]
                     for k in GAIN_NAMES
