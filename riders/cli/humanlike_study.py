@@ -257,7 +257,8 @@ def figure(
 
     The human riders (Table 3), the speed-scheduled fit, and the reduced model identified for
     each rider of ``results`` (a gain the reduction removed is drawn at 0, hollow), one panel per
-    human gain (``kphi_p, kphi_d, kdelta_i, kdelta_d``).
+    human gain (``kphi_p, kphi_d, kdelta_i, kdelta_d``). Speeds at which a rider falls (not
+    identified) are left out.
     """
     try:
         import matplotlib.pyplot as plt
@@ -289,7 +290,7 @@ def figure(
             label=f"fit / {FACTOR:g} .. fit x {FACTOR:g}",
         )
         for i, (name, r) in enumerate(results.items()):
-            ident = sorted(r["identified"], key=lambda e: e["speed"])
+            ident = sorted((e for e in r["identified"] if e["reduced"]), key=lambda e: e["speed"])
             sp = [e["speed"] for e in ident]
             kept = [gain in e["reduced"] for e in ident]
             val = [e["reduced"].get(gain, 0.0) for e in ident]
@@ -304,7 +305,10 @@ def figure(
         ax.set_yscale("symlog", linthresh=1.0 if gain == "kdelta_d" else 10.0)
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=7)
-    fig.suptitle("identified rider gains against speed (hollow: removed by the reduction, drawn at 0)")
+    fig.suptitle(
+        "identified rider gains against speed (hollow: removed by the reduction, drawn at 0; "
+        "speeds where a rider falls are left out)"
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
