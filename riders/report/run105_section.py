@@ -41,6 +41,23 @@ def identify_run105(progress: bool = False) -> dict[str, Any]:
     }
 
 
+def _job(_: Any) -> dict[str, Any]:
+    return identify_run105(progress=False)
+
+
+def _cached_identification(ctx: Context) -> dict[str, Any]:
+    """:func:`identify_run105` through the report's runner: cached under the data file's hash."""
+    from bikegym.data import run105_path
+
+    from ..experiments.cache import file_digest
+    from ..identification.validation import VALIDATION_MODULES
+
+    inputs = [{"task": "riders.report.run105_section.identify_run105", "data": file_digest(run105_path())}]
+    (r,) = ctx.map(_job, [None], "run 105", inputs=inputs, modules=VALIDATION_MODULES)
+    r["eigenvalues"] = [complex(z) for z in r["eigenvalues"]]
+    return r
+
+
 def _eig_text(eig) -> str:
     eig = sorted(eig, key=lambda z: (z.real, -abs(z.imag)))
     shown = [z for z in eig if z.imag >= 0]
@@ -49,7 +66,7 @@ def _eig_text(eig) -> str:
 
 def run105_section(ctx: Context) -> Section:
     """Run 105 (measured, CC-BY 3.0) identified with the default settings, beside runs 184-186."""
-    r = identify_run105(progress=False)
+    r = _cached_identification(ctx)
     rows = [
         ("105 (measured, this run)", f"{r['speed']:.2f}", *(f"{r['gains'].get(k, 0.0):.2f}" for k in GAINS),
          f"{r['vaf']:.1f}", _eig_text(r["eigenvalues"]))
