@@ -319,7 +319,7 @@ def _identify_case(job: tuple[dict[str, Any], int, int]) -> dict[str, Any]:
     from .identification.pipeline import identify
 
     raw, i, run = job
-    settings = CompareSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    settings = _settings_from_json(raw)
     rider = _ppo_rider(settings.ppo, PHYSICS_DT)
     v = paper.RUN_SPEEDS[run]
     env = gym.make(
@@ -348,10 +348,16 @@ def _identify_case(job: tuple[dict[str, Any], int, int]) -> dict[str, Any]:
     }
 
 
+def _settings_from_json(raw: Mapping[str, Any]) -> CompareSettings:
+    """A :class:`CompareSettings` from its JSON copy (lists back to tuples)."""
+    fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
+    return CompareSettings(**fields)
+
+
 def _rider_case(job: tuple[dict[str, Any], str, dict[int, dict[str, Any]]]) -> list[dict[str, Any]]:
     """The table rows of one rider kind over every run of the settings (one batched env)."""
     raw, kind, inverse = job
-    settings = CompareSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    settings = _settings_from_json(raw)
     inverse = {int(k): v for k, v in inverse.items()}
     runs = tuple(settings.runs)
     speeds = [paper.RUN_SPEEDS[r] for r in runs]
@@ -469,7 +475,7 @@ def run_comparison(
 
 def _compare_job(job: tuple[str, tuple[Any, ...]]) -> Any:
     what, args = job
-    return _rider_case(args) if what == "rider" else _identify_case(args)  # type: ignore[arg-type]
+    return _rider_case(args) if what == "rider" else _identify_case(args)
 
 
 # ----------------------------------------------------------------------------------- output

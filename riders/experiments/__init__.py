@@ -103,6 +103,7 @@ class Runner:
         self.progress = progress
         self.computed = 0
         self.reused = 0
+        self.last_batch_time: float | None = None  # [s] wall time of the last batch's computed cases
 
     @property
     def executor(self) -> Executor:
@@ -220,8 +221,8 @@ def run_cases(
         todo = []
         per_item = _per_item_modules(modules, n)
         for i, inp in enumerate(inputs):
-            keys[i] = cache.key(inp, per_item[i])
-            hit, value = cache.get(keys[i])
+            key = keys[i] = cache.key(inp, per_item[i])
+            hit, value = cache.get(key)
             if hit:
                 results[i] = value
             else:
@@ -254,9 +255,10 @@ def run_cases(
             )
             for j, result in executor.imap(func, [items[i] for i in todo], on_error):
                 i = todo[j]
-                if cache is not None and keys[i] is not None:
+                stored = keys[i]
+                if cache is not None and stored is not None:
                     if cacheable(result):
-                        cache.put(keys[i], result, inputs[i] if inputs is not None else None)
+                        cache.put(stored, result, inputs[i] if inputs is not None else None)
                     result = roundtrip(result) if _encodable(result) else result
                 results[i] = result
                 runner.computed += 1
