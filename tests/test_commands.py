@@ -135,3 +135,9 @@ def test_bad_paths_exit_2_with_one_line_before_any_work(name, argv, message, tmp
     code = _entry(name)([a.format(tmp=tmp_path) for a in argv] + ["--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and message.format(tmp=tmp_path) in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_validate_refuses_an_output_folder_before_the_work(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        _entry("bikegym-validate")(["--cases", "table3-256", "--json", str(tmp_path), "--no-progress"])
+    assert exc.value.code == 2 and f"--json '{tmp_path}' is a folder" in capsys.readouterr().err

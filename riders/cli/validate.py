@@ -95,6 +95,17 @@ def main(argv: list[str] | None = None) -> int:
             else ""
         )
         parser.error(f"--fir-vaf must be a VAF in (1, 100] %, got {args.fir_vaf:g}{hint}")
+    from pathlib import Path
+
+    from bikegym.files import check_writable
+
+    try:  # refuse an output path before the work, not after it
+        if args.json:
+            check_writable(args.json, "--json")
+        if args.out:
+            check_writable(Path(args.out) / "montecarlo.md", "--out")
+    except ValueError as exc:
+        parser.error(str(exc))
 
     from riders.identification import IdentificationSettings, write_json
     from riders.identification.validation import paper_cases, validate_runs
