@@ -141,3 +141,20 @@ def test_validate_refuses_an_output_folder_before_the_work(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         _entry("bikegym-validate")(["--cases", "table3-256", "--json", str(tmp_path), "--no-progress"])
     assert exc.value.code == 2 and f"--json '{tmp_path}' is a folder" in capsys.readouterr().err
+
+
+def test_the_cli_package_lists_every_entry_point():
+    import riders.cli
+
+    for name, target in SCRIPTS.items():
+        module = target.partition(":")[0]
+        assert f"``{name}``: :mod:`{module}`" in (riders.cli.__doc__ or ""), name
+
+
+@pytest.mark.parametrize("name, option", [("bikegym-pulses", "--episodes"), ("bikegym-belt", "--seeds")])
+@pytest.mark.parametrize("value", ["0", "-3", "2.5", "many"])
+def test_counts_must_be_positive_integers(name, option, value, capsys):
+    with pytest.raises(SystemExit) as exc:
+        _entry(name)([option, value])
+    assert exc.value.code == 2
+    assert f"expected a positive integer, got {value!r}" in capsys.readouterr().err

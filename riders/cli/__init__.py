@@ -8,6 +8,8 @@ Entry point (``[project.scripts]``), module and script in the repository:
 * ``bikegym-reproduce``: :mod:`riders.cli.reproduce`, ``eval/reproduce.py``
 * ``bikegym-nonlinear``: :mod:`riders.cli.nonlinear`, ``eval/nonlinear.py``
 * ``bikegym-humanlike-study``: :mod:`riders.cli.humanlike_study`, ``eval/humanlike_study.py``
+* ``bikegym-pulses``: :mod:`riders.cli.pulses`, ``eval/pulses.py``
+* ``bikegym-belt``: :mod:`riders.cli.belt`, ``eval/belt.py``
 * ``bikegym-train-ppo``: :mod:`riders.cli.train_ppo`, ``train/ppo.py``
 * ``bikegym-tune-ppo``: :mod:`riders.rl.tune`, ``train/tune.py``
 * ``bikegym-evaluate-ppo``: :mod:`riders.rl.evaluation`, ``python -m riders.rl.evaluation``
@@ -17,3 +19,16 @@ The scripts in ``eval/`` and ``train/`` are thin wrappers of these modules, so
 ``python eval/identify.py ...`` and ``bikegym-identify ...`` are the same command. Each module
 imports its heavy dependencies inside ``main`` so that ``--help`` stays fast.
 """
+
+import argparse
+
+
+def positive_int(text: str) -> int:
+    """An ``argparse`` type: a whole number >= 1 (a bad one is argparse's usage error, exit 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value

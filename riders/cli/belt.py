@@ -19,16 +19,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
+from riders.cli import positive_int
 
 RIDERS = ("identified", "identified + outer", "LQR (Table 5)", "scheduled", "scheduled + outer")
 
@@ -137,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "1 m belt under the calibrated pulses, per Table 3 run: on-belt fractions, falls, linear-range exits.",
         epilog="See docs/riders.md, 'In the environment (measured)'.",
     )
-    parser.add_argument("--seeds", type=_positive_int, default=20, help="episodes per run (default 20)")
+    parser.add_argument("--seeds", type=positive_int, default=20, help="episodes per run (default 20)")
     parser.add_argument(
         "--figure", default=None, help="write the front-contact figure (PNG) here (default: none)"
     )

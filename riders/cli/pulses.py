@@ -18,15 +18,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+from riders.cli import positive_int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -36,7 +28,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "width above 5 % of the peak, peak and interval (min / mean / max).",
         epilog="See docs/environment.md, 'Perturbations'.",
     )
-    parser.add_argument("--episodes", type=_positive_int, default=20, help="env episodes (default 20)")
+    parser.add_argument("--episodes", type=positive_int, default=20, help="env episodes (default 20)")
     parser.add_argument("--duration", type=float, default=60.0, help="episode length [s] (default 60)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
     parser.add_argument(
