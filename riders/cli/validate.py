@@ -184,7 +184,7 @@ def _monte_carlo(args, settings, runner) -> int:
         return 2
     wall = time.perf_counter() - t0
     width = 5 if len(report.records) >= 400 else 10  # about 10 runs a bin or more
-    curve = operating_curve(report.records, edges=tuple(range(40, 101, width)))
+    curve = operating_curve(report.records, edges=tuple(range(30, 101, width)))
     table = operating_curve_table(curve)
     failed = report.errors()
     text = (

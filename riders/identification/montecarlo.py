@@ -262,8 +262,8 @@ def operating_curve_figure(
     fir = np.array([r["fir_vaf"]["delta"] for r in recs])
     err = np.array([_max_error(r) for r in recs]) * 100
     ok = np.array([bool(r["structure_correct"]) for r in recs])
-    ax2.semilogy(fir[ok], err[ok], ".", ms=3, color="C0", alpha=0.4, label="one run (structure correct)")
-    ax2.semilogy(fir[~ok], err[~ok], "x", ms=3, color="C3", alpha=0.6, label="one run (structure wrong)")
+    ax2.semilogy(fir[ok], err[ok], "o", ms=3, color="C0", alpha=0.6, label="one run (structure correct)")
+    ax2.semilogy(fir[~ok], err[~ok], "x", ms=6, color="C3", alpha=0.8, label="one run (structure wrong)")
     ax2.semilogy(mid, [r["max_error_median"] for r in curve], "k-", lw=2, label="median")
     ax2.semilogy(mid, [r["max_error_p90"] for r in curve], "k--", lw=1.5, label="90th percentile")
     ax2.set_ylabel("largest |relative error| of the four gains [%]")
