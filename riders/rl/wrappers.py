@@ -147,7 +147,27 @@ class ScaledAction(VectorWrapper):
         return self.env.step(self.torque_scale * np.clip(a, -1.0, 1.0))
 
 
-class FixedObsNormalization(VectorWrapper):
+class _ObservationMap(VectorWrapper):
+    """A vector wrapper that maps every observation by ``self._t``, ``info["final_obs"]`` alike."""
+
+    def _t(self, obs: ArrayLike) -> NDArray[np.float32]:
+        raise NotImplementedError
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._t(obs), info
+
+    def step(self, actions: ArrayLike):
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        if "final_obs" in info:
+            final = info["final_obs"].copy()
+            for i in np.flatnonzero(info["_final_obs"]):
+                final[i] = self._t(final[i])
+            info["final_obs"] = final
+        return self._t(obs), reward, terminated, truncated, info
+
+
+class FixedObsNormalization(_ObservationMap):
     """Observations normalised by fixed physical scales: ``(obs - offset) / scale``.
 
     The alternative to SB3's running ``VecNormalize`` statistics (config ``normalize.obs_scale``):
@@ -181,21 +201,8 @@ class FixedObsNormalization(VectorWrapper):
     def _t(self, obs: ArrayLike) -> NDArray[np.float32]:
         return ((np.asarray(obs, dtype=np.float64) - self.offset) / self.scale).astype(np.float32)
 
-    def reset(self, *, seed=None, options=None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        return self._t(obs), info
 
-    def step(self, actions: ArrayLike):
-        obs, reward, terminated, truncated, info = self.env.step(actions)
-        if "final_obs" in info:
-            final = info["final_obs"].copy()
-            for i in np.flatnonzero(info["_final_obs"]):
-                final[i] = self._t(final[i])
-            info["final_obs"] = final
-        return self._t(obs), reward, terminated, truncated, info
-
-
-class SensedObservation(VectorWrapper):
+class SensedObservation(_ObservationMap):
     """The observation limited to what the rider senses (:func:`riders.rl.constraints.sense`).
 
     Components not in ``sensed`` read 0; components in ``coarse`` are rounded to their resolution
@@ -217,19 +224,6 @@ class SensedObservation(VectorWrapper):
 
     def _t(self, obs: ArrayLike) -> NDArray[np.float32]:
         return sense(obs, self.mask, self.quantum).astype(np.float32)
-
-    def reset(self, *, seed=None, options=None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        return self._t(obs), info
-
-    def step(self, actions: ArrayLike):
-        obs, reward, terminated, truncated, info = self.env.step(actions)
-        if "final_obs" in info:
-            final = info["final_obs"].copy()
-            for i in np.flatnonzero(info["_final_obs"]):
-                final[i] = self._t(final[i])
-            info["final_obs"] = final
-        return self._t(obs), reward, terminated, truncated, info
 
 
 class DelayWrapper(VectorWrapper):
