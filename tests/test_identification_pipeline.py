@@ -133,9 +133,12 @@ def test_bad_runs_give_clear_errors(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def noise_free_table3():
-    """Every Table 3 rider's noise-free run identified once, shared by the tests below."""
-    return {run: identify(_noise_free_log(run), speed=paper.RUN_SPEEDS[run]) for run in paper.RUN_IDS}
+def noise_free_table3(result252):
+    """Every Table 3 rider's noise-free run identified once (run 252's is ``result252``), shared below."""
+    return {
+        run: result252 if run == 252 else identify(_noise_free_log(run), speed=paper.RUN_SPEEDS[run])
+        for run in paper.RUN_IDS
+    }
 
 
 @pytest.mark.slow

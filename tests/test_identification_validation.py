@@ -83,11 +83,10 @@ def test_the_final_run_has_the_calibration_runs_pulses():
     assert log.metadata["seed"] == info["env_seed"] == case_seeds(case, 3)[0]
 
 
-def test_one_table3_rider_with_the_paper_like_remnant():
+def test_one_table3_rider_with_the_paper_like_remnant(record252):
     """Run 252 with a remnant at 70 % steer FIR VAF: the reduced model keeps exactly the true
     gains, each within the tolerance, with a VAF of at least 90 %."""
-    case = next(c for c in paper_cases() if c.name == "table3-252")
-    rec = run_case(case, seed=0)
+    rec = record252
     assert 65.0 < rec["fir_vaf"]["delta"] < 75.0
     assert rec["structure_correct"] and rec["reduced"]["kept"] == ["kphi_p", "kphi_d", "kdelta_i", "kdelta_d"]
     for k, err in rec["relative_errors"].items():
@@ -99,12 +98,18 @@ def test_one_table3_rider_with_the_paper_like_remnant():
 
 
 @pytest.fixture(scope="module")
-def table3_records():
-    """The 15 Table 3 riders identified once (seed 0, in parallel), shared by the tests below."""
-    cases = [c for c in paper_cases() if c.kind == "table3" and not c.delay]
+def record252():
+    """Run 252, seed 0, with the paper-like remnant (validate_runs' record of that case and seed)."""
+    return run_case(next(c for c in paper_cases() if c.name == "table3-252"), seed=0)
+
+
+@pytest.fixture(scope="module")
+def table3_records(record252):
+    """The 15 Table 3 riders identified once (seed 0, in parallel; run 252 is ``record252``), shared below."""
+    cases = [c for c in paper_cases() if c.kind == "table3" and not c.delay and c.name != "table3-252"]
     report = validate_runs(cases, seeds=(0,), processes=2, progress=False)
     assert not report.errors()
-    return {r["case"]: r for r in report.records}
+    return {r["case"]: r for r in report.records} | {"table3-252": record252}
 
 
 @pytest.mark.slow
