@@ -237,7 +237,8 @@ def test_default_pulses_reproduce_run_105():
     assert np.all(p[:, 3] == 1)
     # run 105 (bikegym/data/riderid/README.md): 16.1-24.4 N s, mean 19.5 N s
     assert impulse.min() >= 16.1 and impulse.max() <= 24.4
-    assert abs(impulse.mean() - 19.53) < 0.05  # the triangular mean; its standard error is 0.013
+    assert dist.impulse_mean == pytest.approx((16.1 + 18.1 + 24.4) / 3, rel=1e-15)  # 19.53 N s, triangular
+    assert abs(impulse.mean() - dist.impulse_mean) < 0.05  # its standard error is 0.013
     assert _triangular_p(impulse, 16.1, 18.1, 24.4) > ALPHA
     assert width.min() >= 0.21 and width.max() <= 0.29
     assert magnitude.min() >= 160.0 and magnitude.max() <= 275.0

@@ -106,9 +106,6 @@ class ShapeFit:
     rms_data: float  # RMS of the fitted samples themselves [N]
 
 
-FITTED = ("a", "c", "m", "sigma")
-
-
 def _model(shape: dict[str, float], tt: NDArray, start: float, duration: float, impulse: float) -> NDArray:
     unit, area = shape_values((tt - start) / duration, shape)
     return impulse / (duration * area) * unit
