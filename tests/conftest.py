@@ -6,8 +6,14 @@ single_threaded_blas()
 
 
 import os  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
+
+# Subprocesses (commands run by path, fresh interpreters) import the tree under test first, not
+# whichever checkout the environment's editable install points at.
+ROOT = str(Path(__file__).resolve().parents[1])
+os.environ["PYTHONPATH"] = os.pathsep.join([ROOT, *filter(None, [os.environ.get("PYTHONPATH")])])
 
 
 @pytest.fixture(autouse=True, scope="session")
