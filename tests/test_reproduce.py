@@ -79,6 +79,13 @@ def test_identification_and_comparison_sections(quick_report):
     assert m and int(m.group(2)) >= 2  # known riders simulated, identified and scored
     assert "| 7 | kdelta_d |" in text  # the reduction path goes down to one gain, like Table 2
     assert "Identified gains of the learned rider" in text  # the PPO rider identified
+    # issue 11 §5: run 252 identified on a linear and a nonlinear log, both with the 4 human gains
+    section = re.search(
+        r"^## \d+\. Identification on logs of the nonlinear bicycle$(.*?)^## ", text, re.M | re.S
+    )
+    assert section, "no nonlinear-identification section"
+    row = re.search(r"^\| 252 \| 4\.25 \| (.+) \|$", section.group(1), re.M)
+    assert row and row.group(1).count("%") == 8, row
     for name in (
         "fig07_fir_run252",
         "fig08_decomposition_run252",

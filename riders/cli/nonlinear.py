@@ -211,50 +211,24 @@ def divergence(seeds: int, episode: float) -> str:
 
 def identification_bias(seeds: int, duration: float = 90.0, target_fir_vaf: float = 0.70) -> str:
     """Markdown table of the relative gain errors, linear vs nonlinear simulation (see the module docstring)."""
-    import gymnasium as gym
-
-    from riders.base import rollout
     from riders.controller import GAIN_NAMES
-    from riders.identification import validation as val
+    from riders.identification.mismatch import MODELS as BIAS_MODELS
+    from riders.identification.mismatch import bias_case
 
-    table6 = Bicycle.from_parameters(BicycleParameters.schwab2013(), name="table6")
-    dt = 0.005
-    steps = int(round(duration / dt))
-    cases = [c for c in val.paper_cases(table2=False, scheduled_speeds=(), lqr_runs=(), delay_case=False)]
     header = "| run | v [m/s] | seed | model | " + " | ".join(GAIN_NAMES) + " |"
     lines = [header, "|---|---|---|---|" + "---|" * len(GAIN_NAMES)]
-    for case in progress_bar(cases, desc="identification bias", unit="run"):
+    for run in progress_bar(RUN_IDS, desc="identification bias", unit="run"):
         for seed in range(seeds):
-            rider, true = val.make_rider(case, dt)
-            env_seed, noise = val.case_seeds(case, seed)
-            unit = val.remnant_torque(steps, dt, 1.0, noise, val.REMNANT_CUTOFF, val.REMNANT_ORDER)
-            rms = None
-            for label, kwargs in (("linear", dict(bicycle=table6)), ("nonlinear", MODELS[2][1])):
-                env = gym.make(
-                    "bikegym/Treadmill-v0", speed=case.speed, dt=dt, terminate_off_belt=False,
-                    max_episode_steps=steps, **kwargs,
-                )  # fmt: skip
-                try:
-                    if rms is None:  # calibrated once, on the linear model: the same remnant for both
-                        rms, _ = val.calibrate_remnant(env, rider, env_seed, duration, target_fir_vaf, unit)
-                    log = rollout(env, val.RemnantRider(rider, rms * unit), seed=env_seed, duration=duration)
-                except (ValueError, RuntimeError):  # the bicycle fell during the calibration or the run
-                    log = None
-                env.close()
-                if log is None or log.metadata.get("fallen") or len(log.t) < steps:
-                    lines.append(f"| {case.run_id} | {case.speed:.2f} | {seed} | {label} | fell |")
-                    if rms is None:
-                        break
+            r = bias_case(run, seed, duration, target_fir_vaf)
+            for label in BIAS_MODELS:
+                errors = r[label]
+                if errors is None:
+                    lines.append(f"| {run} | {r['speed']:.2f} | {seed} | {label} | fell |")
+                    if not r["calibrated"]:
+                        break  # fell during the calibration: neither model was run
                     continue
-                free = tuple(k for k in GAIN_NAMES if true[k] != 0)  # type: ignore[index]
-                found = val.identify(log, speed=case.speed, bicycle=table6, free=free).full.gains
-                cells = [
-                    f"{(found[k] - true[k]) / true[k]:+.1%}" if true[k] != 0 else "-"  # type: ignore[index]
-                    for k in GAIN_NAMES
-                ]
-                lines.append(
-                    f"| {case.run_id} | {case.speed:.2f} | {seed} | {label} | " + " | ".join(cells) + " |"
-                )
+                cells = [f"{errors[k]:+.1%}" if k in errors else "-" for k in GAIN_NAMES]
+                lines.append(f"| {run} | {r['speed']:.2f} | {seed} | {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -31,6 +31,7 @@ def sections() -> list[Callable[[Context], Section]]:
     from .filmstrip_section import filmstrip_section
     from .identification_section import identification_section
     from .lqr_section import lqr_section
+    from .nonlinear_section import nonlinear_section
     from .riders_section import riders_section
     from .run105_section import run105_section
 
@@ -40,6 +41,7 @@ def sections() -> list[Callable[[Context], Section]]:
         lqr_section,
         identification_section,
         run105_section,
+        nonlinear_section,
         compare_section,
         filmstrip_section,
     ]
