@@ -32,3 +32,10 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
     return value
+
+
+def add_overrides(parser: argparse.ArgumentParser, help: str) -> None:
+    """The ``-s/--set KEY=VALUE`` option (repeatable, into ``overrides``) of the training commands."""
+    parser.add_argument(
+        "-s", "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help
+    )

@@ -18,6 +18,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from . import add_overrides
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -37,14 +39,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="continue the run in --out from its latest model; this unpickles the folder's model.zip "
         "and vecnormalize.pkl, so resume only runs you made yourself (default: a new run)",
     )
-    parser.add_argument(
-        "-s",
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key, e.g. -s ppo.learning_rate=1e-3 -s env.num_envs=32 (value parsed as YAML)",
+    add_overrides(
+        parser,
+        "override a config key, e.g. -s ppo.learning_rate=1e-3 -s env.num_envs=32 (value parsed as YAML)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)

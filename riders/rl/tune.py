@@ -64,6 +64,7 @@ from typing import Any
 import yaml
 
 from bikegym.files import write_text_atomic
+from riders.cli import add_overrides
 
 from .config import (
     ENV_ID,
@@ -686,14 +687,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         default="mean",
         help="mean periodic survival (default: prefers learning sooner) or the final evaluation's",
     )
-    parser.add_argument(
-        "-s",
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key for every trial, as in train/ppo.py (value parsed as YAML)",
+    add_overrides(
+        parser,
+        "override a config key for every trial, as in train/ppo.py (value parsed as YAML)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)
