@@ -17,7 +17,7 @@ For each rider (a run folder or a rider file):
 4. the policy linearised at upright riding (:func:`riders.compare.linearised_policy`);
 5. training steps and wall time (the run's ``state.json``).
 
-``python eval/humanlike_study.py runs/study/*_s0 --out report/humanlike`` writes ``study.json``
+``python eval/humanlike_study.py runs/study/*_s0 --out out/humanlike`` writes ``study.json``
 and ``study.md``; a run's result is cached in ``<out>/<name>.json`` and reused unless ``--force``.
 """
 
@@ -318,7 +318,11 @@ def figure(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("riders", nargs="+", help="run folders or rider .npz files")
-    parser.add_argument("--out", default="report/humanlike", help="output folder (default report/humanlike)")
+    parser.add_argument(
+        "--out",
+        default="out/humanlike",
+        help="output folder (default out/humanlike, outside report/, which eval/reproduce.py replaces)",
+    )
     parser.add_argument(
         "--runs",
         default="250,184,252,191,255",
