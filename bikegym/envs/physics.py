@@ -116,10 +116,10 @@ def _fail(where: str, res: float, phi: float) -> None:
     )
 
 
-class NonlinearSingle:
-    """One nonlinear bicycle for :class:`~bikegym.envs.TreadmillEnv` (floats, numba when installed)."""
+class _Nonlinear:
+    """What the single and the batched nonlinear physics share: the bicycle, its kernels, the step."""
 
-    def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None = None) -> None:
+    def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None) -> None:
         from ..nonlinear import kernels
 
         check_max_roll(max_roll)
@@ -129,6 +129,13 @@ class NonlinearSingle:
         self.dt = float(physics_dt)
         self.max_roll = float(max_roll)
         self.rR = bicycle.params.rR
+
+
+class NonlinearSingle(_Nonlinear):
+    """One nonlinear bicycle for :class:`~bikegym.envs.TreadmillEnv` (floats, numba when installed)."""
+
+    def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None = None) -> None:
+        super().__init__(bicycle, physics_dt, max_roll, backend)
         self.x_P = 0.0
         self.omega = 0.0
         self.q5 = bicycle.params.lam
@@ -158,21 +165,13 @@ class NonlinearSingle:
         return x[0] if abs(x[1]) <= MAX_STEER else math.inf
 
 
-class NonlinearBatch:
+class NonlinearBatch(_Nonlinear):
     """N nonlinear bicycles for :class:`~bikegym.envs.TreadmillVectorEnv` (one kernel call per step)."""
 
     def __init__(
         self, bicycle: Any, num_envs: int, physics_dt: float, max_roll: float, backend: str | None = None
     ) -> None:
-        from ..nonlinear import kernels
-
-        check_max_roll(max_roll)
-        self.bicycle = bicycle
-        self.backend = kernels(BACKEND if backend is None else backend)
-        self.p = bicycle.p
-        self.dt = float(physics_dt)
-        self.max_roll = float(max_roll)
-        self.rR = bicycle.params.rR
+        super().__init__(bicycle, physics_dt, max_roll, backend)
         n = int(num_envs)
         self.x_P = np.zeros(n)
         self.omega = np.zeros(n)
