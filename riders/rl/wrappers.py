@@ -116,6 +116,26 @@ def lqr_weights(cost: LQRCostSection) -> tuple[np.ndarray, float]:
     return Q, float(cost.R)
 
 
+def _offset_scale(
+    offset: ArrayLike, scale: ArrayLike, dim: tuple[int, ...] | None
+) -> tuple[NDArray, NDArray]:
+    """A fixed normalisation's ``offset`` and ``scale`` as float arrays of shape ``dim``, checked."""
+    offset = np.asarray(offset, dtype=np.float64)
+    scale = np.asarray(scale, dtype=np.float64)
+    if offset.shape != dim or scale.shape != dim:
+        raise ValueError(f"offset and scale must have shape {dim}, got {offset.shape} and {scale.shape}")
+    if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
+        raise ValueError(
+            f"offset must be finite and scale positive, got {offset.tolist()} and {scale.tolist()}"
+        )
+    return offset, scale
+
+
+def _normalise(obs: ArrayLike, offset: NDArray, scale: NDArray) -> NDArray[np.float32]:
+    """``(obs - offset) / scale`` in float64, returned as float32 (the policy's input)."""
+    return ((np.asarray(obs, dtype=np.float64) - offset) / scale).astype(np.float32)
+
+
 class ScaledAction(VectorWrapper):
     """Policy actions in ``[-1, 1]`` scaled to the command ``torque_scale * a`` [N m].
 
@@ -187,19 +207,10 @@ class FixedObsNormalization(_ObservationMap):
 
     def __init__(self, env: VectorEnv, offset: ArrayLike, scale: ArrayLike) -> None:
         super().__init__(env)
-        offset = np.asarray(offset, dtype=np.float64)
-        scale = np.asarray(scale, dtype=np.float64)
-        dim = env.single_observation_space.shape
-        if offset.shape != dim or scale.shape != dim:
-            raise ValueError(f"offset and scale must have shape {dim}, got {offset.shape} and {scale.shape}")
-        if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
-            raise ValueError(
-                f"offset must be finite and scale positive, got {offset.tolist()} and {scale.tolist()}"
-            )
-        self.offset, self.scale = offset, scale
+        self.offset, self.scale = _offset_scale(offset, scale, env.single_observation_space.shape)
 
     def _t(self, obs: ArrayLike) -> NDArray[np.float32]:
-        return ((np.asarray(obs, dtype=np.float64) - self.offset) / self.scale).astype(np.float32)
+        return _normalise(obs, self.offset, self.scale)
 
 
 class SensedObservation(_ObservationMap):
@@ -537,16 +548,7 @@ class FixedObsNormalizationEnv(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, offset: ArrayLike, scale: ArrayLike) -> None:
         super().__init__(env)
-        offset = np.asarray(offset, dtype=np.float64)
-        scale = np.asarray(scale, dtype=np.float64)
-        dim = env.observation_space.shape
-        if offset.shape != dim or scale.shape != dim:
-            raise ValueError(f"offset and scale must have shape {dim}, got {offset.shape} and {scale.shape}")
-        if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(scale)) and np.all(scale > 0)):
-            raise ValueError(
-                f"offset must be finite and scale positive, got {offset.tolist()} and {scale.tolist()}"
-            )
-        self.offset, self.scale = offset, scale
+        self.offset, self.scale = _offset_scale(offset, scale, env.observation_space.shape)
 
     def observation(self, observation: ArrayLike) -> NDArray[np.float32]:
-        return ((np.asarray(observation, dtype=np.float64) - self.offset) / self.scale).astype(np.float32)
+        return _normalise(observation, self.offset, self.scale)
