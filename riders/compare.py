@@ -280,28 +280,6 @@ def linearised_policy(rider: Any, speed: float, step: float = 1e-4) -> dict[str,
     return out
 
 
-#: The code a comparison case depends on (its cache key includes their source).
-COMPARE_MODULES = (
-    "bikegym.bicycle",
-    "bikegym.linear",
-    "bikegym.kinematics",
-    "bikegym.logs",
-    "bikegym.envs",
-    "riders.base",
-    "riders.controller",
-    "riders.identified",
-    "riders.schedule",
-    "riders.lqr",
-    "riders.paper",
-    "riders.ppo",
-    "riders.identification",
-    "riders.rl",
-    "riders.evaluation",
-    "riders.neuromuscular",
-    "riders.compare",
-)
-
-
 def _settings_json(settings: CompareSettings) -> dict[str, Any]:
     s = asdict(settings)
     s["identify_settings"] = dict(settings.identify_settings)
@@ -464,7 +442,7 @@ def run_comparison(
             inputs.append({"task": "riders.compare.identify", "settings": raw, "index": i, "run": run,
                            "ppo_file": digest})  # fmt: skip
     try:
-        out = runner.run(_compare_job, jobs, inputs=inputs, modules=COMPARE_MODULES, desc="compare")
+        out = runner.run(_compare_job, jobs, inputs=inputs, desc="compare")
     finally:
         if own:
             runner.close()

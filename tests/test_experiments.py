@@ -124,7 +124,7 @@ def test_cache_reuses_recomputes_changed_cases_and_warns_on_a_corrupt_entry(tmp_
     assert runner.run(counted, range(4), inputs=changed) == [0, 10, 20, 30]
     assert CALLS == [2]  # only the case whose setting changed
     # a corrupt entry (truncated file) is recomputed with a warning, and rewritten
-    key = runner.cache.key(inputs[1])
+    key = runner.cache.key(inputs[1], roots=[counted.__module__])
     path = runner.cache.path(key)
     path.write_text(path.read_text()[:10])
     CALLS.clear()
@@ -135,7 +135,7 @@ def test_cache_reuses_recomputes_changed_cases_and_warns_on_a_corrupt_entry(tmp_
         warnings.simplefilter("error")
         runner.run(counted, range(4), inputs=inputs)  # repaired: no warning
     # an entry of another key (a copied file) is not trusted
-    other = runner.cache.path(runner.cache.key(inputs[3]))
+    other = runner.cache.path(runner.cache.key(inputs[3], roots=[counted.__module__]))
     other.write_text(path.read_text())
     with pytest.warns(CacheWarning, match="not an entry of this key"):
         runner.run(counted, range(4), inputs=inputs)

@@ -12,12 +12,13 @@ Example
 -------
 >>> from riders.experiments import Runner                                   # doctest: +SKIP
 >>> with Runner("dask", workers=2, cache="~/.cache/bikegym") as runner:    # doctest: +SKIP
-...     results = runner.run(func, items, inputs=[...], modules=["riders.identification"])
+...     results = runner.run(func, items, inputs=[...])
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -38,6 +39,7 @@ from .executor import (
 
 __all__ = [
     "Runner",
+    "apply",
     "run_cases",
     "add_arguments",
     "runner_from_args",
@@ -55,6 +57,20 @@ __all__ = [
     "code_fingerprint",
     "default_cache_dir",
 ]
+
+
+def apply(job: tuple[Callable[[Any], Any], Any]) -> Any:
+    """``func(arg)`` of ``job = (func, arg)``: the function of a batch whose items bring their own
+    function (a module-level one). :func:`run_cases` keys each such item on the code its own
+    function reaches, so a case gets the same key whichever batch it runs in."""
+    func, arg = job
+    return func(arg)
+
+
+def _module_of(func: Any) -> str | None:
+    while isinstance(func, functools.partial):
+        func = func.func
+    return getattr(func, "__module__", None)
 
 
 def _cacheable(result: Any) -> bool:
@@ -186,10 +202,14 @@ def run_cases(
     inputs : sequence, optional
         per item, a JSON-like description of everything its result depends on besides the code
         (the case, rider, seed, settings, the hash of a rider file); its content hash, with
-        :func:`code_fingerprint` of ``modules``, is the cache key. Without ``inputs`` (or without
-        a cache) nothing is cached.
+        :func:`code_fingerprint` of the code the case can reach, is the cache key: the source
+        of every ``bikegym`` / ``riders`` module that ``func``'s module imports, directly or
+        not, at module level or inside functions (:mod:`.closure`; with ``func=``:func:`apply`,
+        each item's own function's). Without ``inputs`` (or without a cache) nothing is cached.
     modules : sequence of str, or one such sequence per item
-        modules and packages whose source the results depend on
+        extra modules and packages (a package: all of its modules) whose source the results
+        depend on beyond what :mod:`.closure` finds, e.g. a module imported by a name built at
+        run time; usually none
     runner : Runner, optional
         default: a local pool of all cores, no cache
     desc : str
@@ -220,8 +240,13 @@ def run_cases(
             raise ValueError(f"inputs must give one entry per item ({n}), got {len(inputs)}")
         todo = []
         per_item = _per_item_modules(modules, n)
+        roots = _roots(func, items)
+        codes: dict[tuple[tuple[str, ...], tuple[str, ...]], str] = {}  # once per batch and code
         for i, inp in enumerate(inputs):
-            key = keys[i] = cache.key(inp, per_item[i])
+            which = (per_item[i], roots[i])
+            if which not in codes:
+                codes[which] = code_fingerprint(*which)
+            key = keys[i] = cache.key_of_code(inp, codes[which])
             hit, value = cache.get(key)
             if hit:
                 results[i] = value
@@ -269,6 +294,15 @@ def run_cases(
         if own:
             runner.close()
     return results
+
+
+def _roots(func: Callable[[Any], Any], items: list[Any]) -> list[tuple[str, ...]]:
+    """Per item, the modules whose import closure its key covers: ``func``'s own, and with
+    :func:`apply` each item's function's."""
+    own = tuple(m for m in (_module_of(func),) if m)
+    if func is not apply:
+        return [own] * len(items)
+    return [own + tuple(m for m in (_module_of(item[0]),) if m) for item in items]
 
 
 def _per_item_modules(modules: Any, n: int) -> list[tuple[str, ...]]:

@@ -2,8 +2,8 @@
 
 A case's key is the SHA-256 of a canonical JSON of its inputs (the case, rider, seed, settings:
 whatever the caller passes), the project version, and a fingerprint of the code and physics it
-runs on (:func:`code_fingerprint`: the source of the listed modules and packages, and the
-canonical matrices of the paper's bicycle). Change any of them and the case is computed again;
+runs on (:func:`code_fingerprint`: the source of every project module the case's function can
+reach, found by :mod:`.closure`, and the canonical matrices of the paper's bicycle). Change any of them and the case is computed again;
 change nothing and it is read back. Entries are JSON (numbers written with ``repr``, so floats
 come back bit for bit; arrays and complex numbers tagged, see :func:`encode`), never pickle, and
 are written atomically (:mod:`bikegym.files`). An entry that cannot be read (truncated, edited,
@@ -15,7 +15,6 @@ Layout: ``DIR/<namespace>/<key[:2]>/<key>.json``. The folder is safe to delete a
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import math
 import os
@@ -28,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from bikegym.files import write_text_atomic
+
+from .closure import closure_digest
 
 __all__ = [
     "CacheError",
@@ -143,43 +144,28 @@ def file_digest(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def _module_files(name: str) -> list[Path]:
-    spec = importlib.util.find_spec(name)
-    if spec is None or spec.origin is None:
-        raise ValueError(f"cannot fingerprint module {name!r}: not found")
-    origin = Path(spec.origin)
-    if spec.submodule_search_locations:  # a package: all of its Python files
-        files: list[Path] = []
-        for loc in spec.submodule_search_locations:
-            files += sorted(p for p in Path(loc).rglob("*.py") if "__pycache__" not in p.parts)
-        return files
-    return [origin]
-
-
-@lru_cache(maxsize=64)
-def _fingerprint(modules: tuple[str, ...]) -> str:
+@lru_cache(maxsize=1)
+def _physics() -> bytes:
     import bikegym
     from bikegym import Bicycle
 
     h = hashlib.sha256()
     h.update(f"bikegym {bikegym.__version__}\n".encode())
-    for name in sorted(set(modules)):
-        for path in _module_files(name):
-            spec = importlib.util.find_spec(name.split(".")[0])
-            assert spec is not None and spec.submodule_search_locations  # a package of this project
-            root = Path(spec.submodule_search_locations[0]).parent
-            h.update(str(path.relative_to(root)).encode() + b"\n")
-            h.update(path.read_bytes())
     bike = Bicycle.schwab2013()  # the physics every case rides on, as numbers
     for m in (bike.M, bike.C1, bike.K0, bike.K2):
         h.update(np.ascontiguousarray(np.asarray(m, dtype=np.float64)).tobytes())
+    return h.digest()
+
+
+def code_fingerprint(modules: Iterable[str] = (), roots: Iterable[str] = ()) -> str:
+    """SHA-256 of the project version, the source (and package data) of every project module
+    that ``roots`` and ``modules`` reach (:func:`.closure.closure_digest`: a case function's
+    module, as :func:`riders.experiments.run_cases` passes it, and extra modules or packages,
+    which must exist), and the matrices of :meth:`bikegym.Bicycle.schwab2013`. Computed once
+    per process for each set of modules (then only checked against the files' sizes and times)."""
+    h = hashlib.sha256(_physics())
+    h.update(closure_digest(roots, modules).encode())
     return h.hexdigest()
-
-
-def code_fingerprint(modules: Iterable[str]) -> str:
-    """SHA-256 of the project version, the source of ``modules`` (packages: every ``.py`` in
-    them) and the matrices of :meth:`bikegym.Bicycle.schwab2013` (computed once per process)."""
-    return _fingerprint(tuple(sorted(set(modules))))
 
 
 # ------------------------------------------------------------------------------------------ cache
@@ -213,9 +199,14 @@ class ResultCache:
         self.corrupt = 0
 
     @staticmethod
-    def key(inputs: Any, modules: Iterable[str] = ()) -> str:
-        """The content hash of ``inputs`` (JSON-like) and :func:`code_fingerprint` (modules)."""
-        text = canonical_json({"format": FORMAT, "inputs": inputs, "code": code_fingerprint(modules)})
+    def key(inputs: Any, modules: Iterable[str] = (), roots: Iterable[str] = ()) -> str:
+        """The content hash of ``inputs`` (JSON-like) and :func:`code_fingerprint` (modules, roots)."""
+        return ResultCache.key_of_code(inputs, code_fingerprint(modules, roots))
+
+    @staticmethod
+    def key_of_code(inputs: Any, code: str) -> str:
+        """The content hash of ``inputs`` and a :func:`code_fingerprint` computed before."""
+        text = canonical_json({"format": FORMAT, "inputs": inputs, "code": code})
         return hashlib.sha256(text.encode()).hexdigest()
 
     def path(self, key: str) -> Path:

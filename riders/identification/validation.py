@@ -411,25 +411,10 @@ def run_case(
     return rec
 
 
-#: The code a validation record depends on (its cache key includes their source).
-VALIDATION_MODULES = (
-    "bikegym.bicycle",
-    "bikegym.linear",
-    "bikegym.kinematics",
-    "bikegym.logs",
-    "bikegym.envs",
-    "riders.base",
-    "riders.controller",
-    "riders.neuromuscular",
-    "riders.loop",
-    "riders.evaluation",
-    "riders.identified",
-    "riders.schedule",
-    "riders.lqr",
-    "riders.paper",
-    "riders.ppo",
-    "riders.identification",
-)
+#: Extra code a validation record depends on beyond what its cache key covers by itself: none.
+#: The key covers the source of every project module :func:`_worker`'s module reaches
+#: (:mod:`riders.experiments.closure`); kept, empty, for callers that pass it as ``modules=``.
+VALIDATION_MODULES: tuple[str, ...] = ()
 
 
 def case_inputs(
@@ -639,7 +624,7 @@ def validate_runs(
         show a tqdm progress bar
     runner : riders.experiments.Runner, optional
         where the runs go (``--executor``: a local pool, Dask) and the result cache: a run whose
-        inputs (:func:`case_inputs`) and code (:data:`VALIDATION_MODULES`) are unchanged is read
+        inputs (:func:`case_inputs`) and code (every module :func:`_worker` reaches) are unchanged is read
         back. Replaces ``processes`` and ``progress``.
 
     Returns
@@ -665,7 +650,6 @@ def validate_runs(
             _worker,
             tasks,
             inputs=[case_inputs(*t) for t in tasks],
-            modules=VALIDATION_MODULES,
             desc="validate",
             costs=[6.0 if t[0].delay or t[0].kind == "ppo" else 1.0 for t in tasks],
         )

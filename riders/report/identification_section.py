@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..controller import GAIN_NAMES
+from ..experiments import apply
 from ..identification.figures import (
     decomposition_figure,
     fir_figure,
@@ -21,7 +22,6 @@ from ..identification.graybox import SampledLoop
 from ..identification.pipeline import IdentificationSettings, identify
 from ..identification.validation import (
     TRUE_GAIN_TOLERANCE,
-    VALIDATION_MODULES,
     ValidationCase,
     ValidationReport,
     _worker,
@@ -31,9 +31,6 @@ from ..identification.validation import (
 )
 from ..paper import RUN_SPEEDS, TABLE2, TABLE3
 from .core import Context, Section, fmt, markdown_table
-
-#: The code the section's figure case depends on (the figures are drawn in the case).
-FIGURE_MODULES = VALIDATION_MODULES + ("riders.report.identification_section",)
 
 #: The run of the paper's Figs. 7, 8, 10, 11, 12.
 FIGURE_RUN = 252
@@ -115,12 +112,6 @@ def _figure_run(job: tuple[int, float, int]) -> dict[str, Any]:
         "reduced_free": list(result.reduced.free),
         "reduced_vaf": float(result.reduced.vaf),
     }
-
-
-def _job(job: tuple[str, Any]) -> Any:
-    """One case of the section's batch: a validation run or the figure run."""
-    what, args = job
-    return _worker(args) if what == "case" else _figure_run(args)
 
 
 def _save_png(ctx: Context, data: str, name: str) -> str:
@@ -257,16 +248,16 @@ def identification_section(ctx: Context) -> Section:
     cases = _cases(ctx.quick)
     tasks = [(c, int(sd), asdict(settings), duration, 0.70, None) for c in cases for sd in seeds]
     figure_job = (FIGURE_RUN, duration, seeds[0])
-    jobs = [("case", t) for t in tasks] + [("figures", figure_job)]
+    # (function, argument): each case keyed on its own function's code (riders.experiments.apply)
+    jobs = [(_worker, t) for t in tasks] + [(_figure_run, figure_job)]
     inputs = [case_inputs(*t) for t in tasks] + [
         {"task": "riders.report.identification_section._figure_run", "job": list(figure_job),
          "dpi": 110, "settings": settings.to_json()}
     ]  # fmt: skip
-    modules = [VALIDATION_MODULES] * len(tasks) + [FIGURE_MODULES]
     t0 = time.perf_counter()
     # the delay profiles and the figure run take several times a plain run: started first
     costs = [6.0 if t[0].delay else 1.0 for t in tasks] + [3.0]
-    out = ctx.map(_job, jobs, "identification", inputs=inputs, modules=modules, costs=costs)
+    out = ctx.map(apply, jobs, "identification", inputs=inputs, costs=costs)
     config = {"cases": [asdict(c) for c in cases], "seeds": list(seeds), "duration": duration,
               "target_fir_vaf": 0.70, "remnant_rms": None, "executor": ctx.runner.describe(),
               "settings": settings.to_json()}  # fmt: skip

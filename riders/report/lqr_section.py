@@ -11,10 +11,6 @@ from ..paper import RUN_IDS, TABLE3, TABLE4, TABLE5
 from .core import Context, Section, markdown_table
 from .figures import gain_schedule_figure, lqr_weights_figure
 
-#: The code an inverse LQR depends on (its cache key includes their source).
-LQR_MODULES = ("bikegym.bicycle", "bikegym.linear", "bikegym.kinematics", "riders.lqr", "riders.controller",
-               "riders.paper", "riders.loop", "riders.base", "riders.neuromuscular")  # fmt: skip
-
 #: Runs of the --quick report (the three of Table 2).
 QUICK_RUNS = (249, 252, 256)
 
@@ -55,7 +51,7 @@ def lqr_section(ctx: Context) -> Section:
     runs = QUICK_RUNS if ctx.quick else RUN_IDS
     jobs = [(rid, n_starts, ctx.seed) for rid in runs]
     inputs = [{"task": "riders.report.lqr_section._inverse", "job": list(j)} for j in jobs]
-    out = ctx.map(_inverse, jobs, "inverse LQR", inputs=inputs, modules=LQR_MODULES)
+    out = ctx.map(_inverse, jobs, "inverse LQR", inputs=inputs)
     results = {rid: _result(d) for rid, d in zip(runs, out)}
     ctx.cache["inverse_lqr"] = results
     from4 = table5_from_table4(bike)

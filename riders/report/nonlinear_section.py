@@ -14,14 +14,6 @@ from .core import Context, Section, markdown_table
 RUNS = (249, 185, 252, 190, 256)
 QUICK_RUNS = (252,)
 GAINS = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
-#: Code the cached cases depend on, beside the validation's.
-NONLINEAR_MODULES = (
-    "bikegym.nonlinear.model",
-    "bikegym.nonlinear.kernels",
-    "bikegym.nonlinear._generated",
-    "bikegym.envs.physics",
-    "riders.identification.mismatch",
-)
 
 
 def _job(item: tuple[int, int, float]) -> dict[str, Any]:
@@ -33,16 +25,12 @@ def _job(item: tuple[int, int, float]) -> dict[str, Any]:
 
 def nonlinear_section(ctx: Context) -> Section:
     """Each Table 3 rider identified on a linear and a nonlinear log with the same pulses and remnant."""
-    from ..identification.validation import VALIDATION_MODULES
-
     runs = QUICK_RUNS if ctx.quick else RUNS
     duration = 60.0 if ctx.quick else 90.0
     items = [(int(run), int(ctx.seed), duration) for run in runs]
     inputs = [{"task": "riders.identification.mismatch.bias_case", "run": r, "seed": s, "duration": d}
               for r, s, d in items]  # fmt: skip
-    results = ctx.map(
-        _job, items, "nonlinear bias", inputs=inputs, modules=(*VALIDATION_MODULES, *NONLINEAR_MODULES)
-    )
+    results = ctx.map(_job, items, "nonlinear bias", inputs=inputs)
 
     def cell(errors: dict[str, float] | None, k: str) -> str:
         if errors is None:

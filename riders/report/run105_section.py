@@ -50,10 +50,9 @@ def _cached_identification(ctx: Context) -> dict[str, Any]:
     from bikegym.data import run105_path
 
     from ..experiments.cache import file_digest
-    from ..identification.validation import VALIDATION_MODULES
 
     inputs = [{"task": "riders.report.run105_section.identify_run105", "data": file_digest(run105_path())}]
-    (r,) = ctx.map(_job, [None], "run 105", inputs=inputs, modules=VALIDATION_MODULES)
+    (r,) = ctx.map(_job, [None], "run 105", inputs=inputs)
     r["eigenvalues"] = [complex(z) for z in r["eigenvalues"]]
     return r
 
