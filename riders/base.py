@@ -251,10 +251,15 @@ class LinearRider(Rider):
             self._z[episode_start] = 0.0
             self._buf[episode_start] = 0.0
             self._on_episode_start(obs, episode_start)
-        Ad, Bd, Cd, Dd = self._system(n)
         y = obs[:, self._idx]
-        T = np.einsum("ij,ij->i", Cd, self._z) + np.einsum("ij,ij->i", Dd, y)
-        self._z = np.einsum("ijk,ik->ij", Ad, self._z) + np.einsum("ijk,ik->ij", Bd, y)
+        if self._rows is None and type(self)._system is LinearRider._system:
+            # one system for every row: plain matrix products, no per-row stacks
+            T = self._z @ self.Cd[0] + y @ self.Dd[0]
+            self._z = self._z @ self.Ad.T + y @ self.Bd.T
+        else:
+            Ad, Bd, Cd, Dd = self._system(n)
+            T = np.einsum("ij,ij->i", Cd, self._z) + np.einsum("ij,ij->i", Dd, y)
+            self._z = np.einsum("ijk,ik->ij", Ad, self._z) + np.einsum("ijk,ik->ij", Bd, y)
         if self.n_delay:
             applied = self._buf[:, 0].copy()
             self._buf = np.concatenate([self._buf[:, 1:], T[:, None]], axis=1)  # oldest first

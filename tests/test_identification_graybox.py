@@ -139,3 +139,24 @@ def test_stabilising_start_finds_a_stable_rider():
     assert starts and all(problem.stable(s) for s in starts)
     with pytest.raises(RuntimeError, match="no stable gain set"):
         stabilising_start(GrayBoxProblem(loop, np.ones(100), np.zeros(100), ("kdelta_dd",)), maxiter=50)
+
+
+def test_sampled_loop_rider_equals_discretize_rider():
+    """The gray box's per-structure hold (``Bd = Gamma B``) equals the riders' own discretisation
+    (:func:`riders.controller.discretize_rider`) to rounding, for every structure it meets."""
+    from riders.controller import discretize_rider, rider_state_space
+    from riders.identification.graybox import SampledLoop
+
+    loop = SampledLoop("schwab2013", 4.0)
+    cases = [
+        {"kphi_p": 30.0, "kphi_d": 28.0, "kdelta_i": 150.0, "kdelta_d": -3.0},
+        {"kphi_p": 10.0, "kphi_d": 5.0, "kdelta_i": 50.0, "kdelta_d": -1.0},  # same structure, cached
+        {"kphi_p": 30.0, "kphi_d": 28.0, "kphi_dd": 1.0, "kdelta_d": -3.0},  # no integrator
+        {"kdelta_p": 5.0, "kphi_i": 2.0},
+    ]
+    for gains in cases:
+        got = loop.rider(gains)
+        want = discretize_rider(*rider_state_space(gains, loop.wc, loop.zeta), loop.dt)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-12 * np.abs(w).max())
+    assert len(loop._holds) == 2  # one hold per structure: with an integrator (3 states), without (2)

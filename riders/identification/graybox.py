@@ -48,6 +48,7 @@ from scipy.optimize import least_squares
 
 from bikegym.bicycle import Bicycle
 from bikegym.envs.dynamics import PHYSICS_DT, discrete_model
+from bikegym.linear import zoh
 from bikegym.validation import as_bicycle, check_speed, positive_number
 from riders.controller import (
     GAIN_NAMES,
@@ -138,10 +139,28 @@ class SampledLoop:
         self.Ab = Ad[:4, :4].copy()  # heading and lateral position do not act back (Ad[:4, 4:] = 0)
         self.bT = BdT[:4].copy()
         self.bw = Bdw[:4].copy()
+        self._holds: dict[tuple, tuple[NDArray, NDArray]] = {}  # rider structure -> (Ad, Gamma)
 
     def rider(self, gains: Mapping[str, float]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-        """The discrete rider ``(Ad, Bd, Cd, Dd)`` of ``gains`` (minimal realisation)."""
-        return discretize_rider(*rider_state_space(gains, self.wc, self.zeta), self.dt)
+        """The discrete rider ``(Ad, Bd, Cd, Dd)`` of ``gains`` (minimal realisation).
+
+        The same zero-order hold as :func:`riders.controller.discretize_rider`, computed once per
+        rider structure: the rider's ``A`` depends only on which gains are non-zero and its ``B``
+        is linear in the gains, so ``Bd = Gamma B`` with ``[Ad, Gamma] = zoh(A, I, dt)`` (the top
+        right block of the hold's matrix exponential is linear in ``B``). Equal to
+        ``discretize_rider`` to rounding (tested); the fit evaluates thousands of gain vectors of
+        a few structures, and the exponential was a third of its time. ``Ad`` is shared between
+        calls: do not modify it.
+        """
+        A, B, C, D = rider_state_space(gains, self.wc, self.zeta)
+        key = (A.shape, A.tobytes())
+        hold = self._holds.get(key)
+        if hold is None:
+            if A.shape[0] == 0:
+                return discretize_rider(A, B, C, D, self.dt)
+            hold = self._holds[key] = zoh(A, np.eye(A.shape[0]), self.dt)
+        Ad, gamma = hold
+        return Ad, gamma @ B, C, D
 
     def matrices(self, gains: Mapping[str, float], delay_steps: int = 0) -> tuple[NDArray, NDArray, NDArray]:
         """The closed loop ``s_{k+1} = A s_k + B [w_k, e_k]``, ``[phi_k, delta_k] = C s_k``.
