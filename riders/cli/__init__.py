@@ -14,6 +14,7 @@ Entry point (``[project.scripts]``), module and script in the repository:
 * ``bikegym-tune-ppo``: :mod:`riders.rl.tune`, ``train/tune.py``
 * ``bikegym-evaluate-ppo``: :mod:`riders.rl.evaluation`, ``python -m riders.rl.evaluation``
 * ``bikegym-export-zoo``: :mod:`riders.rl.zoo`, ``python -m riders.rl.zoo export``
+* ``bikegym-cache``: :mod:`riders.cli.cache`, ``python -m riders.cli.cache``
 
 The scripts in ``eval/`` and ``train/`` are thin wrappers of these modules, so
 ``python eval/identify.py ...`` and ``bikegym-identify ...`` are the same command. Each module

@@ -21,6 +21,7 @@ import argparse
 import functools
 import os
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -293,6 +294,11 @@ def run_cases(
         bar.close()
         if own:
             runner.close()
+        if cache is not None and todo:
+            try:
+                cache.prune()  # least recently used entries beyond the size limit, none of this run's
+            except OSError as exc:  # a folder removed meanwhile: the results are not affected
+                warnings.warn(f"could not prune the cache {cache.root}: {exc}", CacheWarning, stacklevel=2)
     return results
 
 

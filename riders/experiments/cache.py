@@ -3,13 +3,23 @@
 A case's key is the SHA-256 of a canonical JSON of its inputs (the case, rider, seed, settings:
 whatever the caller passes), the project version, and a fingerprint of the code and physics it
 runs on (:func:`code_fingerprint`: the source of every project module the case's function can
-reach, found by :mod:`.closure`, and the canonical matrices of the paper's bicycle). Change any of them and the case is computed again;
-change nothing and it is read back. Entries are JSON (numbers written with ``repr``, so floats
+reach, found by :mod:`.closure`, and the canonical matrices of the paper's bicycle). Change any
+of them and the case is computed again; change nothing and it is read back. Entries are JSON (numbers written with ``repr``, so floats
 come back bit for bit; arrays and complex numbers tagged, see :func:`encode`), never pickle, and
 are written atomically (:mod:`bikegym.files`). An entry that cannot be read (truncated, edited,
 from another key) is recomputed with a warning.
 
-Layout: ``DIR/<namespace>/<key[:2]>/<key>.json``. The folder is safe to delete at any time.
+Layout: ``DIR/<namespace>/<key[:2]>/<key>.json``, and a ``CACHEDIR.TAG`` (the `cache directory
+tag <https://bford.info/cachedir/>`_ that backup tools skip). The folder is safe to delete at any
+time.
+
+Size: a cache holds at most ``max_bytes`` of entries (default :data:`DEFAULT_MAX_BYTES`, 1 GiB,
+or ``$BIKEGYM_CACHE_MAX_BYTES``: ``500M``, ``2G``, ``0`` or ``none`` for no limit). After a
+batch that wrote entries the least recently used ones are removed until the folder fits
+(:meth:`ResultCache.prune`); reading an entry refreshes its modification time, which is what
+"recently used" means, and no entry read or written by this cache object (the current run) is
+removed, so a run whose own entries exceed the limit leaves the folder above it. ``bikegym-cache``
+(:mod:`riders.cli.cache`) shows, prunes and clears a cache folder.
 """
 
 from __future__ import annotations
@@ -18,6 +28,8 @@ import hashlib
 import json
 import math
 import os
+import re
+import shutil
 import warnings
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
@@ -40,9 +52,26 @@ __all__ = [
     "canonical_json",
     "default_cache_dir",
     "file_digest",
+    "parse_size",
+    "format_size",
+    "default_max_bytes",
+    "cache_entries",
+    "is_cache_folder",
+    "prune_folder",
+    "DEFAULT_MAX_BYTES",
 ]
 
 FORMAT = 1
+
+#: Default limit of a cache folder's entries [bytes]: 1 GiB (about 100 000 validation runs).
+DEFAULT_MAX_BYTES = 1 << 30
+#: The environment variable that sets the limit (``0`` or ``none``: no limit).
+MAX_BYTES_ENV = "BIKEGYM_CACHE_MAX_BYTES"
+#: The first line of a cache directory tag (https://bford.info/cachedir/).
+TAG_SIGNATURE = "Signature: 8a477f597d28d172789f06886806bc55"
+TAG_NAME = "CACHEDIR.TAG"
+#: Files of a cache folder besides its entries (the report's section timings).
+SIDE_FILES = ("report-timings.json",)
 
 
 class CacheError(ValueError):
@@ -60,6 +89,160 @@ def default_cache_dir() -> Path:
         return Path(env).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "bikegym"
+
+
+# -------------------------------------------------------------------------------------- sizes
+_UNITS = {"": 1, "b": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40,
+          "kib": 1 << 10, "mib": 1 << 20, "gib": 1 << 30, "tib": 1 << 40,
+          "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12}  # fmt: skip
+
+
+def parse_size(text: str | int) -> int:
+    """Bytes of a size: ``123``, ``500k``, ``1.5G``, ``2GiB`` (K/M/G/T and KiB/... powers of 1024;
+    kB/MB/GB/TB powers of 1000). Raises ValueError naming ``text`` if it is not a size >= 0."""
+    if isinstance(text, int) and not isinstance(text, bool):
+        if text < 0:
+            raise ValueError(f"a size must be >= 0 bytes, got {text}")
+        return text
+    m = re.fullmatch(r"\s*([+-]?\d+(?:\.\d*)?|[+-]?\.\d+)\s*([A-Za-z]*)\s*", str(text))
+    if m is None or m.group(2).lower() not in _UNITS:
+        raise ValueError(f"expected a size in bytes such as 500M, 2G or 1000000, got {text!r}")
+    value = float(m.group(1)) * _UNITS[m.group(2).lower()]
+    if value < 0:
+        raise ValueError(f"a size must be >= 0 bytes, got {text!r}")
+    return int(value)
+
+
+def format_size(n: int) -> str:
+    """``n`` bytes for people: ``"512 B"``, ``"12.3 MiB"``."""
+    for unit, scale in (("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{n} B"
+
+
+def default_max_bytes() -> int | None:
+    """The size limit of a cache: ``$BIKEGYM_CACHE_MAX_BYTES`` (``0`` / ``none``: None, no limit),
+    else :data:`DEFAULT_MAX_BYTES`. A value that is not a size is a :class:`CacheError` naming it."""
+    text = os.environ.get(MAX_BYTES_ENV, "").strip()
+    if not text:
+        return DEFAULT_MAX_BYTES
+    if text.lower() == "none":
+        return None
+    try:
+        return parse_size(text) or None
+    except ValueError as exc:
+        raise CacheError(f"${MAX_BYTES_ENV}={text!r}: {exc}") from None
+
+
+# -------------------------------------------------------------------------------- the folder
+_KEY = re.compile(r"[0-9a-f]{64}\.json")
+_SHARD = re.compile(r"[0-9a-f]{2}")
+
+
+def cache_entries(root: str | os.PathLike) -> list[tuple[int, int, Path]]:
+    """``(mtime_ns, bytes, path)`` of every entry under ``root`` (any namespace), oldest first."""
+    out: list[tuple[int, int, Path]] = []
+    root = Path(root)
+    if not root.is_dir():
+        return out
+    for ns in os.scandir(root):
+        if not ns.is_dir(follow_symlinks=False):
+            continue
+        for shard in os.scandir(ns.path):
+            if not (shard.is_dir(follow_symlinks=False) and _SHARD.fullmatch(shard.name)):
+                continue
+            for f in os.scandir(shard.path):
+                if _KEY.fullmatch(f.name) and f.is_file(follow_symlinks=False):
+                    try:
+                        st = f.stat(follow_symlinks=False)
+                    except FileNotFoundError:  # removed meanwhile (another process's prune)
+                        continue
+                    out.append((st.st_mtime_ns, st.st_size, Path(f.path)))
+    out.sort()
+    return out
+
+
+def is_cache_folder(root: str | os.PathLike) -> bool:
+    """Whether ``root`` is a folder that holds nothing but a result cache: tagged ``CACHEDIR.TAG``
+    by :class:`ResultCache`, or (made before the tag) only namespace folders of two-hex-digit
+    shards and the report's timings. An empty folder counts."""
+    root = Path(root)
+    if not root.is_dir():
+        return False
+    tag = root / TAG_NAME
+    if tag.is_file():
+        try:
+            return tag.read_text(encoding="utf-8", errors="replace").startswith(TAG_SIGNATURE)
+        except OSError:
+            return False
+    for child in root.iterdir():
+        if child.name in SIDE_FILES and child.is_file():
+            continue
+        if not child.is_dir():
+            return False
+        for shard in child.iterdir():
+            if not (shard.is_dir() and _SHARD.fullmatch(shard.name)) and not shard.name.startswith(".probe-"):
+                return False
+    return True
+
+
+def prune_folder(
+    root: str | os.PathLike, max_bytes: int, keep: Iterable[str | os.PathLike] = ()
+) -> tuple[int, int]:
+    """Remove the least recently used entries of ``root`` (oldest modification time first) until
+    its entries take at most ``max_bytes``, never one in ``keep``; empty shard folders go too.
+    Returns ``(entries removed, bytes removed)``."""
+    if max_bytes < 0:
+        raise ValueError(f"max_bytes must be >= 0, got {max_bytes}")
+    entries = cache_entries(root)
+    total = sum(size for _, size, _ in entries)
+    kept = {os.path.abspath(p) for p in keep}
+    removed = freed = 0
+    for _, size, path in entries:
+        if total <= max_bytes:
+            break
+        if os.path.abspath(path) in kept:
+            continue
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError:
+            continue
+        total -= size
+        removed += 1
+        freed += size
+        try:
+            path.parent.rmdir()  # only if empty
+        except OSError:
+            pass
+    return removed, freed
+
+
+def clear_folder(root: str | os.PathLike) -> tuple[int, int]:
+    """Remove every entry of ``root`` and the report's timings (only what a cache writes: other
+    files are left alone). Returns ``(entries removed, bytes removed)``."""
+    removed, freed = prune_folder(root, 0)
+    for name in SIDE_FILES:
+        try:
+            (Path(root) / name).unlink()
+        except FileNotFoundError:
+            pass
+    for ns in Path(root).iterdir() if Path(root).is_dir() else ():
+        if ns.is_dir() and not any(ns.iterdir()):
+            shutil.rmtree(ns, ignore_errors=True)
+    return removed, freed
+
+
+def _tag(root: Path) -> None:
+    tag = root / TAG_NAME
+    if not tag.exists():
+        write_text_atomic(
+            tag,
+            f"{TAG_SIGNATURE}\n# This file is a cache directory tag created by bikegym's result cache.\n"
+            "# For information about cache directory tags see https://bford.info/cachedir/\n",
+        )
 
 
 # ------------------------------------------------------------------------------------ encoding
@@ -174,12 +357,28 @@ class ResultCache:
 
     The folder is created, and checked writable, at once (:class:`CacheError` naming it
     otherwise). ``hits`` / ``misses`` / ``corrupt`` count the lookups of this object.
+
+    ``max_bytes``: the size limit of the folder's entries (default: :func:`default_max_bytes`,
+    1 GiB or ``$BIKEGYM_CACHE_MAX_BYTES``; None or 0: no limit), kept by :meth:`prune`, which
+    :func:`riders.experiments.run_cases` calls after each batch that wrote entries.
     """
 
-    def __init__(self, root: str | os.PathLike, namespace: str = "cases") -> None:
+    def __init__(
+        self, root: str | os.PathLike, namespace: str = "cases", max_bytes: int | str | None = "default"
+    ) -> None:
         self.root = Path(root).expanduser()
         self.namespace = namespace
         self.dir = self.root / namespace
+        if max_bytes == "default":
+            self.max_bytes = default_max_bytes()
+        elif max_bytes is None:
+            self.max_bytes = None
+        else:
+            try:
+                self.max_bytes = parse_size(max_bytes) or None
+            except ValueError as exc:
+                raise CacheError(f"cache size limit: {exc}") from None
+        self.used: set[Path] = set()  # entries read or written by this object: never pruned
         try:
             if self.root.exists() and not self.root.is_dir():
                 raise CacheError(f"cache folder {str(self.root)!r} is a file, not a folder")
@@ -187,6 +386,7 @@ class ResultCache:
             probe = self.dir / f".probe-{os.getpid()}"
             probe.write_bytes(b"")
             probe.unlink()
+            _tag(self.root)
         except CacheError:
             raise
         except OSError as exc:
@@ -197,6 +397,7 @@ class ResultCache:
         self.hits = 0
         self.misses = 0
         self.corrupt = 0
+        self.pruned = 0
 
     @staticmethod
     def key(inputs: Any, modules: Iterable[str] = (), roots: Iterable[str] = ()) -> str:
@@ -231,6 +432,11 @@ class ResultCache:
         except (ValueError, TypeError, KeyError) as exc:
             return self._bad(path, f"is corrupt ({type(exc).__name__}: {exc})")
         self.hits += 1
+        self.used.add(path)
+        try:
+            os.utime(path)  # recently used: the last to be pruned
+        except OSError:
+            pass
         return True, result
 
     def _bad(self, path: Path, why: str) -> tuple[bool, None]:
@@ -247,6 +453,16 @@ class ResultCache:
         path = self.path(key)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(entry, allow_nan=False))
+        self.used.add(path)
+
+    def prune(self) -> tuple[int, int]:
+        """Remove least recently used entries until the folder fits :attr:`max_bytes` (none that
+        this object read or wrote); ``(entries removed, bytes removed)``."""
+        if self.max_bytes is None:
+            return 0, 0
+        removed, freed = prune_folder(self.root, self.max_bytes, keep=self.used)
+        self.pruned += removed
+        return removed, freed
 
     def stats(self) -> str:
         """``"H cached, M computed"`` (plus corrupt entries)."""
