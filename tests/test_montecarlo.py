@@ -15,6 +15,8 @@ from riders.identification.montecarlo import (
     MIN_DECAY,
     REDUCED,
     VAF_RANGE,
+    by_speed,
+    by_speed_table,
     monte_carlo_cases,
     operating_curve,
     operating_curve_table,
@@ -64,6 +66,22 @@ def test_operating_curve_bins_by_fir_vaf():
     assert "| 50-60 | 2 | 50.0 |" in table and "| 70-80 | 2 | 100.0 |" in table
 
 
+def test_structure_rate_by_speed_and_fir_vaf_group():
+    recs = [{**_record(55, True, 0.05), "speed": 2.5}, {**_record(75, False, -1.0), "speed": 2.9},
+            {**_record(75, True, 0.0), "speed": 2.0}, {**_record(92, True, 0.0), "speed": 7.5},
+            {"case": "bad", "kind": "gains", "seed": 1, "speed": 3.0, "error": "fell"}]  # fmt: skip
+    rows = by_speed(recs)
+    got = {(tuple(r["speed"]), tuple(r["fir_vaf"])): (r["n"], r["structure_correct"]) for r in rows}
+    assert got == {
+        ((2.0, 3.0), (0.0, 70.0)): (1, 100.0),
+        ((2.0, 3.0), (70.0, 80.0)): (2, 50.0),
+        ((6.0, 7.5), (80.0, 100.0)): (1, 100.0),  # the last band holds its upper edge, 7.5 m/s
+    }
+    table = by_speed_table(rows)
+    assert "| 2-3 | 100 % (1) | 50 % (2) | - | 67 % (3) |" in table
+    assert "| 6-7.5 | - | - | 100 % (1) | 100 % (1) |" in table
+
+
 def test_monte_carlo_command_writes_table_figure_and_records(tmp_path, capsys):
     pytest.importorskip("matplotlib")
     from riders.cli.validate import main
@@ -81,3 +99,18 @@ def test_monte_carlo_command_writes_table_figure_and_records(tmp_path, capsys):
     capsys.readouterr()
     assert main(args) == 0  # again: both read back from the cache
     assert "2 read from the cache, 0 computed" in capsys.readouterr().out
+    # --replot draws the same table from the records alone
+    again = tmp_path / "again"
+    assert main(["--replot", str(out / "montecarlo.json"), "--out", str(again)]) == 0
+    assert (again / "montecarlo.md").read_text() == (out / "montecarlo.md").read_text()
+    assert (again / "montecarlo.png").stat().st_size > 10_000
+    # bad --replot input: exit 2 with the file named, nothing written
+    (tmp_path / "not.json").write_text("{")
+    (tmp_path / "other.json").write_text('{"config": {}, "records": []}')
+    for bad, named in [(["--replot", str(tmp_path / "not.json"), "--out", str(tmp_path / "x")], "not.json"),
+                       (["--replot", str(tmp_path / "other.json"), "--out", str(tmp_path / "x")], "not a montecarlo.json"),
+                       (["--replot", str(out / "montecarlo.json")], "needs --out")]:  # fmt: skip
+        with pytest.raises(SystemExit) as exc:
+            main(bad)
+        assert exc.value.code == 2 and named in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

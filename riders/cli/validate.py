@@ -13,6 +13,7 @@ examples:
   python eval/validate.py --cases table3 --seeds 0 --workers 2      # the 15 Table 3 runs
   python eval/validate.py --noise-free --cases table3
   python eval/validate.py --monte-carlo 1000 --out mc/              # the method's operating curve
+  python eval/validate.py --replot mc/montecarlo.json --out mc2/    # its table and figure again
   python eval/validate.py --cases table3 --executor dask://scheduler:8786   # on a Dask cluster
 
 Every run goes through the result cache (--cache, default $BIKEGYM_CACHE or ~/.cache/bikegym):
@@ -20,7 +21,9 @@ a run with the same case, seed, settings and code is read back, not computed aga
 --monte-carlo N draws N riders around the speed-scheduled one (gains spread log-normally by
 20 %, speeds 2-7.5 m/s, remnants for steer FIR VAFs of 50-95 %; see
 riders.identification.montecarlo) and writes the operating curve (structure-correct rate and
-gain error against the FIR VAF) to --out as montecarlo.md, montecarlo.png and montecarlo.json.
+gain error against the FIR VAF, and the structure-correct rate by speed) to --out as
+montecarlo.md, montecarlo.png and montecarlo.json; --replot montecarlo.json --out DIR redraws
+them from the records without simulating.
 """
 
 from __future__ import annotations
@@ -74,6 +77,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--mc-seed", type=int, default=0, help="base seed of the Monte Carlo draws (default 0)"
     )
+    parser.add_argument(
+        "--replot", metavar="JSON", default=None,
+        help="redraw the Monte Carlo's table and figure into --out from a montecarlo.json written "
+        "earlier (no simulation)",
+    )  # fmt: skip
     parser.add_argument(
         "--out", metavar="DIR", default=None,
         help="with --monte-carlo: folder for montecarlo.md/.png/.json (default: print the table only)",
@@ -136,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.criterion is None
         else IdentificationSettings(criterion=args.criterion)
     )
+    if args.replot is not None:
+        return _replot(args, parser)
     if args.monte_carlo is not None:
         return _monte_carlo(args, settings, runner)
     try:
@@ -165,15 +175,8 @@ def main(argv: list[str] | None = None) -> int:
 def _monte_carlo(args, settings, runner) -> int:
     import time
 
-    from bikegym.files import write_bytes_atomic, write_text_atomic
     from riders.identification import write_json
-    from riders.identification.montecarlo import (
-        PAPER_VAF,
-        operating_curve,
-        operating_curve_figure,
-        operating_curve_table,
-        run_monte_carlo,
-    )
+    from riders.identification.montecarlo import run_monte_carlo
 
     t0 = time.perf_counter()
     try:
@@ -183,27 +186,71 @@ def _monte_carlo(args, settings, runner) -> int:
         print(f"validate.py: error: {exc}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0
-    width = 5 if len(report.records) >= 400 else 10  # about 10 runs a bin or more
-    curve = operating_curve(report.records, edges=tuple(range(30, 101, width)))
-    table = operating_curve_table(curve)
-    failed = report.errors()
+    where = (
+        f"{wall:.0f} s wall time on {runner.describe()} ({runner.reused} read from the cache, "
+        f"{runner.computed} computed)"
+    )
+    report.config["wall_time_text"] = where
+    _write_monte_carlo(report.records, report.config, where, args.out)
+    if args.json:
+        print(f"wrote {write_json(report.to_json(), args.json)}")
+    return 1 if report.errors() else 0
+
+
+def _replot(args, parser) -> int:
+    """``--replot JSON``: the table and figure of a Monte Carlo from its ``montecarlo.json``."""
+    from pathlib import Path
+
+    if args.out is None:
+        parser.error("--replot needs --out DIR (where montecarlo.md and montecarlo.png go)")
+    try:
+        data = json.loads(Path(args.replot).read_text(encoding="utf-8-sig"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        parser.error(f"--replot: cannot read {args.replot} as JSON: {exc}")
+    records, config = data.get("records") if isinstance(data, dict) else None, None
+    if isinstance(data, dict) and isinstance(data.get("config"), dict):
+        config = data["config"]
+    if not isinstance(records, list) or config is None or "monte_carlo" not in config:
+        parser.error(f"--replot: {args.replot} is not a montecarlo.json (no config.monte_carlo and records)")
+    where = config.get("wall_time_text") or f"{data.get('wall_time', float('nan')):.0f} s wall time"
+    _write_monte_carlo(records, config, where, args.out)
+    return 1 if any("error" in r for r in records) else 0
+
+
+def _write_monte_carlo(records, config, where: str, out_dir) -> None:
+    """Print the Monte Carlo's tables; with ``out_dir`` also write montecarlo.md/.json/.png."""
+    from bikegym.files import write_bytes_atomic, write_text_atomic
+    from riders.identification import write_json
+    from riders.identification.montecarlo import (
+        PAPER_VAF,
+        by_speed,
+        by_speed_table,
+        operating_curve,
+        operating_curve_figure,
+        operating_curve_table,
+    )
+
+    width = 5 if len(records) >= 400 else 10  # about 10 runs a bin or more
+    curve = operating_curve(records, edges=tuple(range(30, 101, width)))
+    speeds = by_speed(records)
+    failed = [r for r in records if "error" in r]
     text = (
-        f"Monte Carlo of the identification: {len(report.records)} simulated riders (seed {args.mc_seed}), "
-        f"{len(failed)} failed; {wall:.0f} s wall time on {runner.describe()} ({runner.reused} read "
-        f"from the cache, {runner.computed} computed). The paper's data: FIR VAF {PAPER_VAF[0]:.0f}-"
-        f"{PAPER_VAF[1]:.0f} %.\n\n{table}\n"
+        f"Monte Carlo of the identification: {len(records)} simulated riders (seed {config.get('seed')}), "
+        f"{len(failed)} failed; {where}. The paper's data: FIR VAF {PAPER_VAF[0]:.0f}-"
+        f"{PAPER_VAF[1]:.0f} %.\n\n{operating_curve_table(curve)}\n\n"
+        f"Structure correct by speed and FIR VAF (runs in brackets):\n\n{by_speed_table(speeds)}\n"
     )
     print(text)
-    if args.out:
+    if out_dir:
         import io
         from pathlib import Path
 
-        out = Path(args.out)
+        out = Path(out_dir)
         write_text_atomic(out / "montecarlo.md", text)
-        report.config["operating_curve"] = curve
-        write_json(report.to_json(), out / "montecarlo.json")
+        config = {**config, "operating_curve": curve, "by_speed": speeds}
+        write_json({"config": config, "records": list(records)}, out / "montecarlo.json")
         try:
-            fig = operating_curve_figure(report.records, curve)
+            fig = operating_curve_figure(records, curve)
         except ImportError:
             print("matplotlib is not installed (the [plot] extra): no figure")
         else:
@@ -211,9 +258,6 @@ def _monte_carlo(args, settings, runner) -> int:
             fig.savefig(buf, format="png", dpi=110)
             write_bytes_atomic(out / "montecarlo.png", buf.getvalue())
         print(f"wrote {out / 'montecarlo.md'}, montecarlo.json, montecarlo.png")
-    if args.json:
-        print(f"wrote {write_json(report.to_json(), args.json)}")
-    return 1 if failed else 0
 
 
 if __name__ == "__main__":

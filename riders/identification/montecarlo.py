@@ -56,6 +56,10 @@ __all__ = [
     "operating_curve",
     "operating_curve_table",
     "operating_curve_figure",
+    "by_speed",
+    "by_speed_table",
+    "SPEED_EDGES",
+    "VAF_GROUPS",
 ]
 
 #: Standard deviation of the log of each gain's factor about the schedule (0.2: about +-20 %).
@@ -66,6 +70,10 @@ VAF_RANGE = (0.50, 0.95)
 PAPER_VAF = (70.0, 80.0)
 #: Least decay rate [1/s] of a drawn rider's closed loop (its slowest mode).
 MIN_DECAY = 0.05
+#: Speed bands [m/s] of :func:`by_speed`.
+SPEED_EDGES = (2.0, 3.0, 4.0, 5.0, 6.0, 7.5)
+#: Steer FIR VAF groups [%] of :func:`by_speed` (the paper's data is the middle one).
+VAF_GROUPS = ((0.0, 70.0), (70.0, 80.0), (80.0, 101.0))
 #: The reduced gains the drawn riders have.
 REDUCED = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 
@@ -206,6 +214,67 @@ def operating_curve(
     return [r for r in out if r["n"]]
 
 
+def _ok(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    return [r for r in records if "error" not in r and "structure_correct" in r]
+
+
+def by_speed(
+    records: Sequence[Mapping[str, Any]],
+    speed_edges: Sequence[float] = SPEED_EDGES,
+    vaf_groups: Sequence[tuple[float, float]] = VAF_GROUPS,
+) -> list[dict[str, Any]]:
+    """Structure-correct rate [%] (Wilson 95 % interval) per speed band and steer FIR VAF group.
+
+    One row per (speed band, FIR VAF group) with runs: ``{"speed": [lo, hi], "fir_vaf": [lo, hi],
+    "n", "structure_correct", "structure_correct_ci", "within_tolerance"}``; the last speed band
+    includes its upper edge.
+    """
+    recs = _ok(records)
+    out = []
+    last = len(speed_edges) - 2
+    for i, (vlo, vhi) in enumerate(zip(speed_edges[:-1], speed_edges[1:])):
+        for flo, fhi in vaf_groups:
+            sel = [
+                r for r in recs
+                if (vlo <= r["speed"] < vhi or (i == last and r["speed"] == vhi))
+                and flo <= r["fir_vaf"]["delta"] < fhi
+            ]  # fmt: skip
+            if not sel:
+                continue
+            ok = sum(bool(r["structure_correct"]) for r in sel)
+            tol = sum(bool(r["structure_correct"] and r["within_tolerance"]) for r in sel)
+            out.append({
+                "speed": [float(vlo), float(vhi)], "fir_vaf": [float(flo), float(min(fhi, 100.0))],
+                "n": len(sel), "structure_correct": 100.0 * ok / len(sel),
+                "structure_correct_ci": _wilson(ok, len(sel)), "within_tolerance": 100.0 * tol / len(sel),
+            })  # fmt: skip
+    return out
+
+
+def by_speed_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """:func:`by_speed` as a Markdown table: one row per speed band, one column per FIR VAF group
+    (``rate % (runs)``)."""
+    groups = sorted({tuple(r["fir_vaf"]) for r in rows})
+    speeds = sorted({tuple(r["speed"]) for r in rows})
+    cell = {(tuple(r["speed"]), tuple(r["fir_vaf"])): r for r in rows}
+    head = ["speed [m/s]"] + [f"FIR VAF {lo:.0f}-{hi:.0f} %" for lo, hi in groups] + ["all"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for v in speeds:
+        cells = [f"{v[0]:g}-{v[1]:g}"]
+        n_all = ok_all = 0
+        for g in groups:
+            r = cell.get((v, g))
+            if r is None:
+                cells.append("-")
+                continue
+            cells.append(f"{r['structure_correct']:.0f} % ({r['n']})")
+            n_all += r["n"]
+            ok_all += round(r["structure_correct"] * r["n"] / 100)
+        cells.append(f"{100 * ok_all / n_all:.0f} % ({n_all})" if n_all else "-")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _wilson(k: int, n: int, z: float = 1.96) -> list[float]:
     p = k / n
     d = 1 + z * z / n
@@ -237,9 +306,9 @@ def operating_curve_figure(
     from .figures import _figure
 
     curve = operating_curve(records) if curve is None else curve
-    recs = [r for r in records if "error" not in r and "structure_correct" in r]
-    fig, axes = _figure((12.0, 4.4), 1, 2)
-    ax1, ax2 = axes[0]
+    recs = _ok(records)
+    fig, axes = _figure((17.0, 4.6), 1, 3)
+    ax1, ax2, ax3 = axes[0]
     mid = np.array([0.5 * sum(r["fir_vaf"]) for r in curve])
     for ax in (ax1, ax2):
         ax.axvspan(*PAPER_VAF, color="0.88", zorder=0, label="the paper's data (FIR VAF 70-80 %)")
@@ -269,4 +338,23 @@ def operating_curve_figure(
     ax2.set_ylabel("largest |relative error| of the four gains [%]")
     ax2.legend(fontsize=8, loc="upper right")
     ax2.set_title("Gain error (reduced model)")
+    rows = by_speed(recs)
+    for j, (flo, fhi) in enumerate(VAF_GROUPS):
+        sel = [r for r in rows if r["fir_vaf"][0] == flo]
+        if not sel:
+            continue
+        mid_v = np.array([0.5 * sum(r["speed"]) for r in sel]) + 0.06 * (j - 1)  # side by side
+        rate_v = np.array([r["structure_correct"] for r in sel])
+        ci_v = np.array([r["structure_correct_ci"] for r in sel])
+        label = f"FIR VAF {flo:.0f}-{min(fhi, 100.0):.0f} %" + (
+            " (the paper's data)" if (flo, fhi) == (70.0, 80.0) else ""
+        )
+        ax3.errorbar(mid_v, rate_v, yerr=[rate_v - ci_v[:, 0], ci_v[:, 1] - rate_v], fmt="o-", capsize=3,
+                     color=("C1", "0.3", "C2")[j % 3], label=label)  # fmt: skip
+    ax3.set_xlabel("speed [m/s] (bands of 1 m/s; 6-7.5 m/s last)")
+    ax3.set_ylabel("structure correct [%]")
+    ax3.set_ylim(0, 102)
+    ax3.grid(alpha=0.3)
+    ax3.legend(fontsize=8, loc="lower right")
+    ax3.set_title("Structure correct by speed (95 % intervals)")
     return fig
