@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -60,6 +60,15 @@ SEAT_POST_X = 0.014408 * 1.0759 / (0.0718 * math.cos(math.radians(20.1)))
 
 _MASSES = ("mR", "mB", "mH", "mF")
 _POSITIVE = ("w", "rR", "rF", "g") + _MASSES
+
+
+def named(cls: Any, name: str) -> Any:
+    """``cls.schwab2013()`` or ``cls.benchmark()`` by ``name``: the ``from_name`` of the linear and
+    the nonlinear bicycle; anything else raises ``ValueError``."""
+    makers = {"schwab2013": cls.schwab2013, "benchmark": cls.benchmark}
+    if name not in makers:
+        raise ValueError(f"unknown bicycle {name!r}: expected one of {sorted(makers)}")
+    return makers[name]()
 
 
 @dataclass(frozen=True)
@@ -391,10 +400,7 @@ class Bicycle:
     @classmethod
     def from_name(cls, name: str) -> Bicycle:
         """``"schwab2013"`` or ``"benchmark"``; anything else raises ``ValueError``."""
-        makers = {"schwab2013": cls.schwab2013, "benchmark": cls.benchmark}
-        if name not in makers:
-            raise ValueError(f"unknown bicycle {name!r}: expected one of {sorted(makers)}")
-        return makers[name]()
+        return named(cls, name)
 
     # -- linear model -------------------------------------------------------------------------
     def state_space(self, v: ArrayLike) -> tuple[NDArray, NDArray]:

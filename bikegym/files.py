@@ -14,6 +14,7 @@ header is checked against the size of its member before anything is read).
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import struct
@@ -22,6 +23,7 @@ import zipfile
 import zlib
 from collections.abc import Collection, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.lib import format as npy_format
@@ -33,6 +35,7 @@ __all__ = [
     "write_text_atomic",
     "check_writable",
     "read_npz",
+    "pop_json_entry",
 ]
 
 #: Largest ratio of an archive member's size to its compressed size that :func:`read_npz`
@@ -213,3 +216,28 @@ def read_npz(
     ) as exc:  # fmt: skip
         raise ValueError(f"{where} is not {what} (not a readable .npz archive: {exc})") from None
     return out
+
+
+def pop_json_entry(arrays: dict[str, np.ndarray], key: str, where: str, what: str) -> Any:
+    """Remove ``arrays[key]``, a JSON string stored as a 0-d unicode array, and return it parsed.
+
+    The one reader of the JSON entries of this project's ``.npz`` files (a run log's
+    ``__metadata__``, a PPO rider file's ``meta``). ``where`` names the file and ``what`` what it
+    should be, in every message.
+
+    Raises
+    ------
+    ValueError
+        ``"{where} is not {what}: ..."`` if the entry is missing, not a JSON string, or not JSON.
+    """
+    if key not in arrays:
+        raise ValueError(f"{where} is not {what}: it has no {key!r} entry (it has {sorted(arrays)})")
+    raw = arrays.pop(key)
+    if raw.shape != () or raw.dtype.kind != "U":
+        raise ValueError(
+            f"{where} is not {what}: {key!r} must be a JSON string, got {raw.dtype} of shape {raw.shape}"
+        )
+    try:
+        return json.loads(str(raw))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{where} is not {what}: {key!r} is not valid JSON ({exc})") from None

@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .files import read_npz, write_bytes_atomic
+from .files import pop_json_entry, read_npz, write_bytes_atomic
 
 __all__ = ["RunLog", "COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
 
@@ -276,20 +276,9 @@ class RunLog:
     @classmethod
     def load_npz(cls, path: str | os.PathLike) -> RunLog:
         """Read a log written by :meth:`save_npz` (without pickle; validated)."""
-        arrays = read_npz(path, what="a bikegym run log (.npz)")
-        if "__metadata__" not in arrays:
-            raise ValueError(
-                f"{path}: not a bikegym run log (no '__metadata__' entry); it has {sorted(arrays)}"
-            )
-        meta = arrays.pop("__metadata__")
-        if meta.shape != () or meta.dtype.kind != "U":
-            raise ValueError(
-                f"{path}: '__metadata__' must be a JSON string, got {meta.dtype} of shape {meta.shape}"
-            )
-        try:
-            metadata = json.loads(str(meta))
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: '__metadata__' is not valid JSON: {err}") from None
+        what = "a bikegym run log (.npz)"
+        arrays = read_npz(path, what=what)
+        metadata = pop_json_entry(arrays, "__metadata__", str(path), what)
         return cls(arrays, metadata)
 
     # -- by suffix ------------------------------------------------------------------------------

@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bikegym.files import atomic_path, read_npz
+from bikegym.files import atomic_path, pop_json_entry, read_npz
 
 from .base import OBS_DIM, Rider, needs_fresh_rows
 from .neuromuscular import NeuromuscularLag
@@ -257,19 +257,7 @@ def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, 
         raise FileNotFoundError(f"PPO rider file {str(path)!r} does not exist")
     # without pickle: an object array is refused (bikegym.files.read_npz)
     arrays = read_npz(path, what="a valid PPO rider file")
-    if "meta" not in arrays:
-        raise ValueError(f"{str(path)!r} is not a valid PPO rider file: it has no 'meta' entry")
-    raw = arrays.pop("meta")
-    if raw.shape != () or raw.dtype.kind != "U":
-        raise ValueError(
-            f"{str(path)!r} is not a valid PPO rider file: 'meta' must be a JSON string, got {raw.dtype} {raw.shape}"
-        )
-    try:
-        meta = json.loads(str(raw))
-    except json.JSONDecodeError as exc:
-        raise ValueError(
-            f"{str(path)!r} is not a valid PPO rider file: its meta is not JSON ({exc})"
-        ) from None
+    meta = pop_json_entry(arrays, "meta", repr(str(path)), "a valid PPO rider file")
     if not isinstance(meta, dict):
         raise ValueError(f"{str(path)!r} is not a valid PPO rider file: its meta is not a JSON object")
     _validate(meta, arrays, repr(str(path)))

@@ -129,10 +129,9 @@ class NonlinearBicycle:
     @classmethod
     def from_name(cls, name: str) -> NonlinearBicycle:
         """``"schwab2013"`` or ``"benchmark"``; anything else raises ``ValueError``."""
-        makers = {"schwab2013": cls.schwab2013, "benchmark": cls.benchmark}
-        if name not in makers:
-            raise ValueError(f"unknown bicycle {name!r}: expected one of {sorted(makers)}")
-        return makers[name]()
+        from ..bicycle import named
+
+        return named(cls, name)
 
     # -- configuration ---------------------------------------------------------------------------
     def pitch(self, phi: float, delta: float, guess: float | None = None, tol: float = 1e-13) -> float:
