@@ -9,6 +9,9 @@ Prints
 * **closed-loop simulation** of the gray box (impulse response by blocks of matrix powers + FFT
   convolution) against stepping the same discrete loop sample by sample and against
   ``scipy.signal.dlsim``, as ratios.
+* **the gray box's discrete rider** (:meth:`SampledLoop.rider`: the zero-order hold computed once
+  per rider structure, ``Bd = Gamma B``) against a matrix exponential per gain vector
+  (:func:`riders.controller.discretize_rider`), as a ratio.
 * **one whole identification** (FIR, full fit, reduction) per step, on one core.
 * **the 15 Table 3 runs**, simulated and identified in parallel over ``--workers`` processes with
   a progress bar; goal: under 2 minutes on a 2-core machine.
@@ -120,6 +123,22 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  impulse + FFT           {1e3 * t_sim:9.2f} ms   (agrees with stepping to {err:.1e})")
     print(f"  stepping the loop       {1e3 * t_step:9.2f} ms   {t_step / t_sim:7.0f}x slower")
     print(f"  scipy.signal.dlsim      {1e3 * t_dlsim:9.2f} ms   {t_dlsim / t_sim:7.0f}x slower")
+
+    # -- the gray box's discrete rider: one hold per structure vs a matrix exponential per call -----
+    from riders.controller import discretize_rider, rider_state_space
+
+    def held() -> object:
+        return loop.rider(gains)
+
+    def exponential() -> object:
+        return discretize_rider(*rider_state_space(gains, loop.wc, loop.zeta), loop.dt)
+
+    n_calls = 200
+    t_held = best_of(lambda: [held() for _ in range(n_calls)], args.repeat) / n_calls
+    t_expm = best_of(lambda: [exponential() for _ in range(n_calls)], args.repeat) / n_calls
+    print("\nthe gray box's discrete rider for one gain vector (thousands per fit):")
+    print(f"  expm of the hold (baseline) {1e6 * t_expm:7.1f} us")
+    print(f"  held per structure          {1e6 * t_held:7.1f} us   {t_expm / t_held:5.1f}x faster")
 
     # -- one whole identification -------------------------------------------------------------------
     cpu0 = time.process_time()
