@@ -23,9 +23,11 @@ import os
 import time
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from .cache import CacheError, CacheWarning, ResultCache, code_fingerprint, default_cache_dir, roundtrip
+from .eta import CostEta, format_seconds
 from .executor import (
     EXECUTOR_HELP,
     DaskExecutor,
@@ -40,6 +42,7 @@ from .executor import (
 
 __all__ = [
     "Runner",
+    "Batch",
     "apply",
     "run_cases",
     "add_arguments",
@@ -72,6 +75,23 @@ def _module_of(func: Any) -> str | None:
     while isinstance(func, functools.partial):
         func = func.func
     return getattr(func, "__module__", None)
+
+
+@dataclass
+class Batch:
+    """What one :func:`run_cases` batch did (:attr:`Runner.batches`; given to ``Runner.on_batch``
+    after its cache lookup, before anything is computed)."""
+
+    desc: str
+    n: int  # cases
+    cached: int  # read from the cache
+    computed: int  # to compute
+    cost: float  # their summed costs (``costs=``, 1 each without)
+    total_cost: float  # the summed costs of every case, cached or not
+    eta: float | None  # [s] the estimate before starting (None: no rate known yet)
+    prior: float | None  # [worker-s per unit of cost] the rate it was based on
+    seconds: float = 0.0  # [s] wall time of computing (0 if nothing was)
+    rate: float | None = None  # [worker-s per unit of cost] measured on the computed cases
 
 
 def _cacheable(result: Any) -> bool:
@@ -121,6 +141,12 @@ class Runner:
         self.computed = 0
         self.reused = 0
         self.last_batch_time: float | None = None  # [s] wall time of the last batch's computed cases
+        #: worker-seconds per unit of cost of each batch (by ``desc``): measured by every batch that
+        #: computes cases, the prior of the next one's ETA (the report keeps them in its cache folder)
+        self.rates: dict[str, float] = {}
+        self.batches: list[Batch] = []  # every batch run, in order
+        self.on_batch: Callable[[Batch], None] | None = None  # called after each batch's cache lookup
+        self.clock: Callable[[], float] = time.perf_counter
 
     @property
     def executor(self) -> Executor:
@@ -221,7 +247,9 @@ def run_cases(
         which results are stored (default: all but dicts with an ``"error"`` key)
     costs : sequence of float, optional
         a rough relative cost per item: the costliest are submitted first, so that a long case
-        does not start last and hold up the end of the batch (the results do not depend on it)
+        does not start last and hold up the end of the batch (the results do not depend on it),
+        and the ETA of the progress bar counts the costs of the computed cases (:mod:`.eta`;
+        without costs every case counts 1); cached cases do not count
 
     With a cache every result, fresh or cached, is returned as its JSON copy reads back
     (:func:`.cache.roundtrip`: tuples become lists), so a batch gives the same objects either way.
@@ -259,6 +287,16 @@ def run_cases(
         todo.sort(key=lambda i: -float(costs[i]))  # stable: equal costs keep their order
     reused = n - len(todo)
     runner.reused += reused
+    # one case and no pool running yet: not worth starting one (same numbers either way)
+    serial = len(todo) == 1 and runner.spec == "local" and runner._executor is None
+    todo_costs = [1.0 if costs is None else float(costs[i]) for i in todo]
+    all_cost = float(n) if costs is None else float(sum(float(c) for c in costs))
+    prior = runner.rates.get(desc)
+    plan = CostEta(todo_costs, 1 if serial else runner.n_workers, prior=prior, clock=runner.clock)
+    batch = Batch(desc, n, reused, len(todo), sum(todo_costs), all_cost, plan.remaining(), prior)
+    runner.batches.append(batch)
+    if runner.on_batch is not None:
+        runner.on_batch(batch)
     bar = progress_bar(
         total=n,
         initial=reused,
@@ -266,19 +304,23 @@ def run_cases(
         unit="case",
         disable=not runner.progress,
         leave=False,
-        smoothing=0.1,
+        # tqdm's own "<remaining" counts cases, cached or not, as if alike: ours is in the postfix
+        bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]",
     )
+
+    def postfix(eta: CostEta | None) -> None:
+        if runner.progress:
+            parts = [f"{reused} cached"] if reused else []
+            if eta is not None:
+                parts.append(f"ETA {format_seconds(eta.remaining())}")
+            bar.set_postfix_str(", ".join(parts), refresh=False)
+
     try:
-        if reused and runner.progress:
-            bar.set_postfix_str(f"{reused} cached", refresh=False)
+        postfix(plan if todo else None)
         if todo:
-            t0 = time.perf_counter()
-            # one case and no pool running yet: not worth starting one (same numbers either way)
-            executor = (
-                SerialExecutor()
-                if len(todo) == 1 and runner.spec == "local" and runner._executor is None
-                else runner.executor
-            )
+            t0 = runner.clock()
+            executor = SerialExecutor() if serial else runner.executor
+            eta = CostEta(todo_costs, executor.workers, prior=prior, clock=runner.clock)
             for j, result in executor.imap(func, [items[i] for i in todo], on_error):
                 i = todo[j]
                 stored = keys[i]
@@ -288,8 +330,12 @@ def run_cases(
                     result = roundtrip(result) if _encodable(result) else result
                 results[i] = result
                 runner.computed += 1
+                eta.done(j)
+                postfix(eta)
                 bar.update(1)
-            runner.last_batch_time = time.perf_counter() - t0
+            runner.last_batch_time = batch.seconds = runner.clock() - t0
+            if eta.done_cost > 0:
+                batch.rate = runner.rates[desc] = eta.busy / eta.done_cost
     finally:
         bar.close()
         if own:
