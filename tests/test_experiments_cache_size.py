@@ -68,13 +68,16 @@ def test_least_recently_used_entries_are_pruned_never_this_runs(tmp_path):
     cache = ResultCache(root, max_bytes=4 * size + size // 2)
     runner = Runner("local", workers=1, cache=cache, progress=False)
     runner.run(echo, [5, 6, 7], inputs=[{"x": 5}, {"x": 6}, {"x": 7}])
+    assert len(cache_entries(root)) == 8  # pruned when the runner closes (a command's end)
+    runner.close()
     left = {p.name for _, _, p in cache_entries(root)}
     keys = {i: cache.path(cache.key({"x": i}, roots=[echo.__module__])).name for i in range(8)}
     assert left == {keys[i] for i in (4, 5, 6, 7)}  # 0-3 were the least recently used
     assert cache.pruned == 4
     # a run whose own entries exceed the limit keeps them all (and leaves the folder above it)
     small = ResultCache(root, max_bytes=size)
-    Runner("local", workers=1, cache=small, progress=False).run(echo, [8, 9], inputs=[{"x": 8}, {"x": 9}])
+    with Runner("local", workers=1, cache=small, progress=False) as runner:
+        runner.run(echo, [8, 9], inputs=[{"x": 8}, {"x": 9}])
     left = {p.name for _, _, p in cache_entries(root)}
     assert {small.path(small.key({"x": i}, roots=[echo.__module__])).name for i in (8, 9)} == left
 

@@ -11,7 +11,7 @@ K/M/G/T (powers of 1024, also KiB/MiB/...) or kB/MB/GB/TB (powers of 1000); ``--
 removes every entry. Only a cache's own files are ever removed (entries, empty shard folders,
 the report's timings); a folder that holds anything else is refused. The commands that compute
 cases keep their cache under ``$BIKEGYM_CACHE_MAX_BYTES`` (default 1 GiB; 0 or none: no limit)
-by themselves, removing the least recently used entries after each batch.
+by themselves, removing the least recently used entries at the end of each run.
 """
 
 from __future__ import annotations

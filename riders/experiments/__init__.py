@@ -178,10 +178,18 @@ class Runner:
         return where + (f", cache {self.cache.root}" if self.cache is not None else ", no cache")
 
     def close(self) -> None:
-        """Close the pool or cluster this runner started."""
+        """Close the pool or cluster this runner started, and keep the cache under its size limit
+        (:meth:`.cache.ResultCache.prune`, if entries were written since the last prune)."""
         if self._executor is not None and self._owned:
             self._executor.close()
             self._executor = None
+        if self.cache is not None and self.cache.written:
+            try:
+                self.cache.prune()  # least recently used entries beyond the limit, none of this run's
+            except OSError as exc:  # a folder removed meanwhile: the results are not affected
+                warnings.warn(
+                    f"could not prune the cache {self.cache.root}: {exc}", CacheWarning, stacklevel=2
+                )
 
     def __enter__(self) -> Runner:
         return self
@@ -340,11 +348,6 @@ def run_cases(
         bar.close()
         if own:
             runner.close()
-        if cache is not None and todo:
-            try:
-                cache.prune()  # least recently used entries beyond the size limit, none of this run's
-            except OSError as exc:  # a folder removed meanwhile: the results are not affected
-                warnings.warn(f"could not prune the cache {cache.root}: {exc}", CacheWarning, stacklevel=2)
     return results
 
 

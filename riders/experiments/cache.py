@@ -14,9 +14,11 @@ tag <https://bford.info/cachedir/>`_ that backup tools skip). The folder is safe
 time.
 
 Size: a cache holds at most ``max_bytes`` of entries (default :data:`DEFAULT_MAX_BYTES`, 1 GiB,
-or ``$BIKEGYM_CACHE_MAX_BYTES``: ``500M``, ``2G``, ``0`` or ``none`` for no limit). After a
-batch that wrote entries the least recently used ones are removed until the folder fits
-(:meth:`ResultCache.prune`); reading an entry refreshes its modification time, which is what
+or ``$BIKEGYM_CACHE_MAX_BYTES``: ``500M``, ``2G``, ``0`` or ``none`` for no limit). When a
+:class:`~riders.experiments.Runner` that wrote entries is closed (at the end of a command, or of
+:func:`~riders.experiments.run_cases` without a runner) the least recently used ones are removed
+until the folder fits (:meth:`ResultCache.prune`: a scan of the folder, about 0.3 s per 20 000
+entries); reading an entry refreshes its modification time, which is what
 "recently used" means, and no entry read or written by this cache object (the current run) is
 removed, so a run whose own entries exceed the limit leaves the folder above it. ``bikegym-cache``
 (:mod:`riders.cli.cache`) shows, prunes and clears a cache folder.
@@ -360,7 +362,7 @@ class ResultCache:
 
     ``max_bytes``: the size limit of the folder's entries (default: :func:`default_max_bytes`,
     1 GiB or ``$BIKEGYM_CACHE_MAX_BYTES``; None or 0: no limit), kept by :meth:`prune`, which
-    :func:`riders.experiments.run_cases` calls after each batch that wrote entries.
+    :meth:`riders.experiments.Runner.close` calls if entries were written (a command's run).
     """
 
     def __init__(
@@ -397,7 +399,8 @@ class ResultCache:
         self.hits = 0
         self.misses = 0
         self.corrupt = 0
-        self.pruned = 0
+        self.pruned = 0  # entries removed by prune
+        self.written = 0  # entries written since the last prune
 
     @staticmethod
     def key(inputs: Any, modules: Iterable[str] = (), roots: Iterable[str] = ()) -> str:
@@ -454,10 +457,12 @@ class ResultCache:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(entry, allow_nan=False))
         self.used.add(path)
+        self.written += 1
 
     def prune(self) -> tuple[int, int]:
         """Remove least recently used entries until the folder fits :attr:`max_bytes` (none that
         this object read or wrote); ``(entries removed, bytes removed)``."""
+        self.written = 0
         if self.max_bytes is None:
             return 0, 0
         removed, freed = prune_folder(self.root, self.max_bytes, keep=self.used)
