@@ -131,3 +131,22 @@ def test_closure_hash_is_the_same_in_another_process():
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120
     )
     assert out.stdout.strip() == code_fingerprint(roots=["riders.identification.validation"])
+
+
+def test_a_case_function_in_a_script_is_covered(tmp_path, monkeypatch):
+    import types
+
+    script = tmp_path / "myscript.py"
+    script.write_text("def job(x):\n    from riders.identification import graybox\n\n    return x\n")
+    main = types.ModuleType("__main__")
+    main.__file__ = str(script)  # a script run by its path: no __spec__
+    monkeypatch.setitem(sys.modules, "__main__", main)
+    clear_cache()
+    try:
+        closure = module_closure(["__main__"])
+        assert "__main__" in closure and "riders.identification.graybox" in closure
+        before = code_fingerprint(roots=["__main__"])
+        script.write_text(script.read_text() + "# edited\n")
+        assert code_fingerprint(roots=["__main__"]) != before
+    finally:
+        clear_cache()

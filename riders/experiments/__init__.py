@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -74,7 +75,11 @@ def apply(job: tuple[Callable[[Any], Any], Any]) -> Any:
 def _module_of(func: Any) -> str | None:
     while isinstance(func, functools.partial):
         func = func.func
-    return getattr(func, "__module__", None)
+    name = getattr(func, "__module__", None)
+    if name == "__main__":  # ``python -m pkg.mod``: the module's own name, for its relative imports
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        name = getattr(spec, "name", None) or name
+    return name
 
 
 @dataclass

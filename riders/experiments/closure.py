@@ -53,13 +53,13 @@ def _top_locations(top: str) -> tuple[Path, ...] | None:
     """The folders of top-level package ``top`` (a module file's own path for a plain module)."""
     mod = sys.modules.get(top)
     spec = getattr(mod, "__spec__", None) if mod is not None else None
-    if spec is None:
+    if spec is None and mod is None:
         try:
             spec = importlib.util.find_spec(top)  # a top-level name: imports nothing
         except (ImportError, ValueError):
             return None
     if spec is None:
-        file = getattr(mod, "__file__", None)  # e.g. __main__ of a script
+        file = getattr(mod, "__file__", None)  # e.g. the __main__ of a script run by its path
         return (Path(file).resolve(),) if file else None
     if spec.submodule_search_locations:
         return tuple(Path(p).resolve() for p in spec.submodule_search_locations)
