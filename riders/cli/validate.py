@@ -197,7 +197,7 @@ def _monte_carlo(args, settings, runner) -> int:
     return 1 if report.errors() else 0
 
 
-def _replot(args, parser) -> int:
+def _replot(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``--replot JSON``: the table and figure of a Monte Carlo from its ``montecarlo.json``."""
     from pathlib import Path
 
@@ -207,10 +207,9 @@ def _replot(args, parser) -> int:
         data = json.loads(Path(args.replot).read_text(encoding="utf-8-sig"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         parser.error(f"--replot: cannot read {args.replot} as JSON: {exc}")
-    records, config = data.get("records") if isinstance(data, dict) else None, None
-    if isinstance(data, dict) and isinstance(data.get("config"), dict):
-        config = data["config"]
-    if not isinstance(records, list) or config is None or "monte_carlo" not in config:
+    records = data.get("records") if isinstance(data, dict) else None
+    config = data.get("config") if isinstance(data, dict) else None
+    if not isinstance(records, list) or not isinstance(config, dict) or "monte_carlo" not in config:
         parser.error(f"--replot: {args.replot} is not a montecarlo.json (no config.monte_carlo and records)")
     where = config.get("wall_time_text") or f"{data.get('wall_time', float('nan')):.0f} s wall time"
     _write_monte_carlo(records, config, where, args.out)
