@@ -210,8 +210,13 @@ def test_the_rider_rides_exactly_as_the_training_env_fed_its_policy(tiny_run):
     config = _tiny_config(sensor_noise=0.0)
     n, steps = 3, 150
     stack = make_vector_env(config, num_envs=n)
-    plain = TreadmillVectorEnv(
-        n, max_episode_steps=10_000, autoreset_mode="SameStep", dt=0.02, speed=(2.0, 7.5), max_torque=30.0
+    plain = TreadmillVectorEnv(  # the training env without the wrappers (same speed range, bound, rewards)
+        n,
+        max_episode_steps=10_000,
+        autoreset_mode="SameStep",
+        dt=0.02,
+        speed=tuple(config.env.speed),
+        **config.env.kwargs,
     )
     speeds = {"speed": [2.5, 4.0, 6.5]}
     o_stack, _ = stack.reset(seed=[5, 6, 7], options=speeds)

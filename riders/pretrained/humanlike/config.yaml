@@ -3,6 +3,9 @@
 #   the neuromuscular lag G_nm, a 40 ms sensing + transport delay, what a person senses (no front
 #   contact position), a 30 N m torque bound. (With sensor noise and a coarse heading and position
 #   as well it had not learned to ride after 1 M steps: docs/ppo.md, the variants study.)
+# The reward pays 10 per second of riding and weights the lateral cost 10: with train/ppo.yaml's 1
+# and 5 a lagged, delayed rider that wobbles at 2.2 m/s costs more per second than it is paid, so
+# going off the belt pays, and it never learned that speed (docs/ppo.md, "The human-like rider").
 #   python train/ppo.py --config train/humanlike.yaml --out runs/humanlike
 bikegym/Treadmill-v0:
   seed: 0
@@ -11,12 +14,14 @@ bikegym/Treadmill-v0:
   env:
     num_envs: 64                # batched sub-envs (TreadmillVectorEnv)
     dt: 0.02                    # control period [s]: 50 Hz, 4 physics steps of 5 ms
-    speed: [2.0, 7.5]           # [m/s], drawn uniformly at each episode start (in the observation)
+    speed: [1.8, 7.5]           # [m/s], drawn uniformly at each episode start (in the observation);
+                                # from 1.8, below the slowest held-out 2.2 m/s, so that low speeds are drawn more
     duration: 60.0              # [s] per episode (3000 steps), as the held-out evaluation
     kwargs:                     # further TreadmillEnv arguments
       max_torque: 30.0          # [N m]: the torque bound (the identified riders peak at ~14 N m; 10 is too tight with the lag)
-      heading_reward: 50.0      # weights of the env's named reward terms (bikegym.envs.rewards)
-      lateral_reward: 5.0
+      alive_reward: 10.0        # weights of the env's named reward terms (bikegym.envs.rewards)
+      heading_reward: 50.0
+      lateral_reward: 10.0      # at most 10 per second on the belt: riding on always pays
       effort_reward: 0.5
   options:
     torque_scale: 30.0          # [N m] per unit policy action
