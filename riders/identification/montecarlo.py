@@ -38,7 +38,6 @@ import numpy as np
 from riders.controller import GAIN_NAMES
 
 from .validation import (
-    VALIDATION_MODULES,
     ValidationCase,
     ValidationReport,
     _worker,
@@ -161,7 +160,7 @@ def run_monte_carlo(
     t0 = time.perf_counter()
     try:
         records = runner.run(
-            _worker, tasks, inputs=[case_inputs(*t) for t in tasks], modules=VALIDATION_MODULES,
+            _worker, tasks, inputs=[case_inputs(*t) for t in tasks],
             desc="Monte Carlo",
         )  # fmt: skip
     finally:

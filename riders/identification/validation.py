@@ -411,12 +411,6 @@ def run_case(
     return rec
 
 
-#: Extra code a validation record depends on beyond what its cache key covers by itself: none.
-#: The key covers the source of every project module :func:`_worker`'s module reaches
-#: (:mod:`riders.experiments.closure`); kept, empty, for callers that pass it as ``modules=``.
-VALIDATION_MODULES: tuple[str, ...] = ()
-
-
 def case_inputs(
     case: ValidationCase,
     seed: int,

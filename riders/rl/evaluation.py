@@ -21,18 +21,6 @@ from riders.evaluation import HELDOUT_SEED, HELDOUT_SPEEDS, EvalResult, evaluate
 
 __all__ = ["HELDOUT_SEED", "EvalResult", "evaluate_rider", "evaluate_ppo", "format_summary", "main"]
 
-#: The code a held-out evaluation case depends on (its cache key includes their source).
-EVALUATION_MODULES = (
-    "bikegym.bicycle",
-    "bikegym.linear",
-    "bikegym.kinematics",
-    "bikegym.envs",
-    "riders.base",
-    "riders.evaluation",
-    "riders.neuromuscular",
-    "riders.ppo",
-    "riders.rl",
-)
 _SCALARS = ("duration", "dt", "meta")
 
 
@@ -83,7 +71,7 @@ def evaluate_ppo(
     own = runner is None
     runner = runner or Runner("local", workers=1, progress=False)
     try:
-        parts = runner.run(_speed_case, jobs, inputs=inputs, modules=EVALUATION_MODULES, desc="evaluate")
+        parts = runner.run(_speed_case, jobs, inputs=inputs, desc="evaluate")
     finally:
         if own:
             runner.close()
