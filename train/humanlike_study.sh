@@ -5,7 +5,7 @@
 # then: python eval/humanlike_study.py runs/study/*_s*
 set -e
 seed=${1:?usage: $0 SEED [VARIANT ...]}; shift
-variants=${*:-plain lag delay limited noise effort table4 humanlike}
+variants=${*:-plain lag delay limited noise effort table4 table4alive humanlike}
 PY=${PYTHON:-python}
 for v in $variants; do
   cfg=train/ppo.yaml
@@ -17,6 +17,8 @@ for v in $variants; do
     noise) set -- -s "options.sensor_noise=[0.005, 0.005, 0.02, 0.05, 0.01, 0.02, 0.02, 0.0]" ;;
     effort) set -- -s env.kwargs.effort_reward=5.0 ;;
     table4) set -- -s "options.lqr_cost={schedule: true, keep_env_reward: true, alive_bonus: 0.0}" ;;
+    # the same cost with 10 per second paid for riding (with none the cost exceeds what riding pays)
+    table4alive) set -- -s "options.lqr_cost={schedule: true, keep_env_reward: true, alive_bonus: 10.0}" ;;
     humanlike) cfg=train/humanlike.yaml; set -- ;;
     *) echo "unknown variant $v" >&2; exit 2 ;;
   esac
