@@ -43,6 +43,34 @@ def test_the_humanlike_config_round_trips(tmp_path):
     assert load_config(tmp_path / "c.yaml") == config
 
 
+def test_every_variant_of_the_study_script_is_a_valid_config():
+    """train/humanlike_study.sh's overrides give valid configs with the constraint each names."""
+    import re
+    import shlex
+
+    from riders.rl.config import apply_overrides, config_from_dict
+
+    script = (ROOT / "train" / "humanlike_study.sh").read_text()
+    default = re.search(r"variants=\$\{\*:-([^}]*)\}", script).group(1).split()
+    cases = dict(re.findall(r"^\s+(\w+)\) (.*?) ;;$", script, flags=re.M))
+    assert sorted(default) == sorted(set(cases) - {"*"})
+    configs = {}
+    for name in default:
+        body = cases[name]
+        base = HUMANLIKE_YAML if "cfg=train/humanlike.yaml" in body else PPO_YAML
+        words = shlex.split(body.split("set --", 1)[1])
+        over = [w for k, w in zip(words, words[1:], strict=False) if k == "-s"]
+        configs[name] = config_from_dict(apply_overrides(config_to_dict(load_config(base)), over))
+    assert configs["humanlike"] == load_config(HUMANLIKE_YAML)
+    assert configs["plain"] == load_config(PPO_YAML)
+    assert configs["lag"].options.neuromuscular and configs["delay"].options.delay == 0.04
+    assert configs["effort"].env.kwargs["effort_reward"] == 5.0
+    assert (
+        configs["table4"].options.lqr_cost.schedule and configs["table4"].options.lqr_cost.alive_bonus == 0.0
+    )
+    assert configs["table4alive"].options.lqr_cost.alive_bonus == 10.0
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [
