@@ -20,6 +20,8 @@ from riders.identification.montecarlo import (
     monte_carlo_cases,
     operating_curve,
     operating_curve_table,
+    structure_errors,
+    structure_errors_table,
 )
 from riders.loop import closed_loop_eigenvalues
 from riders.schedule import SPEED_RANGE, default_schedule
@@ -82,6 +84,28 @@ def test_structure_rate_by_speed_and_fir_vaf_group():
     assert "| 6-7.5 | - | - | 100 % (1) | 100 % (1) |" in table
 
 
+def test_structure_errors_name_the_removed_and_the_extra_gains():
+    def rec(kept, speed, fir):
+        ok = set(kept) == set(REDUCED)
+        return {**_record(fir, ok, 0.0), "speed": speed, "reduced": {"kept": list(kept)}}
+
+    recs = [rec(REDUCED, 5.0, 80), rec(("kphi_d", "kdelta_d"), 2.2, 60),
+            rec(("kphi_d", "kdelta_d"), 2.6, 70), rec(("kphi_p", "kphi_d", "kdelta_i", "kdelta_d", "kphi_dd"), 4.0, 50)]  # fmt: skip
+    errors = structure_errors(recs)
+    assert errors == [
+        {
+            "removed": ["kphi_p", "kdelta_i"],
+            "added": [],
+            "n": 2,
+            "speed_median": pytest.approx(2.4),
+            "fir_vaf_median": 65.0,
+        },
+        {"removed": [], "added": ["kphi_dd"], "n": 1, "speed_median": 4.0, "fir_vaf_median": 50.0},
+    ]
+    table = structure_errors_table(errors)
+    assert "| kphi_p, kdelta_i | - | 2 | 2.40 | 65 |" in table and "| - | kphi_dd | 1 | 4.00 | 50 |" in table
+
+
 def test_monte_carlo_command_writes_table_figure_and_records(tmp_path, capsys):
     pytest.importorskip("matplotlib")
     from riders.cli.validate import main
@@ -91,7 +115,9 @@ def test_monte_carlo_command_writes_table_figure_and_records(tmp_path, capsys):
             "--out", str(out), "--no-progress"]  # fmt: skip
     assert main(args) == 0
     text = (out / "montecarlo.md").read_text()
-    assert "2 simulated riders" in text and "structure correct" in text
+    assert (
+        "2 simulated riders" in text and "structure correct" in text and "How the structure was wrong" in text
+    )
     assert (out / "montecarlo.png").stat().st_size > 10_000
     data = json.loads((out / "montecarlo.json").read_text())
     assert len(data["records"]) == 2 and data["config"]["monte_carlo"] == 2

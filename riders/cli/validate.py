@@ -227,17 +227,21 @@ def _write_monte_carlo(records, config, where: str, out_dir) -> None:
         operating_curve,
         operating_curve_figure,
         operating_curve_table,
+        structure_errors,
+        structure_errors_table,
     )
 
     width = 5 if len(records) >= 400 else 10  # about 10 runs a bin or more
     curve = operating_curve(records, edges=tuple(range(30, 101, width)))
     speeds = by_speed(records)
+    errors = structure_errors(records)
     failed = [r for r in records if "error" in r]
     text = (
         f"Monte Carlo of the identification: {len(records)} simulated riders (seed {config.get('seed')}), "
         f"{len(failed)} failed; {where}. The paper's data: FIR VAF {PAPER_VAF[0]:.0f}-"
         f"{PAPER_VAF[1]:.0f} %.\n\n{operating_curve_table(curve)}\n\n"
-        f"Structure correct by speed and FIR VAF (runs in brackets):\n\n{by_speed_table(speeds)}\n"
+        f"Structure correct by speed and FIR VAF (runs in brackets):\n\n{by_speed_table(speeds)}\n\n"
+        f"How the structure was wrong:\n\n{structure_errors_table(errors)}\n"
     )
     print(text)
     if out_dir:
@@ -246,7 +250,7 @@ def _write_monte_carlo(records, config, where: str, out_dir) -> None:
 
         out = Path(out_dir)
         write_text_atomic(out / "montecarlo.md", text)
-        config = {**config, "operating_curve": curve, "by_speed": speeds}
+        config = {**config, "operating_curve": curve, "by_speed": speeds, "structure_errors": errors}
         write_json({"config": config, "records": list(records)}, out / "montecarlo.json")
         try:
             fig = operating_curve_figure(records, curve)

@@ -57,6 +57,8 @@ __all__ = [
     "operating_curve_figure",
     "by_speed",
     "by_speed_table",
+    "structure_errors",
+    "structure_errors_table",
     "SPEED_EDGES",
     "VAF_GROUPS",
 ]
@@ -271,6 +273,38 @@ def by_speed_table(rows: Sequence[Mapping[str, Any]]) -> str:
             ok_all += round(r["structure_correct"] * r["n"] / 100)
         cells.append(f"{100 * ok_all / n_all:.0f} % ({n_all})" if n_all else "-")
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def structure_errors(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """How the reduced model's structure was wrong: per pattern, the true gains it removed, the
+    gains it kept that the rider does not have, the number of runs and their median speed [m/s]
+    and steer FIR VAF [%]; most frequent first."""
+    groups: dict[tuple[tuple[str, ...], tuple[str, ...]], list[Mapping[str, Any]]] = {}
+    for r in _ok(records):
+        if r["structure_correct"]:
+            continue
+        kept = set(r["reduced"]["kept"])
+        key = (tuple(k for k in REDUCED if k not in kept), tuple(sorted(kept - set(REDUCED))))
+        groups.setdefault(key, []).append(r)
+    out = [
+        {"removed": list(rm), "added": list(add), "n": len(rs),
+         "speed_median": float(np.median([r["speed"] for r in rs])),
+         "fir_vaf_median": float(np.median([r["fir_vaf"]["delta"] for r in rs]))}
+        for (rm, add), rs in groups.items()
+    ]  # fmt: skip
+    return sorted(out, key=lambda e: (-e["n"], e["removed"], e["added"]))
+
+
+def structure_errors_table(errors: Sequence[Mapping[str, Any]]) -> str:
+    """:func:`structure_errors` as a Markdown table."""
+    lines = ["| true gains removed | other gains kept | runs | median speed [m/s] | median FIR VAF [%] |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for e in errors:
+        lines.append(
+            f"| {', '.join(e['removed']) or '-'} | {', '.join(e['added']) or '-'} | {e['n']} | "
+            f"{e['speed_median']:.2f} | {e['fir_vaf_median']:.0f} |"
+        )
     return "\n".join(lines)
 
 
