@@ -211,7 +211,9 @@ def _replot(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     config = data.get("config") if isinstance(data, dict) else None
     if not isinstance(records, list) or not isinstance(config, dict) or "monte_carlo" not in config:
         parser.error(f"--replot: {args.replot} is not a montecarlo.json (no config.monte_carlo and records)")
-    where = config.get("wall_time_text") or f"{data.get('wall_time', float('nan')):.0f} s wall time"
+    where = config.get("wall_time_text") or (
+        f"{data.get('wall_time', float('nan')):.0f} s wall time on {config.get('executor', 'an unrecorded executor')}"
+    )
     _write_monte_carlo(records, config, where, args.out)
     return 1 if any("error" in r for r in records) else 0
 
