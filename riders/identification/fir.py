@@ -136,8 +136,10 @@ def _normal_matrix_upper(w: NDArray, lags: NDArray) -> NDArray:
     row0 = _correlation(_shift(w, int(lags[0])), w, lags)
     # diag[i, d] = R[i, i + d] for a C-ordered (m, m) R in a flat buffer with m spare entries: each
     # row of this view is contiguous, and entries with i + d >= m spill into the strictly lower
-    # triangle (row i + 1, column i + d - m < i + 1), which is left unspecified.
-    flat = np.empty(m * m + m)
+    # triangle (row i + 1, column i + d - m < i + 1), which is left unspecified. Zeros, not
+    # np.empty: one entry per row between the views' rows is never written, and uninitialised
+    # memory there (a NaN, say) would make the factor fail a finiteness check of its unused part.
+    flat = np.zeros(m * m + m)
     diag = np.lib.stride_tricks.as_strided(
         flat, shape=(m, m), strides=((m + 1) * flat.itemsize, flat.itemsize)
     )
