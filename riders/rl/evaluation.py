@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from dataclasses import fields
@@ -17,7 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from riders.evaluation import HELDOUT_SEED, HELDOUT_SPEEDS, EvalResult, evaluate_rider, format_summary
+from riders.evaluation import (
+    HELDOUT_SEED,
+    HELDOUT_SPEEDS,
+    EvalResult,
+    episode_layout,
+    evaluate_rider,
+    format_summary,
+)
 
 __all__ = ["HELDOUT_SEED", "EvalResult", "evaluate_rider", "evaluate_ppo", "format_summary", "main"]
 
@@ -57,13 +63,12 @@ def evaluate_ppo(
     from riders.identification.validation import _rider_digest
 
     _load_ppo(source, dt)  # a bad rider file fails here, once, with its own message
-    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
-        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
-    speeds = [float(v) for v in speeds]
-    if not speeds or not all(math.isfinite(v) and v > 0 for v in speeds):
-        raise ValueError(f"speeds must be positive forward speeds [m/s], got {speeds!r}")
-    ep = int(episodes)
-    jobs = [(source, v, ep, float(duration), int(seed) + s * ep, dt) for s, v in enumerate(speeds)]
+    # the same checks and seeds as evaluate_rider: speed s's episodes start at row s * episodes
+    speed, seeds = episode_layout(speeds, episodes, seed)
+    ep = speed.size // len(speeds)
+    jobs = [
+        (source, float(speed[r]), ep, float(duration), int(seeds[r]), dt) for r in range(0, speed.size, ep)
+    ]
     digest = _rider_digest(source)
     inputs = [
         {"task": "riders.rl.evaluation._speed_case", "job": list(j[1:]), "rider_file": digest} for j in jobs
