@@ -129,6 +129,10 @@ def test_monte_carlo_command_writes_table_figure_and_records(tmp_path, capsys):
     again = tmp_path / "again"
     assert main(["--replot", str(out / "montecarlo.json"), "--out", str(again)]) == 0
     assert (again / "montecarlo.md").read_text() == (out / "montecarlo.md").read_text()
+    data = json.loads((out / "montecarlo.json").read_text())  # as the cached run rewrote it
+    redrawn = json.loads((again / "montecarlo.json").read_text())
+    assert redrawn["records"] == data["records"] and redrawn["wall_time"] == data["wall_time"]
+    assert redrawn["summary"] == data["summary"]
     assert (again / "montecarlo.png").stat().st_size > 10_000
     # bad --replot input: exit 2 with the file named, nothing written
     (tmp_path / "not.json").write_text("{")

@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from typing import Any
 
 from riders.experiments import add_arguments, runner_from_args
 
@@ -191,7 +193,7 @@ def _monte_carlo(args, settings, runner) -> int:
         f"{runner.computed} computed)"
     )
     report.config["wall_time_text"] = where
-    _write_monte_carlo(report.records, report.config, where, args.out)
+    _write_monte_carlo(report, where, args.out)
     if args.json:
         print(f"wrote {write_json(report.to_json(), args.json)}")
     return 1 if report.errors() else 0
@@ -211,15 +213,20 @@ def _replot(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     config = data.get("config") if isinstance(data, dict) else None
     if not isinstance(records, list) or not isinstance(config, dict) or "monte_carlo" not in config:
         parser.error(f"--replot: {args.replot} is not a montecarlo.json (no config.monte_carlo and records)")
+    from riders.identification.validation import ValidationReport
+
+    report = ValidationReport(records, config, float(data.get("wall_time", math.nan)))
     where = config.get("wall_time_text") or (
-        f"{data.get('wall_time', float('nan')):.0f} s wall time on {config.get('executor', 'an unrecorded executor')}"
+        f"{report.wall_time:.0f} s wall time on {config.get('executor', 'an unrecorded executor')}"
     )
-    _write_monte_carlo(records, config, where, args.out)
-    return 1 if any("error" in r for r in records) else 0
+    _write_monte_carlo(report, where, args.out)
+    return 1 if report.errors() else 0
 
 
-def _write_monte_carlo(records, config, where: str, out_dir) -> None:
-    """Print the Monte Carlo's tables; with ``out_dir`` also write montecarlo.md/.json/.png."""
+def _write_monte_carlo(report: Any, where: str, out_dir: str | None) -> None:
+    """Print the tables of a Monte Carlo's :class:`ValidationReport`; with ``out_dir`` also write
+    montecarlo.md, montecarlo.json (:meth:`~ValidationReport.to_json`, the tables' rows added to
+    its config) and montecarlo.png."""
     from bikegym.files import write_bytes_atomic, write_text_atomic
     from riders.identification import write_json
     from riders.identification.montecarlo import (
@@ -233,11 +240,12 @@ def _write_monte_carlo(records, config, where: str, out_dir) -> None:
         structure_errors_table,
     )
 
+    records, config = report.records, report.config
     width = 5 if len(records) >= 400 else 10  # about 10 runs a bin or more
     curve = operating_curve(records, edges=tuple(range(30, 101, width)))
     speeds = by_speed(records)
     errors = structure_errors(records)
-    failed = [r for r in records if "error" in r]
+    failed = report.errors()
     text = (
         f"Monte Carlo of the identification: {len(records)} simulated riders (seed {config.get('seed')}), "
         f"{len(failed)} failed; {where}. The paper's data: FIR VAF {PAPER_VAF[0]:.0f}-"
@@ -252,8 +260,8 @@ def _write_monte_carlo(records, config, where: str, out_dir) -> None:
 
         out = Path(out_dir)
         write_text_atomic(out / "montecarlo.md", text)
-        config = {**config, "operating_curve": curve, "by_speed": speeds, "structure_errors": errors}
-        write_json({"config": config, "records": list(records)}, out / "montecarlo.json")
+        config.update(operating_curve=curve, by_speed=speeds, structure_errors=errors)
+        write_json(report.to_json(), out / "montecarlo.json")
         try:
             fig = operating_curve_figure(records, curve)
         except ImportError:

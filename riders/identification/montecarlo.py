@@ -186,24 +186,39 @@ def _max_error(rec: Mapping[str, Any]) -> float:
     return max(abs(rec["relative_errors"][k]) for k in REDUCED)
 
 
+def _ok(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The records that were identified (no error) and judged."""
+    return [r for r in records if "error" not in r and "structure_correct" in r]
+
+
+def _rates(sel: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Of a non-empty selection of records: ``n``, ``n_correct``, the structure-correct rate [%]
+    with its Wilson 95 % interval, and the rate [%] also within tolerance."""
+    ok = sum(bool(r["structure_correct"]) for r in sel)
+    tol = sum(bool(r["structure_correct"] and r["within_tolerance"]) for r in sel)
+    return {
+        "n": len(sel),
+        "n_correct": ok,
+        "structure_correct": 100.0 * ok / len(sel),
+        "structure_correct_ci": _wilson(ok, len(sel)),
+        "within_tolerance": 100.0 * tol / len(sel),
+    }
+
+
 def operating_curve(
     records: Sequence[Mapping[str, Any]], edges: Sequence[float] = tuple(range(45, 101, 5))
 ) -> list[dict[str, Any]]:
-    """Per bin of steer FIR VAF [%] (``edges``): n, structure-correct and within-tolerance rates
+    """Per bin of steer FIR VAF [%] (``edges``): n, n_correct, structure-correct and within-tolerance rates
     [%] with Wilson 95 % intervals, and the median and 90th percentile of each gain's absolute
     relative error [%] (reduced model; a removed gain counts as -100 %) and of the largest of them."""
-    recs = [r for r in records if "error" not in r and "structure_correct" in r]
+    recs = _ok(records)
     fir = np.array([r["fir_vaf"]["delta"] for r in recs])
     out = []
     for lo, hi in zip(edges[:-1], edges[1:]):
         sel = [r for r, f in zip(recs, fir) if lo <= f < hi]
         row: dict[str, Any] = {"fir_vaf": [float(lo), float(hi)], "n": len(sel)}
         if sel:
-            ok = sum(bool(r["structure_correct"]) for r in sel)
-            tol = sum(bool(r["structure_correct"] and r["within_tolerance"]) for r in sel)
-            row["structure_correct"] = 100.0 * ok / len(sel)
-            row["structure_correct_ci"] = _wilson(ok, len(sel))
-            row["within_tolerance"] = 100.0 * tol / len(sel)
+            row.update(_rates(sel))
             for k in REDUCED:
                 e = np.abs([r["relative_errors"][k] for r in sel]) * 100
                 row[f"{k}_median"] = float(np.median(e))
@@ -215,10 +230,6 @@ def operating_curve(
     return [r for r in out if r["n"]]
 
 
-def _ok(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    return [r for r in records if "error" not in r and "structure_correct" in r]
-
-
 def by_speed(
     records: Sequence[Mapping[str, Any]],
     speed_edges: Sequence[float] = SPEED_EDGES,
@@ -227,8 +238,8 @@ def by_speed(
     """Structure-correct rate [%] (Wilson 95 % interval) per speed band and steer FIR VAF group.
 
     One row per (speed band, FIR VAF group) with runs: ``{"speed": [lo, hi], "fir_vaf": [lo, hi],
-    "n", "structure_correct", "structure_correct_ci", "within_tolerance"}``; the last speed band
-    includes its upper edge.
+    "n", "n_correct", "structure_correct", "structure_correct_ci", "within_tolerance"}``; the last
+    speed band includes its upper edge.
     """
     recs = _ok(records)
     out = []
@@ -240,15 +251,9 @@ def by_speed(
                 if (vlo <= r["speed"] < vhi or (i == last and r["speed"] == vhi))
                 and flo <= r["fir_vaf"]["delta"] < fhi
             ]  # fmt: skip
-            if not sel:
-                continue
-            ok = sum(bool(r["structure_correct"]) for r in sel)
-            tol = sum(bool(r["structure_correct"] and r["within_tolerance"]) for r in sel)
-            out.append({
-                "speed": [float(vlo), float(vhi)], "fir_vaf": [float(flo), float(min(fhi, 100.0))],
-                "n": len(sel), "structure_correct": 100.0 * ok / len(sel),
-                "structure_correct_ci": _wilson(ok, len(sel)), "within_tolerance": 100.0 * tol / len(sel),
-            })  # fmt: skip
+            if sel:
+                out.append({"speed": [float(vlo), float(vhi)], "fir_vaf": [float(flo), float(min(fhi, 100.0))],
+                            **_rates(sel)})  # fmt: skip
     return out
 
 
@@ -270,7 +275,7 @@ def by_speed_table(rows: Sequence[Mapping[str, Any]]) -> str:
                 continue
             cells.append(f"{r['structure_correct']:.0f} % ({r['n']})")
             n_all += r["n"]
-            ok_all += round(r["structure_correct"] * r["n"] / 100)
+            ok_all += r["n_correct"]
         cells.append(f"{100 * ok_all / n_all:.0f} % ({n_all})" if n_all else "-")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
