@@ -88,10 +88,14 @@ def main(argv: list[str] | None = None) -> int:
     where = f"${MAX_BYTES_ENV}" if os.environ.get(MAX_BYTES_ENV) else "default"
     limit_text = "no limit" if limit is None else f"limit {format_size(limit)}"
     print(f"{root}: {len(entries)} entries, {format_size(total)} ({total} bytes; {limit_text}, {where})")
-    per_ns = Counter(os.path.basename(os.path.dirname(os.path.dirname(p))) for _, _, p in entries)
-    for ns, count in sorted(per_ns.items()):
-        size = sum(s for _, s, p in entries if os.path.basename(os.path.dirname(os.path.dirname(p))) == ns)
-        print(f"  {ns}/: {count} entries, {format_size(size)}")
+    count: Counter[str] = Counter()
+    size: Counter[str] = Counter()
+    for _, nbytes, path in entries:  # DIR/<namespace>/<shard>/<key>.json
+        ns = path.parent.parent.name
+        count[ns] += 1
+        size[ns] += nbytes
+    for ns in sorted(count):
+        print(f"  {ns}/: {count[ns]} entries, {format_size(size[ns])}")
     return 0
 
 
