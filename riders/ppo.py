@@ -26,6 +26,9 @@ At each control step the rider (exactly what the training env did around the pol
    ``clip((o - obs_mean) / sqrt(obs_var + epsilon), -clip_obs, clip_obs)``;
 2. runs the MLP: ``a = W_out act(... act(W_0 o + b_0) ...) + b_out`` (the Gaussian's mean;
    ``deterministic=False`` adds ``exp(log_std) * N(0, 1)`` from the rider's seeded generator);
+   a gain-scheduled linear rider (constraint ``gain_schedule = d``) has one layer on
+   :func:`riders.rl.constraints.schedule_features` of ``o`` instead: ``a = W_0 [o, s o, ..., s^d o] + b_0``,
+   ``s`` the normalised speed;
 3. clips ``a`` to ``[-1, 1]`` and scales it to the command ``u = torque_scale * a`` [N m];
 4. with the neuromuscular lag (``neuromuscular`` in ``meta``), passes ``u`` through
    :class:`riders.neuromuscular.NeuromuscularLag` (reset at each episode start); the result is the
@@ -60,7 +63,14 @@ from bikegym.files import atomic_path, pop_json_entry, read_npz
 
 from .base import OBS_DIM, Rider, needs_fresh_rows
 from .neuromuscular import NeuromuscularLag
-from .rl.constraints import check_constraints, delay_steps, is_identity, sense, sensing_arrays
+from .rl.constraints import (
+    check_constraints,
+    delay_steps,
+    is_identity,
+    schedule_features,
+    sense,
+    sensing_arrays,
+)
 
 __all__ = [
     "RIDER_FILE",
@@ -195,6 +205,7 @@ def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str
             )
     constraints = meta.get("constraints")
     n_pending = 0
+    schedule = None
     if constraints is not None:
         if not isinstance(constraints, dict):
             raise bad("meta constraints must be a JSON object")
@@ -214,6 +225,11 @@ def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str
         except (TypeError, ValueError) as exc:
             raise bad(f"meta constraints: {exc}") from None
         n_pending = nd if constraints.get("observe_delay") else 0
+        schedule = constraints.get("gain_schedule")
+        if schedule is not None and (
+            isinstance(schedule, bool) or not isinstance(schedule, int) or not 0 <= schedule <= 4
+        ):
+            raise bad(f"meta constraints gain_schedule must be null or a degree 0-4, got {schedule!r}")
         mt = constraints.get("max_torque")
         if not (isinstance(mt, (int, float)) and math.isfinite(mt) and mt > 0):
             raise bad(f"meta constraints max_torque must be a positive torque [N m], got {mt!r}")
@@ -222,7 +238,7 @@ def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str
         raise bad(
             f"obs_mean and obs_var must have shape ({dim},), got {arrays['obs_mean'].shape}, {arrays['obs_var'].shape}"
         )
-    width = dim
+    width = dim * (1 if schedule is None else schedule + 1)  # the schedule's features
     for i in range(n):
         w, b = arrays[f"w{i}"], arrays[f"b{i}"]
         if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
@@ -358,6 +374,7 @@ class PPORider(Rider):
         self.observe_delay = bool(c.get("observe_delay", False))
         self.max_torque = float(c["max_torque"]) if "max_torque" in c else None
         self._sense_mask, self._sense_q = sensing_arrays(c)
+        self.gain_schedule: int | None = c.get("gain_schedule")
         self._senses_all = is_identity(self._sense_mask, self._sense_q)
         self._pending: NDArray[np.float64] | None = None
         self._act_fn = _ACTIVATIONS[meta["activation"]]
@@ -478,6 +495,8 @@ class PPORider(Rider):
     def policy_mean(self, obs: ArrayLike) -> NDArray[np.float64]:
         """The policy's mean action (before clipping) for raw policy inputs (n, 8) or (n, 10): shape (n,)."""
         h = self.normalize(obs)
+        if self.gain_schedule is not None:
+            h = schedule_features(h, self.gain_schedule)
         for w, b in self._layers[:-1]:
             h = self._act_fn(h @ w.T + b)
         w, b = self._layers[-1]

@@ -17,8 +17,14 @@ from numpy.testing import assert_allclose, assert_array_equal
 from bikegym.envs.vector import TreadmillVectorEnv
 from riders.ppo import PRETRAINED_DIR, PPORider, load_rider_file, save_rider_file
 from riders.rl.config import ConfigError, config_to_dict, load_config, save_config
-from riders.rl.constraints import constraints_of, sense, sensing_arrays
-from riders.rl.wrappers import DelayWrapper, LQRCostReward, SensedObservation, table4_weights
+from riders.rl.constraints import check_constraints, constraints_of, sense, sensing_arrays
+from riders.rl.wrappers import (
+    DelayWrapper,
+    LQRCostReward,
+    SensedObservation,
+    TorqueRateCost,
+    table4_weights,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 HUMANLIKE_YAML = ROOT / "train" / "humanlike.yaml"
@@ -80,11 +86,18 @@ def test_every_variant_of_the_study_script_is_a_valid_config():
         ("options.sensed=[phi, delta]", "'v' included"),
         ("options.coarse={psi: -1}", "options.coarse.psi"),
         ("options.lqr_cost={schedule: true, run_id: 252}", r"exactly one of Q or run_id \(or schedule"),
+        ("options.torque_rate_cost=-1.0", r"options.torque_rate_cost.*non-negative weight"),
+        ("options.torque_rate_cost=.nan", r"options.torque_rate_cost = nan .*finite number"),
+        ("options.gain_schedule=5", r"options.gain_schedule = 5 .*degree 0-4"),
+        ("normalize.obs_scale=null", r"options.gain_schedule = 2 .*fixed scales"),
     ],
 )
 def test_bad_constraint_values_are_clear_errors(override, message):
+    extra = (
+        ["options.gain_schedule=2", "normalize.obs_offset=null"] if override.startswith("normalize.") else []
+    )
     with pytest.raises(ConfigError, match=message):
-        load_config(HUMANLIKE_YAML, overrides=[override])
+        load_config(HUMANLIKE_YAML, overrides=[*extra, override])
 
 
 # ---------------------------------------------------------------------------------- wrappers
@@ -127,6 +140,53 @@ def test_table4_cost_at_the_episodes_speed():
     env = LQRCostReward(_venv(speed=(2.0, 7.5)), None, 1.0, schedule=True, keep_env_reward=True)
     _, info = env.reset(seed=[1, 2], options={"speed": [2.2, 7.3]})
     assert_allclose(env._Q, table4_weights([2.2, 7.3]))
+
+
+def test_the_torque_rate_cost_pays_for_handlebar_torque_changes_and_resets_at_episode_ends():
+    inner, plain = _venv(steps=4), _venv(steps=4)
+    env = TorqueRateCost(inner, weight=3.0, unit=30.0)
+    env.reset(seed=[1, 2])
+    plain.reset(seed=[1, 2])
+    torques = [[1.0, -2.0], [1.5, -2.0], [0.5, 1.0], [-1.0, 0.0], [2.0, 2.0]]
+    previous = np.zeros(2)
+    for k, T in enumerate(torques):
+        _, r, term, trunc, info = env.step(np.array(T)[:, None])
+        _, r_plain, *_ = plain.step(np.array(T)[:, None])
+        term_k = -(((np.array(T) - previous) / (30.0 * 0.02)) ** 2)
+        assert_allclose(info["reward_terms"]["torque_rate"], term_k, rtol=1e-12)
+        assert_allclose(r, r_plain + 0.02 * 3.0 * term_k, rtol=1e-12)  # on top of the env's reward
+        previous = np.array(T)
+        if k == 3:  # the 4-step episodes end here: the next episode's first change is from 0
+            assert trunc.all()
+            previous = np.zeros(2)
+    env.reset(seed=[1, 2], options={"reset_mask": [True, False]})
+    assert_allclose(env.previous, [0.0, 2.0])  # only the reset sub-env forgets its torque
+    with pytest.raises(ValueError, match="weight must be positive"):
+        TorqueRateCost(_venv(), weight=0.0, unit=30.0)
+
+
+def test_the_gain_schedule_features_are_the_inputs_times_powers_of_the_speed():
+    from riders.rl.constraints import schedule_features
+    from riders.rl.wrappers import ScheduleFeatures
+
+    h = np.arange(16.0).reshape(2, 8) / 10
+    s = h[:, 7:8]
+    assert_allclose(schedule_features(h, 2), np.hstack([h, s * h, s * s * h]), rtol=1e-15)
+    assert_array_equal(schedule_features(h, 0), h)
+    env = ScheduleFeatures(_venv(), 2)
+    obs, _ = env.reset(seed=[1, 2])
+    assert obs.shape == (2, 24) and env.single_observation_space.shape == (24,)
+    assert_allclose(obs[:, 16:], obs[:, 7:8] ** 2 * obs[:, :8], rtol=1e-6)
+
+
+def test_rider_files_from_before_the_torque_rate_cost_load_as_without_it():
+    config = config_to_dict(load_config(HUMANLIKE_YAML))
+    stored = constraints_of(config)
+    del stored["torque_rate_cost"], stored["gain_schedule"]  # written before the constraints existed
+    check_constraints(stored, config, "old.npz", "its config")
+    config["options"]["torque_rate_cost"] = 2.0
+    with pytest.raises(ValueError, match=r"torque_rate_cost = 0.0 \(the config gives 2.0\)"):
+        check_constraints(stored, config, "old.npz", "the config")
 
 
 # -------------------------------------------------------------------------- the rider file
@@ -176,7 +236,7 @@ def test_the_shipped_humanlike_rider_was_trained_by_the_committed_config():
     config = load_config(HUMANLIKE_YAML)
     assert load_config(HUMANLIKE_DIR / "config.yaml") == config  # the copy shipped beside the rider
     meta, _ = load_rider_file(HUMANLIKE_DIR / "rider.npz")
-    assert meta["constraints"] == constraints_of(config_to_dict(config))
+    check_constraints(meta["constraints"], config_to_dict(config), "rider.npz", "train/humanlike.yaml")
     with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.04"):
         PPORider.load(HUMANLIKE_DIR, config=PPO_YAML)
     with pytest.raises(ValueError, match="records no human constraints"):
@@ -304,3 +364,28 @@ def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_run):
         logs.append(np.array(phi))
     assert np.abs(logs[0]).max() > 1e-3  # it moved
     assert_allclose(logs[1][3::4], logs[0], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.rl
+def test_a_gain_scheduled_linear_rider_is_the_trained_policy(tmp_path):
+    """The rider file of ``options.gain_schedule`` gives the SB3 policy's mean on the same inputs."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from riders.rl.constraints import schedule_features
+    from riders.rl.training import fixed_obs_scales, train
+
+    config = _tiny_config(gain_schedule=1, observe_lag=False, observe_delay=False, torque_rate_cost=1.0)
+    run = train(config, tmp_path / "linear", progress=False)
+    rider = PPORider.load(run, config=config)
+    assert rider.gain_schedule == 1 and len(rider._layers) == 1  # one linear layer, no hidden ones
+    assert rider._layers[0][0].shape == (1, 16)  # on [o, s o] of the 8 inputs
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(5, 8)) * [0.05, 0.05, 0.3, 0.5, 0.05, 0.1, 0.0, 0.0]  # y_Q is not sensed
+    x[:, 7] = [2.2, 3.2, 4.3, 6.1, 7.3]
+    offset, scale = fixed_obs_scales(config)
+    features = schedule_features((x - offset) / scale, 1)
+    model = PPO.load(Path(run) / "model.zip", device="cpu")
+    with torch.no_grad():
+        mean = model.policy.get_distribution(torch.as_tensor(features, dtype=torch.float32)).distribution.mean
+    assert_allclose(rider.policy_mean(x), mean.numpy()[:, 0], rtol=1e-5, atol=1e-6)

@@ -177,6 +177,10 @@ class OptionsSection:
     observe_delay: bool = True  # with a delay: the policy also sees its pending commands
     sensed: list[str] | None = None  # observation names the rider senses (others read 0); null: all
     coarse: dict[str, Any] = field(default_factory=dict)  # name -> resolution [obs units] (rounded to it)
+    gain_schedule: int | None = None  # null: an MLP policy; d: linear, gains polynomial of degree d in speed
+    torque_rate_cost: float = (
+        0.0  # weight of -(dT/dt / (torque_scale / s))^2, T the handlebar torque (0: none)
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -203,6 +207,20 @@ class OptionsSection:
             "options.delay",
             self.delay,
             "a delay in [0, 1] s",
+        )
+        _require(
+            not isinstance(self.torque_rate_cost, bool)
+            and math.isfinite(self.torque_rate_cost)
+            and self.torque_rate_cost >= 0,
+            "options.torque_rate_cost",
+            self.torque_rate_cost,
+            "a non-negative weight [1/s]",
+        )
+        _require(
+            self.gain_schedule is None or 0 <= self.gain_schedule <= 4,
+            "options.gain_schedule",
+            self.gain_schedule,
+            "null (an MLP policy) or a polynomial degree 0-4 of the gains in the speed",
         )
         from .constraints import OBS_NAMES
 
@@ -383,6 +401,14 @@ class TrainConfig:
             raise ConfigError(
                 f"config key options.delay = {self.options.delay!r} is not valid: {exc}"
             ) from None
+        _require(
+            self.options.gain_schedule is None
+            or (not self.normalize.obs and self.normalize.obs_scale is not None),
+            "options.gain_schedule",
+            self.options.gain_schedule,
+            "null unless the inputs have fixed scales (normalize.obs: false, normalize.obs_scale set): "
+            "the schedule multiplies by the normalised speed",
+        )
         rollout = self.env.num_envs * self.ppo.n_steps
         _require(
             self.ppo.batch_size <= rollout,

@@ -21,7 +21,12 @@ effort cost             ``env.kwargs.effort_reward``     the env's ``-(T / max_t
 Table 4 cost            ``options.lqr_cost``             ``x'Qx + u'Ru`` of Table 4's weights (a
                                                          run's, or ``schedule: true``: at each
                                                          episode's speed)
+torque-rate cost        ``options.torque_rate_cost``    ``-(dT/dt / (torque_scale / s))^2`` on the
+                                                         handlebar torque (a torque-change cost)
 torque bound            ``env.kwargs.max_torque``        the env's action bound [N m]
+gain-scheduled linear   ``options.gain_schedule``        the policy is linear in its inputs with
+feedback                                                 gains polynomial in the speed
+                                                         (:func:`schedule_features`), not an MLP
 ======================  ===============================  ==========================================
 
 :func:`constraints_of` reduces a training config (as a plain dict, the rider file's
@@ -31,9 +36,10 @@ match its own config, or a given config (:meth:`riders.PPORider.load` with ``con
 :func:`sense` is the observation a rider with limited observation gets, the same function in
 the training wrapper and in :class:`riders.PPORider`.
 
-Sensor noise, the effort cost and the Table 4 cost shape training only: the rider rides the env
+Sensor noise, the effort cost, the Table 4 cost and the torque-rate cost shape training only: the rider rides the env
 it is given (noise-free by default) and does not add noise itself. The lag, the delay, the
-limited observation and the torque bound are part of the rider and applied whenever it rides.
+limited observation, the gain schedule and the torque bound are part of the rider and applied
+whenever it rides.
 """
 
 from __future__ import annotations
@@ -81,7 +87,8 @@ def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
         ``neuromuscular`` (``{"wc", "zeta"}`` or None), ``observe_lag``, ``delay`` [s],
         ``observe_delay``, ``sensed`` (names), ``coarse`` (name -> resolution),
         ``sensor_noise`` (8 standard deviations), ``max_torque`` [N m], ``torque_scale`` [N m],
-        ``effort_reward`` (weight), ``lqr_cost`` (the section or None); JSON-able.
+        ``effort_reward`` (weight), ``lqr_cost`` (the section or None), ``torque_rate_cost``
+        (weight), ``gain_schedule`` (degree or None); JSON-able.
     """
     opt = dict(config.get("options") or {})
     env = dict(config.get("env") or {})
@@ -107,8 +114,34 @@ def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
             "torque_scale": float(opt.get("torque_scale", 50.0)),
             "effort_reward": float(kwargs.get("effort_reward", 0.1)),
             "lqr_cost": opt.get("lqr_cost"),
+            "torque_rate_cost": float(opt.get("torque_rate_cost", 0.0)),
+            "gain_schedule": None if opt.get("gain_schedule") is None else int(opt["gain_schedule"]),
         }
     )
+
+
+#: Constraints added after rider files were first written, with the value a file without them had.
+LATER_CONSTRAINTS: dict[str, Any] = {"torque_rate_cost": 0.0, "gain_schedule": None}
+
+#: Index of the speed in the observation (and in the normalised policy inputs).
+SPEED_INDEX = 7
+
+
+def schedule_features(h: ArrayLike, degree: int) -> NDArray[np.float64]:
+    """The inputs of a gain-scheduled linear policy: ``[h, s h, s^2 h, ..., s^degree h]``.
+
+    ``h`` (n, d) are the normalised policy inputs and ``s = h[:, 7]`` the normalised speed, so a
+    linear layer on these features is ``u = b + sum_i K_i(s) h_i`` with each gain ``K_i`` a
+    polynomial of degree ``degree`` in the speed (option ``gain_schedule``; the speed's own
+    column gives a torque offset polynomial in the speed). Shape (n, d (degree + 1)).
+    """
+    h = np.asarray(h, dtype=np.float64)
+    s = h[:, SPEED_INDEX : SPEED_INDEX + 1]
+    parts, p = [h], h
+    for _ in range(int(degree)):
+        p = p * s
+        parts.append(p)
+    return np.concatenate(parts, axis=1)
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -134,7 +167,8 @@ def check_constraints(stored: Mapping[str, Any], config: Mapping[str, Any], wher
         the file and the config, for the message
     """
     expected = constraints_of(config)
-    stored = _plain(dict(stored))
+    # a file written before a constraint existed had its value
+    stored = {**LATER_CONSTRAINTS, **_plain(dict(stored))}
     diff = [
         f"{k} = {stored.get(k)!r} (the config gives {expected[k]!r})"
         for k in expected

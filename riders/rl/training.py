@@ -24,7 +24,7 @@ the last complete checkpoint; ``resume=True`` continues from ``model.zip`` and
 Env stack
 ---------
 ``TreadmillVectorEnv(num_envs, SAME_STEP)`` -> [``SensedObservation``] -> [``NeuromuscularLagWrapper``]
--> [``DelayWrapper``] -> [``LQRCostReward``] -> [``FixedObsNormalization``] -> ``ScaledAction`` -> :class:`~riders.rl.adapter.SB3VecEnvAdapter` ->
+-> [``DelayWrapper``] -> [``LQRCostReward``] -> [``TorqueRateCost``] -> [``FixedObsNormalization``] -> [``ScheduleFeatures``] -> ``ScaledAction`` -> :class:`~riders.rl.adapter.SB3VecEnvAdapter` ->
 ``VecMonitor`` -> ``VecNormalize``; see :mod:`riders.rl.wrappers`.
 """
 
@@ -74,7 +74,9 @@ from .wrappers import (
     LQRCostReward,
     NeuromuscularLagWrapper,
     ScaledAction,
+    ScheduleFeatures,
     SensedObservation,
+    TorqueRateCost,
     lqr_weights,
 )
 
@@ -133,10 +135,14 @@ def make_vector_env(config: TrainConfig, num_envs: int | None = None):
             schedule=c.schedule,
             keep_env_reward=c.keep_env_reward,
         )
+    if opt.torque_rate_cost > 0:
+        env = TorqueRateCost(env, opt.torque_rate_cost, opt.torque_scale)
     nrm = config.normalize
     if nrm.obs_scale is not None:
         offset, scale = fixed_obs_scales(config)
         env = FixedObsNormalization(env, offset, scale)
+    if opt.gain_schedule is not None:
+        env = ScheduleFeatures(env, opt.gain_schedule)
     return ScaledAction(env, opt.torque_scale)
 
 
@@ -219,7 +225,11 @@ def make_model(config: TrainConfig, env: VecNormalize) -> PPO:
         max_grad_norm=p.max_grad_norm,
         target_kl=p.target_kl,
         policy_kwargs={
-            "net_arch": {"pi": list(p.net_arch), "vf": list(p.net_arch)},
+            # a gain-scheduled linear policy: one linear layer on the schedule's features
+            "net_arch": {
+                "pi": [] if config.options.gain_schedule is not None else list(p.net_arch),
+                "vf": list(p.net_arch),
+            },
             "activation_fn": _ACTIVATION_CLASSES[p.activation],
             "log_std_init": p.log_std_init,
             "ortho_init": p.ortho_init,

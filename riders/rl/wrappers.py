@@ -17,7 +17,11 @@ The training stack built by :func:`riders.rl.training.make_training_env`, from t
    handlebar) at step ``k + n_d``, a sensing + transport delay of ``n_d`` control periods.
 3. :class:`LQRCostReward` (option ``lqr_cost``): the reward is minus a quadratic LQR cost of the
    true state and the applied torque, plus an alive bonus (or plus the env's reward).
-4. :class:`ScaledAction`: the policy acts in ``[-1, 1]``; the command is ``torque_scale`` times it.
+4. :class:`TorqueRateCost` (option ``torque_rate_cost``): the reward pays for changing the
+   handlebar torque from one control period to the next.
+5. :class:`ScheduleFeatures` (option ``gain_schedule``), after the fixed normalisation: the inputs
+   times powers of the speed, for a linear policy with gains scheduled on speed.
+6. :class:`ScaledAction`: the policy acts in ``[-1, 1]``; the command is ``torque_scale`` times it.
 
 Sensor noise is the env's own ``obs_noise`` (every rider sees the same noise model); the effort
 cost and the torque bound are the env's ``effort_reward`` and ``max_torque``.
@@ -39,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 from riders.lqr import TABLE4_GROUPS, table4_run_weights, table4_speed_weights  # noqa: F401 (re-exported)
 from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT, NeuromuscularLag
 
-from .constraints import sense, sensing_arrays
+from .constraints import schedule_features, sense, sensing_arrays
 
 if TYPE_CHECKING:
     from .config import LQRCostSection
@@ -48,12 +52,15 @@ __all__ = [
     "ScaledAction",
     "FixedObsNormalization",
     "SensedObservation",
+    "ScheduleFeatures",
     "DelayWrapper",
     "table4_weights",
     "NeuromuscularLagWrapper",
     "LQRCostReward",
+    "TorqueRateCost",
     "LQR_STATE_KEYS",
     "require_same_step",
+    "reset_mask",
     "lqr_weights",
     "ended_values",
     "ScaledActionEnv",
@@ -88,6 +95,13 @@ def ended_values(info: Mapping[str, Any], key: str, done: NDArray[np.bool_]) -> 
         final = info["final_info"]
         value[done] = np.asarray(final[key], dtype=np.float64)[done]
     return value
+
+
+def reset_mask(options: Mapping[str, Any] | None, num_envs: int) -> NDArray[np.bool_]:
+    """The sub-envs a ``reset`` resets: ``options["reset_mask"]`` (checked by the env), else all."""
+    if options and "reset_mask" in options:
+        return np.asarray(options["reset_mask"], dtype=bool)
+    return np.ones(num_envs, dtype=bool)
 
 
 #: Table 4's weights at each speed (:func:`riders.lqr.table4_speed_weights`, under its former name).
@@ -213,6 +227,39 @@ class FixedObsNormalization(_ObservationMap):
         return _normalise(obs, self.offset, self.scale)
 
 
+class ScheduleFeatures(_ObservationMap):
+    """The normalised inputs times powers of the normalised speed (option ``gain_schedule``).
+
+    :func:`riders.rl.constraints.schedule_features` of each observation: with a policy whose
+    mean is one linear layer on them (``net_arch`` ``pi: []``) the policy is a linear feedback
+    with gains polynomial in the speed. Placed after :class:`FixedObsNormalization`.
+
+    Parameters
+    ----------
+    env : VectorEnv
+    degree : int
+        of the polynomials, >= 0
+    """
+
+    def __init__(self, env: VectorEnv, degree: int) -> None:
+        super().__init__(env)
+        inner = env.single_observation_space
+        assert inner.shape is not None  # a Box
+        self.degree = int(degree)
+        self.single_observation_space = spaces.Box(
+            -np.inf, np.inf, shape=(inner.shape[0] * (self.degree + 1),), dtype=np.float32
+        )
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+
+    def _t(self, obs: ArrayLike) -> NDArray[np.float32]:
+        obs = np.asarray(obs)
+        return (
+            schedule_features(obs.reshape(-1, obs.shape[-1]), self.degree)
+            .reshape(*obs.shape[:-1], -1)
+            .astype(np.float32)
+        )
+
+
 class SensedObservation(_ObservationMap):
     """The observation limited to what the rider senses (:func:`riders.rl.constraints.sense`).
 
@@ -281,10 +328,7 @@ class DelayWrapper(VectorWrapper):
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
-        if options and "reset_mask" in options:
-            self.pending[np.asarray(options["reset_mask"], dtype=bool)] = 0.0
-        else:
-            self.pending[:] = 0.0
+        self.pending[reset_mask(options, self.num_envs)] = 0.0
         return self._with_pending(obs), info
 
     def step(self, actions: ArrayLike):
@@ -352,12 +396,7 @@ class NeuromuscularLagWrapper(VectorWrapper):
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
-        mask = (
-            None
-            if not options or "reset_mask" not in options
-            else np.asarray(options["reset_mask"], dtype=bool)
-        )
-        self.lag.reset(mask)
+        self.lag.reset(reset_mask(options, self.num_envs))
         return self._with_lag(obs), info
 
     def step(self, actions: ArrayLike):
@@ -481,10 +520,7 @@ class LQRCostReward(VectorWrapper):
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
-        mask = np.ones(self.num_envs, dtype=bool)
-        if options and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"], dtype=bool)
-        self._new_episodes(info, mask)
+        self._new_episodes(info, reset_mask(options, self.num_envs))
         return obs, info
 
     def cost(self, x: NDArray, u: NDArray) -> NDArray[np.float64]:
@@ -510,6 +546,66 @@ class LQRCostReward(VectorWrapper):
         self._delta = delta
         if done.any():
             self._new_episodes(info, done)
+        return obs, reward, terminated, truncated, info
+
+
+class TorqueRateCost(VectorWrapper):
+    """The reward pays for the rate of change of the handlebar torque (a torque-change cost).
+
+    With ``T_k`` the torque [N m] the env applied over step ``k`` (``info["T_delta"]``: after any
+    delay and lag, what the rider's arms put on the handlebar), each step adds to the reward::
+
+        r_k += dt * weight * term_k,   term_k = -((T_k - T_{k-1}) / (unit * dt))^2
+
+    with ``T_{-1} = 0`` at each episode start, so the cost per second of riding is ``weight`` times
+    the squared torque rate in units of ``unit`` per second. It is the minimum torque-change
+    criterion of human arm movement (Uno, Kawato & Suzuki 1989): it costs fast changes of the
+    torque, which the derivative gains of a linear rider make, and leaves slow ones (the
+    proportional and integral gains) nearly free. On the handlebar torque, not on the policy's
+    command: behind the neuromuscular lag the policy's exploration noise costs about 350 times
+    less (white noise on the command at 50 Hz has an RMS rate of 470 N m/s for a std of 6.7 N m,
+    the torque behind ``G_nm`` 25 N m/s), so that falling to end the cost does not pay.
+    ``info["reward_terms"]["torque_rate"]`` holds ``term_k``. ``T_{k-1}`` is zeroed for every sub-env
+    at ``reset`` and whenever its episode ends.
+
+    Parameters
+    ----------
+    env : VectorEnv
+        ``SAME_STEP`` autoreset treadmill vector env (or a wrapper of it), with
+        ``env.unwrapped.dt`` the control period [s]
+    weight : float
+        positive weight of the term [1/s of riding]
+    unit : float
+        torque rate unit, positive [N m/s] (the training stack uses ``torque_scale`` per second)
+    """
+
+    def __init__(self, env: VectorEnv, weight: float, unit: float) -> None:
+        super().__init__(env)
+        require_same_step(env, "TorqueRateCost")
+        for name, value in (("weight", weight), ("unit", unit)):
+            if isinstance(value, bool) or not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive and finite, got {value!r}")
+        self.weight, self.unit = float(weight), float(unit)
+        base: Any = env.unwrapped
+        self.dt = float(base.dt)
+        self.previous = np.zeros(self.num_envs)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.previous[reset_mask(options, self.num_envs)] = 0.0
+        return obs, info
+
+    def step(self, actions: ArrayLike):
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        done = terminated | truncated
+        T = ended_values(info, "T_delta", done)
+        rate = (T - self.previous) / (self.unit * self.dt)
+        term = -(rate * rate)
+        reward = np.asarray(reward, dtype=np.float64) + self.dt * self.weight * term
+        terms = info.setdefault("reward_terms", {})
+        terms["torque_rate"], terms["_torque_rate"] = term, np.ones(self.num_envs, dtype=bool)
+        self.previous = T
+        self.previous[done] = 0.0
         return obs, reward, terminated, truncated, info
 
 
