@@ -177,6 +177,7 @@ class OptionsSection:
     observe_delay: bool = True  # with a delay: the policy also sees its pending commands
     sensed: list[str] | None = None  # observation names the rider senses (others read 0); null: all
     coarse: dict[str, Any] = field(default_factory=dict)  # name -> resolution [obs units] (rounded to it)
+    policy_copy: bool = True  # the policy reads the efference copy (false: only the value net does)
     gain_schedule: int | None = None  # null: an MLP policy; d: linear, gains polynomial of degree d in speed
     torque_rate_cost: float = (
         0.0  # weight of -(dT/dt / (torque_scale / s))^2, T the handlebar torque (0: none)
@@ -408,6 +409,14 @@ class TrainConfig:
             self.options.gain_schedule,
             "null unless the inputs have fixed scales (normalize.obs: false, normalize.obs_scale set): "
             "the schedule multiplies by the normalised speed",
+        )
+        opt = self.options
+        has_copy = (opt.neuromuscular and opt.observe_lag) or (opt.delay > 0 and opt.observe_delay)
+        _require(
+            opt.policy_copy or has_copy,
+            "options.policy_copy",
+            opt.policy_copy,
+            "true unless the lag state or the pending commands are observed (observe_lag, observe_delay)",
         )
         rollout = self.env.num_envs * self.ppo.n_steps
         _require(

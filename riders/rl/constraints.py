@@ -88,7 +88,7 @@ def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
         ``observe_delay``, ``sensed`` (names), ``coarse`` (name -> resolution),
         ``sensor_noise`` (8 standard deviations), ``max_torque`` [N m], ``torque_scale`` [N m],
         ``effort_reward`` (weight), ``lqr_cost`` (the section or None), ``torque_rate_cost``
-        (weight), ``gain_schedule`` (degree or None); JSON-able.
+        (weight), ``gain_schedule`` (degree or None), ``policy_copy``; JSON-able.
     """
     opt = dict(config.get("options") or {})
     env = dict(config.get("env") or {})
@@ -116,12 +116,13 @@ def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
             "lqr_cost": opt.get("lqr_cost"),
             "torque_rate_cost": float(opt.get("torque_rate_cost", 0.0)),
             "gain_schedule": None if opt.get("gain_schedule") is None else int(opt["gain_schedule"]),
+            "policy_copy": bool(opt.get("policy_copy", True)),
         }
     )
 
 
 #: Constraints added after rider files were first written, with the value a file without them had.
-LATER_CONSTRAINTS: dict[str, Any] = {"torque_rate_cost": 0.0, "gain_schedule": None}
+LATER_CONSTRAINTS: dict[str, Any] = {"torque_rate_cost": 0.0, "gain_schedule": None, "policy_copy": True}
 
 #: Index of the speed in the observation (and in the normalised policy inputs).
 SPEED_INDEX = 7

@@ -206,6 +206,36 @@ class _LinearSchedule:
         return self.lr * progress_remaining
 
 
+def copy_columns(config: TrainConfig) -> list[int]:
+    """Columns of the policy's first layer that read the efference copy (lag state, pending commands).
+
+    In the input layout of :func:`fixed_obs_scales` (8 observations, then the observed lag state,
+    then the observed pending commands), once per block of the gain schedule's features.
+    """
+    opt = config.options
+    width = policy_input_dim(config)
+    blocks = 1 if opt.gain_schedule is None else opt.gain_schedule + 1
+    return [j * width + i for j in range(blocks) for i in range(8, width)]
+
+
+def hide_copy_from_policy(model: PPO, config: TrainConfig) -> None:
+    """Hold the policy's weights on the efference copy at zero (option ``policy_copy: false``).
+
+    The value net still reads the copy (an asymmetric actor-critic): the rider is a feedback of
+    what it senses alone, while the critic's problem stays Markov. The weights are zeroed once
+    and their gradients masked, so Adam never moves them (a zero gradient gives a zero step).
+    """
+    cols = copy_columns(config)
+    net = model.policy.mlp_extractor.policy_net
+    first = next((m for m in net if isinstance(m, torch.nn.Linear)), model.policy.action_net)
+    weight = cast(torch.nn.Linear, first).weight
+    mask = torch.ones_like(weight)
+    mask[:, cols] = 0.0
+    with torch.no_grad():
+        weight.mul_(mask)
+    weight.register_hook(lambda grad: grad * mask)
+
+
 def make_model(config: TrainConfig, env: VecNormalize) -> PPO:
     """A fresh SB3 PPO model for ``config`` (CPU, seeded)."""
     p = config.ppo
@@ -557,6 +587,8 @@ def train(
         stats.training, stats.norm_reward = True, config.normalize.reward
         env = stats
         model = PPO.load(out / MODEL_FILE, env=env, device="cpu")
+        if not config.options.policy_copy:
+            hide_copy_from_policy(model, config)
         done = model.num_timesteps
         set_random_seed(config.seed + done)
         env.seed(config.seed + done)
@@ -564,6 +596,8 @@ def train(
     else:
         env.seed(config.seed)
         model = make_model(config, env)
+        if not config.options.policy_copy:
+            hide_copy_from_policy(model, config)
         done = 0
         log_name = "progress.csv"
     model.set_logger(_csv_logger(out / log_name))
