@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from bikegym.envs.vector import TreadmillVectorEnv
+from riders import paper
 from riders.ppo import PRETRAINED_DIR, PPORider, load_rider_file, save_rider_file
 from riders.rl.config import ConfigError, config_to_dict, load_config, save_config
 from riders.rl.constraints import check_constraints, constraints_of, sense, sensing_arrays
@@ -43,7 +45,7 @@ def _venv(n=2, steps=5, speed=4.0, **kw):
 def test_the_humanlike_config_round_trips(tmp_path):
     config = load_config(HUMANLIKE_YAML)
     opt = config.options
-    assert opt.neuromuscular and opt.delay == 0.04 and "y_Q" not in opt.sensed
+    assert opt.neuromuscular and opt.delay == 0.02 and "y_Q" not in opt.sensed and opt.gain_schedule == 2
     assert config.env.kwargs["max_torque"] == 30.0
     save_config(config, tmp_path / "c.yaml")
     assert load_config(tmp_path / "c.yaml") == config
@@ -90,12 +92,14 @@ def test_every_variant_of_the_study_script_is_a_valid_config():
         ("options.torque_rate_cost=.nan", r"options.torque_rate_cost = nan .*finite number"),
         ("options.gain_schedule=5", r"options.gain_schedule = 5 .*degree 0-4"),
         ("normalize.obs_scale=null", r"options.gain_schedule = 2 .*fixed scales"),
+        ("options.observe_lag=false", r"options.policy_copy = False .*observe_lag, observe_delay"),
     ],
 )
 def test_bad_constraint_values_are_clear_errors(override, message):
-    extra = (
-        ["options.gain_schedule=2", "normalize.obs_offset=null"] if override.startswith("normalize.") else []
-    )
+    extra = {  # what makes the override the only wrong value
+        "normalize.obs_scale=null": ["options.gain_schedule=2", "normalize.obs_offset=null"],
+        "options.observe_lag=false": ["options.policy_copy=false", "options.observe_delay=false"],
+    }.get(override, [])
     with pytest.raises(ConfigError, match=message):
         load_config(HUMANLIKE_YAML, overrides=[*extra, override])
 
@@ -180,9 +184,13 @@ def test_the_gain_schedule_features_are_the_inputs_times_powers_of_the_speed():
 
 
 def test_rider_files_from_before_the_torque_rate_cost_load_as_without_it():
-    config = config_to_dict(load_config(HUMANLIKE_YAML))
+    config = config_to_dict(load_config(PPO_YAML))  # an MLP, every command observed, no rate cost
     stored = constraints_of(config)
-    del stored["torque_rate_cost"], stored["gain_schedule"]  # written before the constraints existed
+    del (
+        stored["torque_rate_cost"],
+        stored["gain_schedule"],
+        stored["policy_copy"],
+    )  # written before they existed
     check_constraints(stored, config, "old.npz", "its config")
     config["options"]["torque_rate_cost"] = 2.0
     with pytest.raises(ValueError, match=r"torque_rate_cost = 0.0 \(the config gives 2.0\)"):
@@ -196,7 +204,8 @@ def humanlike():
 
 
 def test_the_humanlike_rider_predicts_one_observation_and_a_batch(humanlike):
-    assert humanlike.neuromuscular and humanlike.delay == 0.04 and humanlike.max_torque == 30.0
+    assert humanlike.neuromuscular and humanlike.delay == 0.02 and humanlike.max_torque == 30.0
+    assert humanlike.gain_schedule == 2 and len(humanlike._layers) == 1  # a gain-scheduled linear feedback
     obs = np.array([0.02, 0.01, 0.1, 0.0, 0.0, 0.1, 0.1, 4.0], dtype=np.float32)
     a, state = humanlike.predict(obs, episode_start=[True])
     assert a.shape == (1,) and len(state) == 4  # count, held command, lag state, pending commands
@@ -204,7 +213,7 @@ def test_the_humanlike_rider_predicts_one_observation_and_a_batch(humanlike):
     batch = np.stack([obs, -obs])
     batch[1, 7] = 4.0
     b, state = humanlike.predict(batch, episode_start=[True, True])
-    assert b.shape == (2, 1) and state[3].shape == (2, 2)
+    assert b.shape == (2, 1) and state[3].shape == (2, 1)
 
 
 def test_episode_starts_reset_the_lag_and_the_delay_line():
@@ -225,7 +234,7 @@ def test_episode_starts_reset_the_lag_and_the_delay_line():
 
 def test_the_humanlike_rider_rides_the_env_period_that_divides_its_own(humanlike):
     fine = humanlike.with_dt(0.005)
-    assert fine.hold == 4 and fine.delay_steps == 8
+    assert fine.hold == 4 and fine.delay_steps == 4
     with pytest.raises(ValueError, match="can ride an env whose period divides it"):
         PPORider.pretrained("humanlike", dt=0.003)
     with pytest.raises(ValueError, match="unknown pre-trained rider 'human'"):
@@ -237,10 +246,31 @@ def test_the_shipped_humanlike_rider_was_trained_by_the_committed_config():
     assert load_config(HUMANLIKE_DIR / "config.yaml") == config  # the copy shipped beside the rider
     meta, _ = load_rider_file(HUMANLIKE_DIR / "rider.npz")
     check_constraints(meta["constraints"], config_to_dict(config), "rider.npz", "train/humanlike.yaml")
-    with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.04"):
+    with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.02"):
         PPORider.load(HUMANLIKE_DIR, config=PPO_YAML)
     with pytest.raises(ValueError, match="records no human constraints"):
         PPORider.load(PRETRAINED_DIR, config=HUMANLIKE_YAML)
+
+
+def test_the_shipped_identification_is_of_the_shipped_rider():
+    """``identified.json`` (the study's record, read by the report) belongs to ``rider.npz``."""
+    data = json.loads((HUMANLIKE_DIR / "identified.json").read_text())
+    meta, _ = load_rider_file(HUMANLIKE_DIR / "rider.npz")
+    check_constraints(data["constraints"], meta["config"], "identified.json", "the shipped rider")
+    assert [e["run"] for e in data["identified"]] == list(paper.RUN_IDS)  # all 15 Table 3 speeds
+    for e in data["identified"]:  # each pass is what the issue defines it to be
+        within = all(1 / 1.5 <= e["ratio_to_fit"][k] <= 1.5 for k in e["ratio_to_fit"])
+        assert e["pass"] == (e["human_structure"] and within and e["reduced_vaf"] >= 90.0)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 14's gain goal is not met: the shipped human-like rider passes at 5 of the 15 "
+    "Table 3 speeds (docs/ppo.md, 'The human-like rider')",
+)
+def test_the_humanlike_rider_passes_the_gain_test_at_most_table3_speeds():
+    data = json.loads((HUMANLIKE_DIR / "identified.json").read_text())
+    assert sum(e["pass"] for e in data["identified"]) > len(data["identified"]) / 2
 
 
 # ---------------------------------------------------------------------------------- training
@@ -286,7 +316,7 @@ def test_a_short_training_of_the_humanlike_config_is_deterministic(tiny_run, tmp
     for k in a._arrays:
         assert_array_equal(a._arrays[k], b._arrays[k])
     PPORider.load(run, config=config)  # its constraints are the config's
-    with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.04"):
+    with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.02"):
         PPORider.load(run, config=PPO_YAML)
 
 
@@ -313,7 +343,8 @@ def test_the_rider_rides_exactly_as_the_training_env_fed_its_policy(tiny_run):
     inv = np.sqrt(rider._arrays["obs_var"] + rider.meta["epsilon"])
     start = np.ones(n, bool)
     for _ in range(steps):
-        raw = np.asarray(o_stack, dtype=np.float64) * inv + rider._mean  # undo the fixed normalisation
+        # undo the fixed normalisation of the schedule's first block [o, s o, s^2 o] (o itself)
+        raw = np.asarray(o_stack, dtype=np.float64)[:, : inv.size] * inv + rider._mean
         a = np.clip(rider.policy_mean(raw), -1, 1)[:, None]
         o_stack, _, _, _, i_stack = stack.step(a)
         T, _ = rider.predict(o_plain, episode_start=start)
@@ -326,7 +357,7 @@ def test_the_rider_rides_exactly_as_the_training_env_fed_its_policy(tiny_run):
 @pytest.mark.rl
 def test_a_rider_file_edited_to_other_constraints_than_its_config_is_refused(tiny_run, tmp_path):
     meta, arrays = load_rider_file(Path(tiny_run[1]) / "rider.npz")
-    meta["constraints"]["delay"] = 0.02  # claims another delay than its own training config
+    meta["constraints"]["delay"] = 0.04  # claims another delay than its own training config
     path = tmp_path / "edited.npz"
     np.savez(path, meta=np.array(json.dumps(meta)), **arrays)
     with pytest.raises(ValueError, match="not a valid PPO rider file: its constraints do not match its own"):
@@ -345,13 +376,17 @@ def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_run):
     meta, arrays = load_rider_file(Path(tiny_run[1]) / "rider.npz")
     meta["config"]["options"].update(neuromuscular=False, observe_lag=False)
     meta.update(neuromuscular=None, observe_lag=False, constraints=constraints_of(meta["config"]))
-    keep = np.r_[0:8, 10 : arrays["obs_mean"].size]  # observation and pending commands, no lag state
+    width = arrays["obs_mean"].size
+    keep = np.r_[0:8, 10:width]  # observation and pending commands, no lag state
+    blocks = arrays["w0"].shape[1] // width  # the gain schedule's blocks [o, s o, s^2 o]
     arrays.update(
-        obs_mean=arrays["obs_mean"][keep], obs_var=arrays["obs_var"][keep], w0=arrays["w0"][:, keep]
+        obs_mean=arrays["obs_mean"][keep],
+        obs_var=arrays["obs_var"][keep],
+        w0=arrays["w0"][:, np.concatenate([keep + j * width for j in range(blocks)])],
     )
     coarse = PPORider(meta, arrays)
     fine = coarse.with_dt(0.005)
-    assert coarse.delay_steps == 2 and fine.delay_steps == 8 and fine.neuromuscular is None
+    assert coarse.delay_steps == 1 and fine.delay_steps == 4 and fine.neuromuscular is None
     logs = []
     for rider, dt in ((coarse, 0.02), (fine, 0.005)):
         env = TreadmillVectorEnv(1, max_episode_steps=10_000, autoreset_mode="SameStep", dt=dt, speed=5.0)
@@ -368,20 +403,27 @@ def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_run):
 
 @pytest.mark.rl
 def test_a_gain_scheduled_linear_rider_is_the_trained_policy(tmp_path):
-    """The rider file of ``options.gain_schedule`` gives the SB3 policy's mean on the same inputs."""
+    """The rider file of ``options.gain_schedule`` gives the SB3 policy's mean on the same inputs.
+
+    With ``policy_copy: false`` the policy's weights on the efference copy (lag state, pending
+    command) stay exactly zero through training: only the value net reads them.
+    """
     import torch
     from stable_baselines3 import PPO
 
     from riders.rl.constraints import schedule_features
-    from riders.rl.training import fixed_obs_scales, train
+    from riders.rl.training import copy_columns, fixed_obs_scales, train
 
-    config = _tiny_config(gain_schedule=1, observe_lag=False, observe_delay=False, torque_rate_cost=1.0)
+    config = _tiny_config(gain_schedule=1, policy_copy=False, torque_rate_cost=1.0)
     run = train(config, tmp_path / "linear", progress=False)
     rider = PPORider.load(run, config=config)
     assert rider.gain_schedule == 1 and len(rider._layers) == 1  # one linear layer, no hidden ones
-    assert rider._layers[0][0].shape == (1, 16)  # on [o, s o] of the 8 inputs
+    w = rider._layers[0][0]
+    assert w.shape == (1, 22)  # on [o, s o] of 8 observations, 2 lag states, 1 pending command
+    cols = copy_columns(config)
+    assert cols == [8, 9, 10, 19, 20, 21] and np.all(w[:, cols] == 0) and np.all(np.delete(w, cols) != 0)
     rng = np.random.default_rng(3)
-    x = rng.normal(size=(5, 8)) * [0.05, 0.05, 0.3, 0.5, 0.05, 0.1, 0.0, 0.0]  # y_Q is not sensed
+    x = rng.normal(size=(5, 11)) * [0.05, 0.05, 0.3, 0.5, 0.05, 0.1, 0.0, 0.0, 2.0, 20.0, 2.0]  # no y_Q
     x[:, 7] = [2.2, 3.2, 4.3, 6.1, 7.3]
     offset, scale = fixed_obs_scales(config)
     features = schedule_features((x - offset) / scale, 1)
@@ -389,3 +431,29 @@ def test_a_gain_scheduled_linear_rider_is_the_trained_policy(tmp_path):
     with torch.no_grad():
         mean = model.policy.get_distribution(torch.as_tensor(features, dtype=torch.float32)).distribution.mean
     assert_allclose(rider.policy_mean(x), mean.numpy()[:, 0], rtol=1e-5, atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------- the study
+def test_the_human_fit_with_a_40_ms_delay_falls_at_4_25_m_s():
+    """docs/ppo.md, 'The delay': people's identified controller does not ride with 40 ms more delay."""
+    from riders.cli.humanlike_study import LIGHT, human_fit_with_delay
+
+    res = human_fit_with_delay(0.04, (252,), LIGHT)
+    (entry,) = res["identified"]
+    assert entry["fell"] and not entry["reduced"] and not entry["pass"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        ([], "give riders"),
+        (["--human-fit-delay", "0.003"], "not a whole number of control periods"),
+        (["--human-fit-delay", "-1"], r"must be a delay in \[0, 1\] s"),
+    ],
+)
+def test_the_study_command_refuses_bad_input_with_exit_2(argv, message, tmp_path, capsys):
+    from riders.cli.humanlike_study import main
+
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--out", str(tmp_path)])
+    assert exc.value.code == 2 and re.search(message, capsys.readouterr().err)

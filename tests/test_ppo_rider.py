@@ -286,19 +286,21 @@ def test_pretrained_rider_was_made_by_the_shipped_config():
     assert (PRETRAINED_DIR / "rider.npz").stat().st_size < 100_000
 
 
-def test_pretrained_rider_survives_a_few_episodes_at_every_speed():
+@pytest.mark.parametrize("which", ["default", "humanlike"])
+def test_pretrained_rider_survives_a_few_episodes_at_every_speed(which):
     from riders.rl.evaluation import evaluate_rider
 
-    result = evaluate_rider(PPORider.pretrained(), episodes=4, seed=7_000_000)
+    result = evaluate_rider(PPORider.pretrained(which), episodes=4, seed=7_000_000)
     assert result.survival() == 1.0, result.summary()
 
 
 @pytest.mark.slow
-def test_pretrained_rider_meets_the_99_percent_goal_on_held_out_episodes():
-    """The issue's acceptance test: 100 held-out 60 s episodes at each of five speeds."""
+@pytest.mark.parametrize("which", ["default", "humanlike"])
+def test_pretrained_rider_meets_the_99_percent_goal_on_held_out_episodes(which):
+    """The issues' acceptance test: 100 held-out 60 s episodes at each of five speeds."""
     from riders.rl.evaluation import HELDOUT_SEED, evaluate_rider
 
-    result = evaluate_rider(PPORider.pretrained(), episodes=100, seed=HELDOUT_SEED)
+    result = evaluate_rider(PPORider.pretrained(which), episodes=100, seed=HELDOUT_SEED)
     for row in result.summary():
         assert row["survival"] >= 0.99, row
 

@@ -19,6 +19,12 @@ For each rider (a run folder or a rider file):
 
 ``python eval/humanlike_study.py runs/study/*_s0 --out out/humanlike`` writes ``study.json``
 and ``study.md``; a run's result is cached in ``<out>/<name>.json`` and reused unless ``--force``.
+
+``--human-fit-delay D`` measures a reference instead of trained riders: the speed-scheduled human
+fit itself (:class:`riders.identified.IdentifiedRider` of :class:`riders.schedule.GainSchedule`'s
+gains at each run's speed, with ``G_nm``) ridden with a sensing + transport delay of ``D`` seconds,
+identified as in item 2 (``<out>/human_fit_delay_<D>.json``): what a delay does to a rider whose
+controller is people's.
 """
 
 from __future__ import annotations
@@ -165,6 +171,29 @@ def measure(
     ]
     out["identification_settings"] = dict(settings or {})
     return out
+
+
+def human_fit_with_delay(delay: float, runs: tuple[int, ...], settings: dict | None = None) -> dict[str, Any]:
+    """The speed-scheduled human fit ridden with ``delay`` [s], identified at each run (``--human-fit-delay``)."""
+    from riders import paper
+    from riders.identified import IdentifiedRider
+    from riders.schedule import GainSchedule
+
+    class _AtPhysicsRate(IdentifiedRider):  # already at the identification's 200 Hz
+        def with_dt(self, dt: float) -> IdentifiedRider:
+            return self
+
+    fit = GainSchedule.fit()
+    identified = []
+    for r in runs:
+        v = paper.RUN_SPEEDS[r]
+        rider = _AtPhysicsRate({k: float(g) for k, g in fit(v).items()}, speed=v, delay=delay)
+        identified.append(identify_rider(rider, r, 5_000_000 + paper.RUN_IDS.index(r), settings=settings))
+    return {
+        "rider": f"speed-scheduled human fit + {delay:g} s delay",
+        "delay": delay,
+        "identified": identified,
+    }
 
 
 def _fmt(x: float) -> str:
@@ -317,7 +346,7 @@ def figure(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("riders", nargs="+", help="run folders or rider .npz files")
+    parser.add_argument("riders", nargs="*", help="run folders or rider .npz files")
     parser.add_argument(
         "--out",
         default="out/humanlike",
@@ -339,7 +368,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--figure", default=None, help="also draw the Fig. 13-like gains figure (PNG) of the riders"
     )
+    parser.add_argument(
+        "--human-fit-delay",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="instead of riders: identify the speed-scheduled human fit ridden with this delay [s]",
+    )
     args = parser.parse_args(argv)
+    if not args.riders and args.human_fit_delay is None:
+        parser.error("give riders (run folders or rider files) or --human-fit-delay")
+    if args.human_fit_delay is not None and not (0.0 <= args.human_fit_delay <= 1.0):
+        parser.error(f"--human-fit-delay must be a delay in [0, 1] s, got {args.human_fit_delay!r}")
     from bikegym.threads import single_threaded_blas
     from riders import paper
 
@@ -349,6 +389,26 @@ def main(argv: list[str] | None = None) -> int:
         paper.check_run_id(r)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.human_fit_delay is not None:
+        from bikegym.envs import PHYSICS_DT
+        from riders.identified import delay_steps
+
+        try:
+            delay_steps(args.human_fit_delay, PHYSICS_DT)
+        except ValueError as exc:
+            parser.error(f"--human-fit-delay: {exc}")
+        res = human_fit_with_delay(args.human_fit_delay, runs, LIGHT if args.light else None)
+        (out / f"human_fit_delay_{args.human_fit_delay:g}.json").write_text(json.dumps(res, indent=2))
+        for e in res["identified"]:
+            what = "falls, not identified" if not e["reduced"] else ", ".join(e["reduced"])
+            ratio = ", ".join(
+                "-" if not math.isfinite(e["ratio_to_fit"][k]) else f"{e['ratio_to_fit'][k]:.2f}"
+                for k in HUMAN
+            )
+            print(
+                f"run {e['run']} ({e['speed']:.2f} m/s): {what}; ratio to the fit {ratio}; VAF {e['reduced_vaf']:.1f} %"
+            )
+        return 0
     results = {}
     for p in map(Path, args.riders):
         if not p.exists():

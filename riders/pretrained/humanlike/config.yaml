@@ -1,15 +1,19 @@
-# The human-like PPO rider (PPORider.pretrained("humanlike")): train/ppo.yaml's hyperparameters with
-# human constraints (riders.rl.constraints; docs/ppo.md, "Human constraints"):
-#   the neuromuscular lag G_nm, a 40 ms sensing + transport delay, what a person senses (no front
-#   contact position), a 30 N m torque bound. (With sensor noise and a coarse heading and position
-#   as well it had not learned to ride after 1 M steps: docs/ppo.md, the variants study.)
+# The human-like PPO rider (PPORider.pretrained("humanlike")): train/ppo.yaml's PPO with human
+# constraints (riders.rl.constraints; docs/ppo.md, "Human constraints" and "The human-like rider"):
+#   a gain-scheduled linear feedback (options.gain_schedule: the policy's mean is linear in what it
+#   senses, each gain a quadratic in the speed, as the paper's speed-scheduled rider), the
+#   neuromuscular lag G_nm, a 20 ms sensing + transport delay, what a person senses (no front
+#   contact position), a 30 N m torque bound, and a small minimum torque-change cost. With the MLP
+#   of train/ppo.yaml in place of the linear feedback its identified derivative gains were 1.6-2.9
+#   times people's; with a 40 ms delay the speed-scheduled human fit itself falls at 2.2-6.1 m/s
+#   (docs/ppo.md).
 # The reward pays 10 per second of riding and weights the lateral cost 10: with train/ppo.yaml's 1
 # and 5 a lagged, delayed rider that wobbles at 2.2 m/s costs more per second than it is paid, so
 # going off the belt pays, and it never learned that speed (docs/ppo.md, "The human-like rider").
 #   python train/ppo.py --config train/humanlike.yaml --out runs/humanlike
 bikegym/Treadmill-v0:
   seed: 0
-  total_timesteps: 2000000      # env steps, all sub-envs together (the goal: 99 % survival in <= 2 M)
+  total_timesteps: 4000000      # env steps, all sub-envs together (with 2 M seeds 1 and 2 had not learned 2.2 m/s)
   torch_threads: 1
   env:
     num_envs: 64                # batched sub-envs (TreadmillVectorEnv)
@@ -31,10 +35,12 @@ bikegym/Treadmill-v0:
     zeta: 0.7071067811865475
     sensor_noise: 0.0           # observation noise std (one value or 8) [obs units]
     lqr_cost: null              # e.g. {schedule: true, keep_env_reward: true}: Table 4's cost at the episode's speed
-    delay: 0.04                 # [s] sensing + transport delay (2 control periods)
-    observe_delay: true         # the policy also sees its 2 pending commands
+    delay: 0.02                 # [s] sensing + transport delay (1 control period)
+    observe_delay: true         # the policy also sees its pending command
     sensed: [phi, delta, phi_dot, delta_dot, psi, y_P, v]   # what a person senses (no y_Q)
     coarse: {}                  # e.g. {psi: 0.02, y_P: 0.05}: resolution [rad, m] of a coarse heading and position
+    gain_schedule: 2            # the policy: linear in its inputs, gains quadratic in the speed (null: an MLP)
+    torque_rate_cost: 0.25      # weight of the minimum torque-change cost: 0.25 (dT/dt / 30 N m/s)^2 per second
   normalize:
     obs: false                  # no running statistics: fixed physical scales below
     obs_scale: [0.1, 0.1, 0.5, 1.0, 0.1, 0.25, 0.25, 1.6]   # [rad, rad, rad/s, rad/s, rad, m, m, m/s]
@@ -43,7 +49,7 @@ bikegym/Treadmill-v0:
     clip_obs: 10.0
     clip_reward: 10.0
   ppo:
-    learning_rate: 3.0e-4
+    learning_rate: 1.0e-3       # (train/ppo.yaml: 3e-4) a linear policy from zero gains: larger steps
     lr_schedule: linear
     n_steps: 64
     batch_size: 1024
@@ -55,9 +61,9 @@ bikegym/Treadmill-v0:
     vf_coef: 0.5
     max_grad_norm: 0.5
     target_kl: null
-    net_arch: [64, 64]
+    net_arch: [64, 64]          # the value net's (the policy has no hidden layers: gain_schedule)
     activation: tanh
-    log_std_init: -1.5
+    log_std_init: -2.5          # (train/ppo.yaml: -1.5) exploration std 2.5 N m: a linear policy's noise is not squashed
     ortho_init: true
   eval:
     freq: 100000                # env steps between evaluations
