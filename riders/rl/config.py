@@ -179,9 +179,8 @@ class OptionsSection:
     coarse: dict[str, Any] = field(default_factory=dict)  # name -> resolution [obs units] (rounded to it)
     policy_copy: bool = True  # the policy reads the efference copy (false: only the value net does)
     gain_schedule: int | None = None  # null: an MLP policy; d: linear, gains polynomial of degree d in speed
-    torque_rate_cost: float = (
-        0.0  # weight of -(dT/dt / (torque_scale / s))^2, T the handlebar torque (0: none)
-    )
+    # weight of -(dT/dt / (torque_scale / s))^2, T the handlebar torque (0: none)
+    torque_rate_cost: float = 0.0
 
     def __post_init__(self) -> None:
         _require(

@@ -21,12 +21,15 @@ effort cost             ``env.kwargs.effort_reward``     the env's ``-(T / max_t
 Table 4 cost            ``options.lqr_cost``             ``x'Qx + u'Ru`` of Table 4's weights (a
                                                          run's, or ``schedule: true``: at each
                                                          episode's speed)
-torque-rate cost        ``options.torque_rate_cost``    ``-(dT/dt / (torque_scale / s))^2`` on the
+torque-rate cost        ``options.torque_rate_cost``     ``-(dT/dt / (torque_scale / s))^2`` on the
                                                          handlebar torque (a torque-change cost)
 torque bound            ``env.kwargs.max_torque``        the env's action bound [N m]
 gain-scheduled linear   ``options.gain_schedule``        the policy is linear in its inputs with
 feedback                                                 gains polynomial in the speed
                                                          (:func:`schedule_features`), not an MLP
+copy for the critic     ``options.policy_copy: false``   the policy's weights on the observed lag
+only                                                     state and pending commands held at 0; the
+                                                         value net still reads them
 ======================  ===============================  ==========================================
 
 :func:`constraints_of` reduces a training config (as a plain dict, the rider file's
@@ -36,8 +39,8 @@ match its own config, or a given config (:meth:`riders.PPORider.load` with ``con
 :func:`sense` is the observation a rider with limited observation gets, the same function in
 the training wrapper and in :class:`riders.PPORider`.
 
-Sensor noise, the effort cost, the Table 4 cost and the torque-rate cost shape training only: the rider rides the env
-it is given (noise-free by default) and does not add noise itself. The lag, the delay, the
+Sensor noise, the effort cost, the Table 4 cost and the torque-rate cost shape training only:
+the rider rides the env it is given (noise-free by default) and does not add noise itself. The lag, the delay, the
 limited observation, the gain schedule and the torque bound are part of the rider and applied
 whenever it rides.
 """
