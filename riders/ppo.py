@@ -64,6 +64,7 @@ from bikegym.files import atomic_path, pop_json_entry, read_npz
 from .base import OBS_DIM, Rider, needs_fresh_rows
 from .neuromuscular import NeuromuscularLag
 from .rl.constraints import (
+    MAX_GAIN_SCHEDULE,
     check_constraints,
     delay_steps,
     is_identity,
@@ -227,9 +228,13 @@ def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str
         n_pending = nd if constraints.get("observe_delay") else 0
         schedule = constraints.get("gain_schedule")
         if schedule is not None and (
-            isinstance(schedule, bool) or not isinstance(schedule, int) or not 0 <= schedule <= 4
+            isinstance(schedule, bool)
+            or not isinstance(schedule, int)
+            or not 0 <= schedule <= MAX_GAIN_SCHEDULE
         ):
-            raise bad(f"meta constraints gain_schedule must be null or a degree 0-4, got {schedule!r}")
+            raise bad(
+                f"meta constraints gain_schedule must be null or a degree 0-{MAX_GAIN_SCHEDULE}, got {schedule!r}"
+            )
         mt = constraints.get("max_torque")
         if not (isinstance(mt, (int, float)) and math.isfinite(mt) and mt > 0):
             raise bad(f"meta constraints max_torque must be a positive torque [N m], got {mt!r}")

@@ -62,14 +62,14 @@ def identify_rider(
     import bikegym  # noqa: F401
     from bikegym.envs import PHYSICS_DT, max_episode_steps
     from riders import paper
-    from riders.base import rollout
+    from riders.base import _rider_for, rollout
     from riders.identification.pipeline import identify
     from riders.identification.remnant import RemnantRider, remnant_torque
     from riders.identification.validation import calibrate_remnant
     from riders.schedule import GainSchedule
 
     v = paper.RUN_SPEEDS[run]
-    rider = rider.with_dt(PHYSICS_DT)
+    rider = _rider_for(rider, PHYSICS_DT)  # a PPO rider is re-timed to 200 Hz
     env = gym.make(
         "bikegym/Treadmill-v0",
         speed=v,
@@ -179,15 +179,11 @@ def human_fit_with_delay(delay: float, runs: tuple[int, ...], settings: dict | N
     from riders.identified import IdentifiedRider
     from riders.schedule import GainSchedule
 
-    class _AtPhysicsRate(IdentifiedRider):  # already at the identification's 200 Hz
-        def with_dt(self, dt: float) -> IdentifiedRider:
-            return self
-
     fit = GainSchedule.fit()
     identified = []
     for r in runs:
         v = paper.RUN_SPEEDS[r]
-        rider = _AtPhysicsRate({k: float(g) for k, g in fit(v).items()}, speed=v, delay=delay)
+        rider = IdentifiedRider({k: float(g) for k, g in fit(v).items()}, speed=v, delay=delay)
         identified.append(identify_rider(rider, r, 5_000_000 + paper.RUN_IDS.index(r), settings=settings))
     return {
         "rider": f"speed-scheduled human fit + {delay:g} s delay",
@@ -401,10 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         (out / f"human_fit_delay_{args.human_fit_delay:g}.json").write_text(json.dumps(res, indent=2))
         for e in res["identified"]:
             what = "falls, not identified" if not e["reduced"] else ", ".join(e["reduced"])
-            ratio = ", ".join(
-                "-" if not math.isfinite(e["ratio_to_fit"][k]) else f"{e['ratio_to_fit'][k]:.2f}"
-                for k in HUMAN
-            )
+            ratio = ", ".join(_fmt(e["ratio_to_fit"][k]) or "-" for k in HUMAN)
             print(
                 f"run {e['run']} ({e['speed']:.2f} m/s): {what}; ratio to the fit {ratio}; VAF {e['reduced_vaf']:.1f} %"
             )

@@ -39,6 +39,8 @@ import yaml
 from bikegym.files import write_text_atomic
 from riders.evaluation import HELDOUT_SPEEDS
 
+from .constraints import MAX_GAIN_SCHEDULE, OBS_NAMES, delay_steps
+
 __all__ = [
     "ACTIVATIONS",
     "ENV_ID",
@@ -217,13 +219,11 @@ class OptionsSection:
             "a non-negative weight [1/s]",
         )
         _require(
-            self.gain_schedule is None or 0 <= self.gain_schedule <= 4,
+            self.gain_schedule is None or 0 <= self.gain_schedule <= MAX_GAIN_SCHEDULE,
             "options.gain_schedule",
             self.gain_schedule,
-            "null (an MLP policy) or a polynomial degree 0-4 of the gains in the speed",
+            f"null (an MLP policy) or a polynomial degree 0-{MAX_GAIN_SCHEDULE} of the gains in the speed",
         )
-        from .constraints import OBS_NAMES
-
         if self.sensed is not None:
             bad = [n for n in self.sensed if n not in OBS_NAMES]
             _require(
@@ -393,8 +393,6 @@ class TrainConfig:
         _require(self.env_id == ENV_ID, "env_id", self.env_id, f"{ENV_ID!r}")
         _require(self.total_timesteps >= 1, "total_timesteps", self.total_timesteps, "an integer >= 1")
         _require(self.torch_threads >= 1, "torch_threads", self.torch_threads, "an integer >= 1")
-        from .constraints import delay_steps
-
         try:
             delay_steps(self.options.delay, self.env.dt)
         except ValueError as exc:

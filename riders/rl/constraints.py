@@ -127,6 +127,9 @@ def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
 #: Constraints added after rider files were first written, with the value a file without them had.
 LATER_CONSTRAINTS: dict[str, Any] = {"torque_rate_cost": 0.0, "gain_schedule": None, "policy_copy": True}
 
+#: Highest polynomial degree of ``options.gain_schedule`` (checked in configs and rider files).
+MAX_GAIN_SCHEDULE = 4
+
 #: Index of the speed in the observation (and in the normalised policy inputs).
 SPEED_INDEX = 7
 
