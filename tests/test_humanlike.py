@@ -449,6 +449,9 @@ def test_the_human_fit_with_a_40_ms_delay_falls_at_4_25_m_s():
         ([], "give riders"),
         (["--human-fit-delay", "0.003"], "not a whole number of control periods"),
         (["--human-fit-delay", "-1"], r"must be a delay in \[0, 1\] s"),
+        (["some_run", "--episodes", "0"], "expected a positive integer, got '0'"),
+        (["some_run", "--runs", "250,x"], "--runs '250,x': invalid literal"),
+        (["some_run", "--runs", "999"], "unknown run id 999"),
     ],
 )
 def test_the_study_command_refuses_bad_input_with_exit_2(argv, message, tmp_path, capsys):

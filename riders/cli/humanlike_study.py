@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from riders.cli import positive_int
+
 HUMAN = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 FACTOR = 1.5
 
@@ -354,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
         help="Table 3 runs to identify at, or 'all' (default: 250,184,252,191,255)",
     )
     parser.add_argument(
-        "--episodes", type=int, default=100, help="held-out episodes per speed (default: 100)"
+        "--episodes", type=positive_int, default=100, help="held-out episodes per speed (default: 100)"
     )
     parser.add_argument(
         "--which", choices=("final", "best"), default="final", help="a run folder's rider (default: final)"
@@ -380,9 +382,12 @@ def main(argv: list[str] | None = None) -> int:
     from riders import paper
 
     single_threaded_blas()
-    runs = paper.RUN_IDS if args.runs == "all" else tuple(int(r) for r in args.runs.split(","))
-    for r in runs:
-        paper.check_run_id(r)
+    try:
+        runs = paper.RUN_IDS if args.runs == "all" else tuple(int(r) for r in args.runs.split(","))
+        for r in runs:
+            paper.check_run_id(r)
+    except ValueError as exc:
+        parser.error(f"--runs {args.runs!r}: {exc} (give Table 3 run ids, e.g. 250,184, or 'all')")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.human_fit_delay is not None:
