@@ -631,5 +631,9 @@ class PPORider(Rider):
         arch = [w.shape[0] for w, _ in self._layers[:-1]]
         copy = (self.constraints or {}).get("policy_copy", True)
         seen = " (observed)" if copy else " (observed by the value net only)"
-        lag = ("with neuromuscular lag" + (seen if self.observe_lag else "")) if self.neuromuscular else "no lag"
+        lag = (
+            ("with neuromuscular lag" + (seen if self.observe_lag else ""))
+            if self.neuromuscular
+            else "no lag"
+        )
         return f"PPORider(name={self.name!r}, hidden={arch}, train_dt={self.train_dt:g} s, dt={self.dt:g} s, {lag})"
