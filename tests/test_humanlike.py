@@ -45,7 +45,10 @@ def _venv(n=2, steps=5, speed=4.0, **kw):
 def test_the_humanlike_config_round_trips(tmp_path):
     config = load_config(HUMANLIKE_YAML)
     opt = config.options
-    assert opt.neuromuscular and opt.delay == 0.02 and "y_Q" not in opt.sensed and opt.gain_schedule == 2
+    assert opt.neuromuscular and not opt.policy_copy and opt.delay == 0.0 and opt.gain_schedule == 2
+    assert (
+        "delta" not in opt.sensed and "y_Q" not in opt.sensed and config.env.kwargs["lateral_reward"] == 0.0
+    )
     assert config.env.kwargs["max_torque"] == 30.0
     save_config(config, tmp_path / "c.yaml")
     assert load_config(tmp_path / "c.yaml") == config
@@ -204,37 +207,43 @@ def humanlike():
 
 
 def test_the_humanlike_rider_predicts_one_observation_and_a_batch(humanlike):
-    assert humanlike.neuromuscular and humanlike.delay == 0.02 and humanlike.max_torque == 30.0
+    assert humanlike.neuromuscular and humanlike.delay == 0.0 and humanlike.max_torque == 30.0
     assert humanlike.gain_schedule == 2 and len(humanlike._layers) == 1  # a gain-scheduled linear feedback
     obs = np.array([0.02, 0.01, 0.1, 0.0, 0.0, 0.1, 0.1, 4.0], dtype=np.float32)
+    command = 30.0 * float(humanlike.policy_mean(np.r_[obs, 0.0, 0.0][None])[0])  # [N m], lag at rest
     a, state = humanlike.predict(obs, episode_start=[True])
-    assert a.shape == (1,) and len(state) == 4  # count, held command, lag state, pending commands
-    assert a[0] == 0.0  # the first command is still in the 40 ms delay line
+    assert a.shape == (1,) and len(state) == 3  # count, held command, lag state (no delay line)
+    assert 0.0 < a[0] / command < 0.05  # G_nm from rest passes ~1 % of a step in its first 20 ms
     batch = np.stack([obs, -obs])
     batch[1, 7] = 4.0
     b, state = humanlike.predict(batch, episode_start=[True, True])
-    assert b.shape == (2, 1) and state[3].shape == (2, 1)
+    assert b.shape == (2, 1) and state[2].shape == (2, 2)
+    assert_allclose(b[0, 0], a[0], rtol=1e-6)  # row 0 as the single observation
+    assert b[1, 0] != b[0, 0]
 
 
-def test_episode_starts_reset_the_lag_and_the_delay_line():
-    rider = PPORider.pretrained("humanlike")
+def _episode_starts_reset(rider, fresh, moving):
+    """Step two rows, restart row 0: it rides as a fresh rider's first step; row 1 keeps its state."""
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(2, 8)) * [0.02, 0.02, 0.1, 0.2, 0.02, 0.1, 0.1, 0] + np.array([0] * 7 + [4.0])
     for k in range(6):
         _, state = rider.predict(obs, episode_start=np.array([k == 0, k == 0]))
-    assert np.all(state[3] != 0) and np.all(state[2] != 0)  # commands pending, lag moving
-    fresh = PPORider.pretrained("humanlike")
+    assert all(np.all(state[i] != 0) for i in moving)
     a, state = rider.predict(obs, episode_start=np.array([True, False]))
     f, fstate = fresh.predict(obs[:1], episode_start=[True])
     assert_allclose(a[0], f[0], rtol=1e-12)  # (a batch and a single row may differ in the last bit)
     for s, fs in zip(state, fstate, strict=True):
         assert_allclose(np.asarray(s)[0], np.asarray(fs)[0], rtol=1e-12, atol=1e-15)  # row 0 from rest
-    assert np.all(state[2][1] != 0)  # row 1 kept its state
+    assert all(np.all(state[i][1] != 0) for i in moving)  # row 1 kept its state
+
+
+def test_episode_starts_reset_the_humanlike_riders_lag():
+    _episode_starts_reset(PPORider.pretrained("humanlike"), PPORider.pretrained("humanlike"), moving=[2])
 
 
 def test_the_humanlike_rider_rides_the_env_period_that_divides_its_own(humanlike):
     fine = humanlike.with_dt(0.005)
-    assert fine.hold == 4 and fine.delay_steps == 4
+    assert fine.hold == 4 and fine.delay_steps == 0
     with pytest.raises(ValueError, match="can ride an env whose period divides it"):
         PPORider.pretrained("humanlike", dt=0.003)
     with pytest.raises(ValueError, match="unknown pre-trained rider 'human'"):
@@ -246,7 +255,9 @@ def test_the_shipped_humanlike_rider_was_trained_by_the_committed_config():
     assert load_config(HUMANLIKE_DIR / "config.yaml") == config  # the copy shipped beside the rider
     meta, _ = load_rider_file(HUMANLIKE_DIR / "rider.npz")
     check_constraints(meta["constraints"], config_to_dict(config), "rider.npz", "train/humanlike.yaml")
-    with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.02"):
+    with pytest.raises(
+        ValueError, match="constraints do not match the config .*ppo.yaml.*policy_copy = False"
+    ):
         PPORider.load(HUMANLIKE_DIR, config=PPO_YAML)
     with pytest.raises(ValueError, match="records no human constraints"):
         PPORider.load(PRETRAINED_DIR, config=HUMANLIKE_YAML)
@@ -263,14 +274,11 @@ def test_the_shipped_identification_is_of_the_shipped_rider():
         assert e["pass"] == (e["human_structure"] and within and e["reduced_vaf"] >= 90.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 14's gain goal is not met: the shipped human-like rider passes at 5 of the 15 "
-    "Table 3 speeds (docs/ppo.md, 'The human-like rider')",
-)
 def test_the_humanlike_rider_passes_the_gain_test_at_most_table3_speeds():
+    """Issue 14's gain goal, on the shipped identification (9 of 15; docs/ppo.md, 'The human-like rider')."""
     data = json.loads((HUMANLIKE_DIR / "identified.json").read_text())
     assert sum(e["pass"] for e in data["identified"]) > len(data["identified"]) / 2
+    assert all(e["reduced_vaf"] >= 90.0 for e in data["identified"])
 
 
 # ---------------------------------------------------------------------------------- training
@@ -305,6 +313,24 @@ def tiny_run(tmp_path_factory):
     return config, train(config, tmp_path_factory.mktemp("hl") / "a", progress=False)
 
 
+@pytest.fixture(scope="module")
+def tiny_delayed_run(tmp_path_factory):
+    """The same smoke run with a 20 ms delay whose pending command the policy sees (the copy on)."""
+    if not has_sb3:
+        pytest.skip("needs the [rl] extra (torch, stable-baselines3)")
+    from riders.rl.training import train
+
+    config = _tiny_config(delay=0.02, policy_copy=True)
+    return config, train(config, tmp_path_factory.mktemp("hl") / "d", progress=False)
+
+
+@pytest.mark.rl
+def test_episode_starts_reset_the_lag_and_the_delay_line(tiny_delayed_run):
+    rider = PPORider.load(tiny_delayed_run[1])
+    assert rider.delay_steps == 1
+    _episode_starts_reset(rider, PPORider.load(tiny_delayed_run[1]), moving=[2, 3])  # lag, pending command
+
+
 @pytest.mark.rl
 def test_a_short_training_of_the_humanlike_config_is_deterministic(tiny_run, tmp_path):
     from riders.rl.training import train
@@ -316,16 +342,22 @@ def test_a_short_training_of_the_humanlike_config_is_deterministic(tiny_run, tmp
     for k in a._arrays:
         assert_array_equal(a._arrays[k], b._arrays[k])
     PPORider.load(run, config=config)  # its constraints are the config's
-    with pytest.raises(ValueError, match="constraints do not match the config .*ppo.yaml.*delay = 0.02"):
+    with pytest.raises(
+        ValueError, match="constraints do not match the config .*ppo.yaml.*policy_copy = False"
+    ):
         PPORider.load(run, config=PPO_YAML)
 
 
 @pytest.mark.rl
-def test_the_rider_rides_exactly_as_the_training_env_fed_its_policy(tiny_run):
+@pytest.mark.parametrize(
+    ("run", "options"), [("tiny_run", {}), ("tiny_delayed_run", {"delay": 0.02, "policy_copy": True})]
+)
+def test_the_rider_rides_exactly_as_the_training_env_fed_its_policy(run, options, request):
     """The training wrappers (sensing, lag, delay, bound) and PPORider's own steps agree."""
     from riders.rl.training import make_vector_env
 
-    config = _tiny_config(sensor_noise=0.0)
+    tiny_run = request.getfixturevalue(run)
+    config = _tiny_config(sensor_noise=0.0, **options)
     n, steps = 3, 150
     stack = make_vector_env(config, num_envs=n)
     plain = TreadmillVectorEnv(  # the training env without the wrappers (same speed range, bound, rewards)
@@ -367,13 +399,13 @@ def test_a_rider_file_edited_to_other_constraints_than_its_config_is_refused(tin
 
 
 @pytest.mark.rl
-def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_run):
+def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_delayed_run):
     """Held commands and the delay line at 0.005 s give the 0.02 s ride exactly (sampled alike).
 
     The rider's lag is removed here (its policy's lag inputs dropped): the lag's period-mean
     output at 0.02 s is a coarser torque than its 0.005 s one (``tests/test_ppo_rider.py``).
     """
-    meta, arrays = load_rider_file(Path(tiny_run[1]) / "rider.npz")
+    meta, arrays = load_rider_file(Path(tiny_delayed_run[1]) / "rider.npz")
     meta["config"]["options"].update(neuromuscular=False, observe_lag=False)
     meta.update(neuromuscular=None, observe_lag=False, constraints=constraints_of(meta["config"]))
     width = arrays["obs_mean"].size
@@ -414,7 +446,7 @@ def test_a_gain_scheduled_linear_rider_is_the_trained_policy(tmp_path):
     from riders.rl.constraints import schedule_features
     from riders.rl.training import copy_columns, fixed_obs_scales, train
 
-    config = _tiny_config(gain_schedule=1, policy_copy=False, torque_rate_cost=1.0)
+    config = _tiny_config(gain_schedule=1, policy_copy=False, torque_rate_cost=1.0, delay=0.02)
     run = train(config, tmp_path / "linear", progress=False)
     rider = PPORider.load(run, config=config)
     assert rider.gain_schedule == 1 and len(rider._layers) == 1  # one linear layer, no hidden ones
@@ -423,7 +455,7 @@ def test_a_gain_scheduled_linear_rider_is_the_trained_policy(tmp_path):
     cols = copy_columns(config)
     assert cols == [8, 9, 10, 19, 20, 21] and np.all(w[:, cols] == 0) and np.all(np.delete(w, cols) != 0)
     rng = np.random.default_rng(3)
-    x = rng.normal(size=(5, 11)) * [0.05, 0.05, 0.3, 0.5, 0.05, 0.1, 0.0, 0.0, 2.0, 20.0, 2.0]  # no y_Q
+    x = rng.normal(size=(5, 11)) * [0.05, 0.0, 0.3, 0.5, 0.05, 0.1, 0.0, 0.0, 2.0, 20.0, 2.0]  # no delta, y_Q
     x[:, 7] = [2.2, 3.2, 4.3, 6.1, 7.3]
     offset, scale = fixed_obs_scales(config)
     features = schedule_features((x - offset) / scale, 1)

@@ -1,19 +1,24 @@
 # The human-like PPO rider (PPORider.pretrained("humanlike")): train/ppo.yaml's PPO with human
 # constraints (riders.rl.constraints; docs/ppo.md, "Human constraints" and "The human-like rider"):
 #   a gain-scheduled linear feedback (options.gain_schedule: the policy's mean is linear in what it
-#   senses, each gain a quadratic in the speed, as the paper's speed-scheduled rider), the
-#   neuromuscular lag G_nm, a 20 ms sensing + transport delay, what a person senses (no front
-#   contact position), a 30 N m torque bound, and a small minimum torque-change cost. With the MLP
-#   of train/ppo.yaml in place of the linear feedback its identified derivative gains were 1.6-2.9
-#   times people's; with a 40 ms delay the speed-scheduled human fit itself falls at 2.2-6.1 m/s
-#   (docs/ppo.md).
-# The reward pays 10 per second of riding and weights the lateral cost 10: with train/ppo.yaml's 1
-# and 5 a lagged, delayed rider that wobbles at 2.2 m/s costs more per second than it is paid, so
-# going off the belt pays, and it never learned that speed (docs/ppo.md, "The human-like rider").
+#   senses, each gain a quadratic in the speed, as the paper's speed-scheduled rider) behind the
+#   neuromuscular lag G_nm, with no efference copy for the policy (options.policy_copy: false: only
+#   the value net reads the lag state) and no delay beyond G_nm (the paper's G_nm stands for the
+#   person's sensing and transport delay; with 20 ms more the human fit itself falls at 3.2 m/s).
+#   It senses roll angle and rate, steer rate, heading, rear lateral position and speed, not the steer
+#   angle (people's identified controllers have no steer-angle gain) nor y_Q, its steer rate with
+#   0.1 rad/s of noise in training; a 30 N m torque bound and a small minimum torque-change cost.
+# The reward pays 10 per second of riding and keeps the heading cost, but has no lateral-position
+# cost: staying on the 1 m belt is the only reason to steer back to its centre, so the rider's
+# lateral-position loop stays slow, as people's (a fast one is identified as a steer-angle gain,
+# docs/ppo.md). An entropy bonus (ppo.ent_coef 0.005) keeps the copy-free linear policy exploring:
+# without it its exploration std collapsed and it never balanced.
+# Seed 0 passes the paper's per-speed gain test at 9 of the 15 Table 3 speeds; seeds 1-3 at 0, 6 and 5
+# (each rides 100 % of the held-out episodes; docs/ppo.md, "Seeds").
 #   python train/ppo.py --config train/humanlike.yaml --out runs/humanlike
 bikegym/Treadmill-v0:
   seed: 0
-  total_timesteps: 4000000      # env steps, all sub-envs together (with 2 M seeds 1 and 2 had not learned 2.2 m/s)
+  total_timesteps: 4000000      # env steps, all sub-envs together (its periodic evaluation: 98-100 % from 3.5 M steps)
   torch_threads: 1
   env:
     num_envs: 64                # batched sub-envs (TreadmillVectorEnv)
@@ -25,19 +30,20 @@ bikegym/Treadmill-v0:
       max_torque: 30.0          # [N m]: the torque bound (the identified riders peak at ~14 N m; 10 is too tight with the lag)
       alive_reward: 10.0        # weights of the env's named reward terms (bikegym.envs.rewards)
       heading_reward: 50.0
-      lateral_reward: 10.0      # at most 10 per second on the belt: riding on always pays
+      lateral_reward: 0.0       # no lateral-position cost: only the belt's edge (with 10, the y_P loop was 2-3 times people's speed)
       effort_reward: 0.5
   options:
     torque_scale: 30.0          # [N m] per unit policy action
     neuromuscular: true         # the command reaches the handlebar through G_nm
-    observe_lag: true           # the policy also sees the lag state (an efference copy)
+    observe_lag: true           # the lag state is observed ...
+    policy_copy: false          # ... by the value net only: the policy's weights on it are held at 0
     wc: 13.634512116579701      # [rad/s], 2 pi 2.17 Hz
     zeta: 0.7071067811865475
-    sensor_noise: 0.0           # observation noise std (one value or 8) [obs units]
+    sensor_noise: [0, 0, 0, 0.1, 0, 0, 0, 0]   # observation noise std per OBS_NAMES [obs units]: 0.1 rad/s on the steer rate (training only)
     lqr_cost: null              # e.g. {schedule: true, keep_env_reward: true}: Table 4's cost at the episode's speed
-    delay: 0.02                 # [s] sensing + transport delay (1 control period)
-    observe_delay: true         # the policy also sees its pending command
-    sensed: [phi, delta, phi_dot, delta_dot, psi, y_P, v]   # what a person senses (no y_Q)
+    delay: 0.0                  # [s] sensing + transport delay beyond G_nm
+    observe_delay: true         # (with a delay: the policy also sees its pending commands)
+    sensed: [phi, phi_dot, delta_dot, psi, y_P, v]   # no steer angle delta, no front contact y_Q
     coarse: {}                  # e.g. {psi: 0.02, y_P: 0.05}: resolution [rad, m] of a coarse heading and position
     gain_schedule: 2            # the policy: linear in its inputs, gains quadratic in the speed (null: an MLP)
     torque_rate_cost: 0.25      # weight of the minimum torque-change cost: 0.25 (dT/dt / 30 N m/s)^2 per second
@@ -57,7 +63,7 @@ bikegym/Treadmill-v0:
     gamma: 0.995
     gae_lambda: 0.95
     clip_range: 0.2
-    ent_coef: 0.0
+    ent_coef: 0.005             # (train/ppo.yaml: 0) an entropy bonus: the copy-free linear policy keeps exploring
     vf_coef: 0.5
     max_grad_norm: 0.5
     target_kl: null
