@@ -475,10 +475,26 @@ def test_the_human_fit_with_a_40_ms_delay_falls_at_4_25_m_s():
     assert entry["fell"] and not entry["reduced"] and not entry["pass"]
 
 
+def test_a_fast_lateral_position_loop_is_identified_as_a_steer_angle_gain():
+    """docs/ppo.md, 'Why these constraints': people's controller with a lateral-position loop.
+
+    With a slow loop (tau_y = 4 s) the reduced model at 2.19 m/s keeps the human set; with a fast
+    one (1.5 s) it keeps kdelta_p in place of kphi_p.
+    """
+    from riders.cli.humanlike_study import LIGHT, human_fit_with_delay
+
+    (slow,) = human_fit_with_delay(0.0, (250,), LIGHT, tau_y=4.0)["identified"]
+    (fast,) = human_fit_with_delay(0.0, (250,), LIGHT, tau_y=1.5)["identified"]
+    assert slow["human_structure"] and slow["pass"] and fast["outer"]["ky_p"] > 2.5 * slow["outer"]["ky_p"]
+    assert "kdelta_p" in fast["reduced"] and "kphi_p" not in fast["reduced"]
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         ([], "give riders"),
+        (["some_run", "--human-fit-tau-y", "4"], "--human-fit-tau-y needs --human-fit-delay"),
+        (["--human-fit-delay", "0", "--human-fit-tau-y", "-1"], "must be a positive time constant"),
         (["--human-fit-delay", "0.003"], "not a whole number of control periods"),
         (["--human-fit-delay", "-1"], r"must be a delay in \[0, 1\] s"),
         (["some_run", "--episodes", "0"], "expected a positive integer, got '0'"),

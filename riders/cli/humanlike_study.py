@@ -24,7 +24,10 @@ and ``study.md``; a run's result is cached in ``<out>/<name>.json`` and reused u
 fit itself (:class:`riders.identified.IdentifiedRider` of :class:`riders.schedule.GainSchedule`'s
 gains at each run's speed, with ``G_nm``) ridden with a sensing + transport delay of ``D`` seconds,
 identified as in item 2 (``<out>/human_fit_delay_<D>.json``): what a delay does to a rider whose
-controller is people's.
+controller is people's. ``--human-fit-tau-y T`` adds a lateral-position loop to that reference
+(:func:`riders.identified.outer_loop_gains`: it returns ``y_P`` to the belt centre with time
+constant ``T`` seconds; ``<out>/human_fit_delay_<D>_tau_y_<T>.json``): what a rider's feedback of
+its position on the belt, which the paper's model has no gain for, does to the identification.
 """
 
 from __future__ import annotations
@@ -175,21 +178,35 @@ def measure(
     return out
 
 
-def human_fit_with_delay(delay: float, runs: tuple[int, ...], settings: dict | None = None) -> dict[str, Any]:
-    """The speed-scheduled human fit ridden with ``delay`` [s], identified at each run (``--human-fit-delay``)."""
+def human_fit_with_delay(
+    delay: float, runs: tuple[int, ...], settings: dict | None = None, tau_y: float | None = None
+) -> dict[str, Any]:
+    """The speed-scheduled human fit ridden with ``delay`` [s], identified at each run (``--human-fit-delay``).
+
+    With ``tau_y`` [s] the rider also feeds its lateral position back
+    (:func:`riders.identified.outer_loop_gains`, ``--human-fit-tau-y``); each entry then records
+    its gains ``outer`` (``ky_p`` [N m/m], ``kpsi_p`` [N m/rad]).
+    """
     from riders import paper
-    from riders.identified import IdentifiedRider
+    from riders.identified import IdentifiedRider, outer_loop_gains
     from riders.schedule import GainSchedule
 
     fit = GainSchedule.fit()
     identified = []
     for r in runs:
         v = paper.RUN_SPEEDS[r]
-        rider = IdentifiedRider({k: float(g) for k, g in fit(v).items()}, speed=v, delay=delay)
-        identified.append(identify_rider(rider, r, 5_000_000 + paper.RUN_IDS.index(r), settings=settings))
+        gains = {k: float(g) for k, g in fit(v).items()}
+        outer = None if tau_y is None else outer_loop_gains(gains, v, tau_y=tau_y)
+        rider = IdentifiedRider(gains, speed=v, delay=delay, outer=outer)
+        entry = identify_rider(rider, r, 5_000_000 + paper.RUN_IDS.index(r), settings=settings)
+        if outer is not None:
+            entry["outer"] = outer
+        identified.append(entry)
+    loop = "" if tau_y is None else f", a lateral-position loop of tau_y = {tau_y:g} s"
     return {
-        "rider": f"speed-scheduled human fit + {delay:g} s delay",
+        "rider": f"speed-scheduled human fit + {delay:g} s delay{loop}",
         "delay": delay,
+        "tau_y": tau_y,
         "identified": identified,
     }
 
@@ -373,11 +390,27 @@ def main(argv: list[str] | None = None) -> int:
         metavar="SECONDS",
         help="instead of riders: identify the speed-scheduled human fit ridden with this delay [s]",
     )
+    parser.add_argument(
+        "--human-fit-tau-y",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="with --human-fit-delay: the fit also returns to the belt centre with this time constant [s]",
+    )
     args = parser.parse_args(argv)
     if not args.riders and args.human_fit_delay is None:
         parser.error("give riders (run folders or rider files) or --human-fit-delay")
     if args.human_fit_delay is not None and not (0.0 <= args.human_fit_delay <= 1.0):
         parser.error(f"--human-fit-delay must be a delay in [0, 1] s, got {args.human_fit_delay!r}")
+    if args.human_fit_tau_y is not None:
+        if args.human_fit_delay is None:
+            parser.error(
+                "--human-fit-tau-y needs --human-fit-delay (the reference it adds a lateral loop to)"
+            )
+        if not (math.isfinite(args.human_fit_tau_y) and args.human_fit_tau_y > 0):
+            parser.error(
+                f"--human-fit-tau-y must be a positive time constant [s], got {args.human_fit_tau_y!r}"
+            )
     from bikegym.threads import single_threaded_blas
     from riders import paper
 
@@ -398,13 +431,17 @@ def main(argv: list[str] | None = None) -> int:
             delay_steps(args.human_fit_delay, PHYSICS_DT)
         except ValueError as exc:
             parser.error(f"--human-fit-delay: {exc}")
-        res = human_fit_with_delay(args.human_fit_delay, runs, LIGHT if args.light else None)
-        (out / f"human_fit_delay_{args.human_fit_delay:g}.json").write_text(json.dumps(res, indent=2))
+        tau_y = args.human_fit_tau_y
+        res = human_fit_with_delay(args.human_fit_delay, runs, LIGHT if args.light else None, tau_y=tau_y)
+        name = f"human_fit_delay_{args.human_fit_delay:g}" + ("" if tau_y is None else f"_tau_y_{tau_y:g}")
+        (out / f"{name}.json").write_text(json.dumps(res, indent=2))
         for e in res["identified"]:
             what = "falls, not identified" if not e["reduced"] else ", ".join(e["reduced"])
             ratio = ", ".join(_fmt(e["ratio_to_fit"][k]) or "-" for k in HUMAN)
+            loop = "" if "outer" not in e else f" (ky_p {e['outer']['ky_p']:.3g} N m/m)"
             print(
-                f"run {e['run']} ({e['speed']:.2f} m/s): {what}; ratio to the fit {ratio}; VAF {e['reduced_vaf']:.1f} %"
+                f"run {e['run']} ({e['speed']:.2f} m/s){loop}: {what}; ratio to the fit {ratio}; "
+                f"VAF {e['reduced_vaf']:.1f} %"
             )
         return 0
     results = {}
