@@ -10,9 +10,9 @@
 #   0.1 rad/s of noise in training; a 30 N m torque bound and a small minimum torque-change cost.
 # The reward pays 10 per second of riding and keeps the heading cost, but has no lateral-position
 # cost: staying on the 1 m belt is the only reason to steer back to its centre, so the rider's
-# lateral-position loop stays slow, as people's (a fast one is identified as a steer-angle gain,
-# docs/ppo.md). An entropy bonus (ppo.ent_coef 0.005) keeps the copy-free linear policy exploring:
-# without it its exploration std collapsed and it never balanced.
+# lateral-position loop can stay slow (a fast one is identified as a steer-angle gain, docs/ppo.md,
+# "Why these constraints"). An entropy bonus (ppo.ent_coef 0.005) keeps the copy-free linear policy
+# exploring: without it its exploration std collapsed and it did not balance in 2 M steps.
 # Seed 0 passes the paper's per-speed gain test at 9 of the 15 Table 3 speeds; seeds 1-3 at 0, 6 and 5
 # (each rides 100 % of the held-out episodes; docs/ppo.md, "Seeds").
 #   python train/ppo.py --config train/humanlike.yaml --out runs/humanlike
@@ -30,7 +30,7 @@ bikegym/Treadmill-v0:
       max_torque: 30.0          # [N m]: the torque bound (the identified riders peak at ~14 N m; 10 is too tight with the lag)
       alive_reward: 10.0        # weights of the env's named reward terms (bikegym.envs.rewards)
       heading_reward: 50.0
-      lateral_reward: 0.0       # no lateral-position cost: only the belt's edge (with 10, the y_P loop was 2-3 times people's speed)
+      lateral_reward: 0.0       # no lateral-position cost, only the belt edge (seed 0: a y_P loop of 2.7-3.0 s at 2.2-4.3 m/s; with 10, 1.7-2.3 s)
       effort_reward: 0.5
   options:
     torque_scale: 30.0          # [N m] per unit policy action
