@@ -131,7 +131,7 @@ LATER_CONSTRAINTS: dict[str, Any] = {"torque_rate_cost": 0.0, "gain_schedule": N
 MAX_GAIN_SCHEDULE = 4
 
 #: Index of the speed in the observation (and in the normalised policy inputs).
-SPEED_INDEX = 7
+SPEED_INDEX = OBS_NAMES.index("v")
 
 
 def schedule_features(h: ArrayLike, degree: int) -> NDArray[np.float64]:

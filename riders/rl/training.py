@@ -54,6 +54,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 from bikegym.envs.vector import TreadmillVectorEnv
 from bikegym.files import atomic_path, write_text_atomic
 from bikegym.progress import progress_bar
+from riders.base import OBS_DIM
 from riders.ppo import RIDER_FILE, PPORider
 
 from .adapter import SB3VecEnvAdapter
@@ -174,7 +175,7 @@ def policy_input_dim(config: TrainConfig) -> int:
     """Width of the policy input: 8 observations, 2 observed lag states, the observed pending commands."""
     opt = config.options
     nd = delay_steps(opt.delay, config.env.dt)
-    return 8 + (2 if opt.neuromuscular and opt.observe_lag else 0) + (nd if opt.observe_delay else 0)
+    return OBS_DIM + (2 if opt.neuromuscular and opt.observe_lag else 0) + (nd if opt.observe_delay else 0)
 
 
 def make_training_env(config: TrainConfig, monitor_file: str | os.PathLike | None = None) -> VecNormalize:
@@ -215,7 +216,7 @@ def copy_columns(config: TrainConfig) -> list[int]:
     opt = config.options
     width = policy_input_dim(config)
     blocks = 1 if opt.gain_schedule is None else opt.gain_schedule + 1
-    return [j * width + i for j in range(blocks) for i in range(8, width)]
+    return [j * width + i for j in range(blocks) for i in range(OBS_DIM, width)]
 
 
 def hide_copy_from_policy(model: PPO, config: TrainConfig) -> None:
@@ -587,8 +588,6 @@ def train(
         stats.training, stats.norm_reward = True, config.normalize.reward
         env = stats
         model = PPO.load(out / MODEL_FILE, env=env, device="cpu")
-        if not config.options.policy_copy:
-            hide_copy_from_policy(model, config)
         done = model.num_timesteps
         set_random_seed(config.seed + done)
         env.seed(config.seed + done)
@@ -596,10 +595,10 @@ def train(
     else:
         env.seed(config.seed)
         model = make_model(config, env)
-        if not config.options.policy_copy:
-            hide_copy_from_policy(model, config)
         done = 0
         log_name = "progress.csv"
+    if not config.options.policy_copy:  # (a loaded model's hooks are not saved with it)
+        hide_copy_from_policy(model, config)
     model.set_logger(_csv_logger(out / log_name))
     callback = _RunCallback(config, out, progress, wall_offset, on_evaluation)
     remaining = config.total_timesteps - done
