@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     from riders.identification.fir import estimate_fir
     from riders.identification.graybox import SampledLoop, _Convolver, _impulse
     from riders.identification.prepare import as_run, prepare
-    from riders.identification.validation import paper_cases, simulate_experiment, validate_runs
+    from riders.studies.validation import paper_cases, simulate_experiment, validate_runs
 
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()}"

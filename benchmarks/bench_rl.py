@@ -11,7 +11,7 @@
    per speed at 2.2, 3.2, 4.3, 6.1, 7.3 m/s) reached 99 %, and the held-out result in
    ``heldout.json`` if present. Goal: at most 2 million env steps.
 
-Run: ``python benchmarks/bench_rl.py [--num-envs 64] [--rollouts 5] [--run riders/pretrained]``.
+Run: ``python benchmarks/bench_rl.py [--num-envs 64] [--rollouts 5] [--run riders/ppo/pretrained]``.
 Wall-clock numbers depend on the machine and its load; only the ratio of the two collectors,
 measured side by side, is meaningful across machines.
 """

@@ -8,10 +8,10 @@ signs.
 from gymnasium.envs.registration import register as _register
 from gymnasium.envs.registration import registry as _registry
 
-from .bicycle import MODE_NAMES, STATE_NAMES, Bicycle, BicycleParameters, canonical_matrices
-from .kinematics import augmented_state_space, heading_coefficient
-from .linear import zoh
-from .logs import RunLog
+from bikegym.bicycle import MODE_NAMES, STATE_NAMES, Bicycle, BicycleParameters, canonical_matrices
+from bikegym.kinematics import augmented_state_space, heading_coefficient
+from bikegym.linear import zoh
+from bikegym.logs import RunLog
 
 __version__ = "0.1.0"
 

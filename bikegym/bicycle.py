@@ -502,3 +502,26 @@ class Bicycle:
         except ValueError:
             lines.append("  capsize speed = none in 0-20 m/s")
         return "\n".join(lines)
+
+
+def as_bicycle(bicycle: object, name: str = "bicycle") -> Bicycle:
+    """A :class:`~bikegym.bicycle.Bicycle` from itself, a name (``"schwab2013"``,
+    ``"benchmark"``) or ``None`` (the paper's bicycle, :meth:`Bicycle.schwab2013`).
+
+    Raises
+    ------
+    TypeError
+        for anything else
+    ValueError
+        for an unknown name (from :meth:`Bicycle.from_name`)
+    """
+    if bicycle is None:
+        return Bicycle.schwab2013()
+    if isinstance(bicycle, str):
+        return Bicycle.from_name(bicycle)
+    if not isinstance(bicycle, Bicycle):
+        raise TypeError(
+            f"{name} must be a bikegym.Bicycle, a bicycle name ('schwab2013', 'benchmark') or None, "
+            f"got {type(bicycle).__name__}"
+        )
+    return bicycle

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .bicycle import Bicycle
+from bikegym.bicycle import Bicycle
 
 __all__ = [
     "AUGMENTED_STATE_NAMES",

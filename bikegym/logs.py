@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .files import pop_json_entry, read_npz, write_bytes_atomic
+from bikegym.files import pop_json_entry, read_npz, write_bytes_atomic
 
 __all__ = ["RunLog", "COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
 

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .bicycle import Bicycle
+from bikegym.bicycle import Bicycle
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure

@@ -1,52 +1,45 @@
 """riders: rider models as policies for the bikegym treadmill, and the identification method.
 
 Every rider answers Stable-Baselines3's ``predict(observation, state, episode_start,
-deterministic)``; see :mod:`riders.base`. Names are imported lazily so that ``import riders``
-stays light and the PPO rider needs torch only when it is used.
+deterministic)`` (:class:`Rider`); :func:`rollout` runs one in the single env and returns its
+log, and :func:`evaluate_rider` scores batches of seeded episodes in the vector env. The
+learned rider (:class:`PPORider`) rides with NumPy alone; training it needs the ``[rl]`` extra
+(:mod:`riders.rl`).
 
-``riders.paper`` and ``riders.identification`` are modules; every other public name is the
-function, class or constant of the same name in the module listed in ``_LAZY`` (for example
-``riders.closed_loop`` is the function :func:`riders.loop.closed_loop`). No public name is also
-the name of a submodule, so importing a submodule never rebinds a public name.
+The packages, each one layer, importing only the layers below it (``docs/architecture.md``):
+:mod:`riders.cli` (commands) -> :mod:`riders.report` -> :mod:`riders.studies` ->
+:mod:`riders.rl` (training) -> :mod:`riders.identification` and :mod:`riders.ppo` -> the rider
+models (the modules of this package) -> :mod:`riders.experiments` (the case runner) -> :mod:`bikegym`.
 """
 
-from __future__ import annotations
+from riders import identification, paper
+from riders.base import LinearRider, Rider, rollout
+from riders.controller import GAIN_NAMES, neuromuscular_state_space, rider_state_space
+from riders.evaluation import EvalResult, evaluate_episodes, evaluate_rider
+from riders.identified import IdentifiedRider
+from riders.loop import closed_loop, closed_loop_eigenvalues
+from riders.lqr import LQRRider, inverse_lqr, lqr_gains
+from riders.ppo import PPORider
+from riders.schedule import ScheduledRider
 
-import importlib
-from typing import Any
-
-# public name -> module that defines it (the object is ``getattr(module, name)``)
-_LAZY = {
-    "Rider": "riders.base",
-    "rollout": "riders.base",
-    "GAIN_NAMES": "riders.controller",
-    "rider_state_space": "riders.controller",
-    "neuromuscular_state_space": "riders.controller",
-    "closed_loop": "riders.loop",
-    "closed_loop_eigenvalues": "riders.loop",
-    "IdentifiedRider": "riders.identified",
-    "ScheduledRider": "riders.schedule",
-    "LQRRider": "riders.lqr",
-    "lqr_gains": "riders.lqr",
-    "inverse_lqr": "riders.lqr",
-    "PPORider": "riders.ppo",
-}
-# public names that are submodules themselves
-_MODULES = ("paper", "identification")
-
-__all__ = sorted([*_LAZY, *_MODULES])
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MODULES:
-        value = importlib.import_module(f"riders.{name}")
-    elif name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-    else:
-        raise AttributeError(f"module 'riders' has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__ = [
+    "Rider",
+    "LinearRider",
+    "rollout",
+    "EvalResult",
+    "evaluate_rider",
+    "evaluate_episodes",
+    "GAIN_NAMES",
+    "rider_state_space",
+    "neuromuscular_state_space",
+    "closed_loop",
+    "closed_loop_eigenvalues",
+    "IdentifiedRider",
+    "ScheduledRider",
+    "LQRRider",
+    "lqr_gains",
+    "inverse_lqr",
+    "PPORider",
+    "paper",
+    "identification",
+]

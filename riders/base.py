@@ -23,12 +23,13 @@ through a delay line of ``n_d`` control periods (see :mod:`riders.controller`).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bikegym.validation import integer, positive_number
+from bikegym.checks import integer, positive_number
 
 __all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
 
@@ -271,13 +272,13 @@ class LinearRider(Rider):
         """Hook for subclasses (e.g. a speed-scheduled rider) at the start of episodes."""
 
     @staticmethod
-    def stack(riders: list[LinearRider], name: str = "stacked riders") -> StackedRider:
+    def stack(riders: Sequence[LinearRider], name: str = "stacked riders") -> StackedRider:
         """One rider per batch row: row ``i`` of the batch is stepped by ``riders[i]``.
 
         The riders must share ``dt``, inputs, delay and number of states (e.g. the 15 reduced
         riders of Table 3). The stack only accepts batches of ``len(riders)`` rows.
         """
-        return StackedRider(riders, name)
+        return StackedRider(list(riders), name)
 
 
 class StackedRider(LinearRider):

@@ -55,8 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.linear import zoh
-
-from .neuromuscular import WC_DEFAULT, ZETA_DEFAULT, ZETA_PRINTED, check_lag, neuromuscular_state_space
+from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT, ZETA_PRINTED, check_lag, neuromuscular_state_space
 
 __all__ = [
     "GAIN_NAMES",

@@ -32,7 +32,7 @@ as long as the rider treats its batch rows independently.
 :func:`evaluate_rider` lays out the usual design (``episodes`` seeded episodes at each of
 ``speeds``); the held-out evaluation of the learned rider is
 ``evaluate_rider(rider, HELDOUT_SPEEDS, 100, seed=HELDOUT_SEED)``
-(``python -m riders.rl.evaluation``). Every comparison, held-out evaluation and test in the
+(``python -m riders.cli.evaluate_ppo``). Every comparison, held-out evaluation and test in the
 project uses these two functions.
 """
 
@@ -46,8 +46,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.checks import integer, positive_number
 from bikegym.envs.vector import TreadmillVectorEnv
-from bikegym.validation import integer, positive_number
 
 __all__ = [
     "HELDOUT_SEED",

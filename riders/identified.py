@@ -35,12 +35,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bikegym.bicycle import Bicycle
-from bikegym.validation import as_bicycle, real_number
-
-from . import paper
-from .base import LinearRider
-from .controller import (
+from bikegym.bicycle import Bicycle, as_bicycle
+from bikegym.checks import real_number
+from riders import paper
+from riders.base import LinearRider
+from riders.controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
     as_gains,
@@ -49,7 +48,7 @@ from .controller import (
     discretize_rider,
     rider_state_space,
 )
-from .loop import closed_loop
+from riders.loop import closed_loop
 
 __all__ = ["IdentifiedRider", "outer_loop_gains", "OUTER_TAU_Y", "OUTER_TAU_PSI", "SPEED_TOLERANCE"]
 

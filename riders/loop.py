@@ -36,11 +36,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from bikegym.bicycle import Bicycle
+from bikegym.bicycle import Bicycle, as_bicycle
+from bikegym.checks import flag, integer, non_negative_number, real_number
 from bikegym.kinematics import augmented_state_space
-from bikegym.validation import as_bicycle, flag, integer, non_negative_number, real_number
-
-from .controller import (
+from riders.controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
     as_gains,

@@ -47,13 +47,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import LinAlgError, solve_continuous_are
 from scipy.optimize import least_squares
 
-from bikegym.bicycle import Bicycle
-from bikegym.validation import as_bicycle, positive_number, real_number
-
-from . import paper
-from .base import LinearRider
-from .controller import WC_DEFAULT, ZETA_DEFAULT, as_gains, discretize_rider, rider_state_space
-from .controller import delay_steps as _delay_steps
+from bikegym.bicycle import Bicycle, as_bicycle
+from bikegym.checks import positive_number, real_number
+from riders import paper
+from riders.base import LinearRider
+from riders.controller import WC_DEFAULT, ZETA_DEFAULT, as_gains, discretize_rider, rider_state_space
+from riders.controller import delay_steps as _delay_steps
 
 __all__ = [
     "LQR_STATE_NAMES",

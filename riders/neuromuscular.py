@@ -38,8 +38,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.checks import integer, positive_number
 from bikegym.linear import zoh
-from bikegym.validation import integer, positive_number
 
 __all__ = [
     "WC_DEFAULT",

@@ -32,12 +32,11 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 from numpy.typing import NDArray
 
-from bikegym.bicycle import Bicycle
-from bikegym.validation import as_bicycle, real_number
-
-from . import paper
-from .base import LinearRider
-from .controller import (
+from bikegym.bicycle import Bicycle, as_bicycle
+from bikegym.checks import real_number
+from riders import paper
+from riders.base import LinearRider
+from riders.controller import (
     GAIN_NAMES,
     WC_DEFAULT,
     ZETA_DEFAULT,
@@ -46,8 +45,8 @@ from .controller import (
     discretize_rider,
     rider_state_space,
 )
-from .identified import OUTER_TAU_Y, outer_loop_gains
-from .loop import closed_loop
+from riders.identified import OUTER_TAU_Y, outer_loop_gains
+from riders.loop import closed_loop
 
 __all__ = ["SPEED_RANGE", "DEFAULT_DEGREES", "GainSchedule", "ScheduledRider"]
 

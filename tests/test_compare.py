@@ -10,7 +10,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from riders import paper
-from riders.compare import (
+from riders.studies.comparison import (
     RIDER_KINDS,
     CompareSettings,
     format_table,
@@ -22,8 +22,8 @@ from riders.compare import (
 
 def test_linearised_policy_of_a_nearly_linear_policy_is_its_gain():
     """Tiny hidden weights keep tanh linear (tanh'(0) = 1): the gain is scale * W1 W0 / obs_std."""
-    from riders.compare import linearised_policy
     from riders.ppo import PPORider
+    from riders.studies.comparison import linearised_policy
 
     meta = {
         "dt": 0.02,

@@ -25,7 +25,7 @@ from riders.experiments import (
 )
 from riders.experiments.cache import decode, encode, roundtrip
 from riders.identification import IdentificationSettings
-from riders.identification.validation import paper_cases, validate_runs
+from riders.studies.validation import paper_cases, validate_runs
 
 #: A light identification: the executor/cache tests check plumbing, not accuracy.
 LIGHT = IdentificationSettings(n_walk=8, n_score=3, n_polish=1, max_nfev=8, refit_walk=4, refit_polish=1)
@@ -216,9 +216,9 @@ def test_roundtrip_is_what_the_cache_returns(tmp_path):
 )
 def test_commands_reject_a_bad_executor_with_exit_2(argv, message, capsys, tmp_path):
     from riders.cli.compare import main as compare
+    from riders.cli.evaluate_ppo import main as evaluate
     from riders.cli.reproduce import main as reproduce
     from riders.cli.validate import main as validate
-    from riders.rl.evaluation import main as evaluate
 
     for main in (validate, compare, reproduce, evaluate):
         with pytest.raises(SystemExit) as exit_info:
@@ -253,9 +253,9 @@ def test_validate_with_an_unreachable_scheduler_exits_2(capsys):
 
 
 def test_ppo_evaluation_by_speed_cases_equals_one_batch(tmp_path):
-    from riders.rl.evaluation import _load_ppo, evaluate_ppo, evaluate_rider
+    from riders.studies.heldout import evaluate_ppo, evaluate_rider, load_ppo_rider
 
-    whole = evaluate_rider(_load_ppo("pretrained", None), [2.2, 6.1], 3, 2.0, 7)
+    whole = evaluate_rider(load_ppo_rider("pretrained", None), [2.2, 6.1], 3, 2.0, 7)
     with Runner("local", workers=2, cache=tmp_path, progress=False) as runner:
         cases = evaluate_ppo("pretrained", [2.2, 6.1], 3, 2.0, 7, runner=runner)
         assert runner.computed == 2

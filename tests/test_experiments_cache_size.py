@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from riders.cli.cache import main
+from riders.cli.manage_cache import main
 from riders.experiments import Runner
 from riders.experiments.cache import (
     DEFAULT_MAX_BYTES,

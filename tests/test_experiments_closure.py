@@ -89,8 +89,8 @@ def test_run_cases_keys_on_the_function_module(pkg, tmp_path):
 
 
 def test_validation_worker_closure_covers_the_old_hand_list():
-    closure = set(module_closure(["riders.identification.validation"]))
-    for name in ("bikegym.validation", "bikegym.envs.physics", "riders.identification.graybox",
+    closure = set(module_closure(["riders.studies.validation"]))
+    for name in ("bikegym.checks", "bikegym.envs.physics", "riders.identification.graybox",
                  "bikegym.nonlinear._generated", "riders.neuromuscular", "bikegym", "riders",
                  "riders.identification", "riders.experiments.closure"):  # fmt: skip
         assert name in closure, name
@@ -100,20 +100,20 @@ def test_validation_worker_closure_covers_the_old_hand_list():
     lqr = set(module_closure(["riders.report.lqr_section"]))
     assert {"riders.lqr", "riders.controller", "riders.loop", "riders.neuromuscular"} <= lqr
     nonlinear = set(module_closure(["riders.report.nonlinear_section"]))
-    assert {"riders.identification.mismatch", "bikegym.nonlinear.model", "bikegym.envs.physics"} <= nonlinear
-    compare = set(module_closure(["riders.compare"]))
+    assert {"riders.studies.mismatch", "bikegym.nonlinear.model", "bikegym.envs.physics"} <= nonlinear
+    compare = set(module_closure(["riders.studies.comparison"]))
     assert {"riders.ppo", "riders.rl", "riders.evaluation", "riders.identification.pipeline"} <= compare
-    assert set(module_closure(["riders.rl.evaluation"])) >= {"riders.ppo", "bikegym.envs.vector"}
+    assert set(module_closure(["riders.studies.heldout"])) >= {"riders.ppo", "bikegym.envs.vector"}
 
 
 def test_a_case_of_the_report_has_the_key_of_the_same_case_in_validate():
     from riders.experiments import _roots
-    from riders.identification.validation import _worker
+    from riders.studies.validation import _worker
 
     (roots,) = _roots(apply, [(_worker, None)])
-    assert set(roots) == {"riders.experiments", "riders.identification.validation"}
+    assert set(roots) == {"riders.experiments", "riders.studies.validation"}
     # riders.experiments is in the validation's closure: the same files, the same code hash
-    assert code_fingerprint(roots=roots) == code_fingerprint(roots=["riders.identification.validation"])
+    assert code_fingerprint(roots=roots) == code_fingerprint(roots=["riders.studies.validation"])
 
 
 def test_explicit_extra_modules_must_exist_and_a_package_means_all_of_it():
@@ -125,12 +125,12 @@ def test_explicit_extra_modules_must_exist_and_a_package_means_all_of_it():
 def test_closure_hash_is_the_same_in_another_process():
     code = (
         "from riders.experiments.cache import code_fingerprint; "
-        "print(code_fingerprint(roots=['riders.identification.validation']))"
+        "print(code_fingerprint(roots=['riders.studies.validation']))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120
     )
-    assert out.stdout.strip() == code_fingerprint(roots=["riders.identification.validation"])
+    assert out.stdout.strip() == code_fingerprint(roots=["riders.studies.validation"])
 
 
 def test_a_case_function_in_a_script_is_covered(tmp_path, monkeypatch):

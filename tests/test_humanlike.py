@@ -1,4 +1,4 @@
-"""Human constraints of the learned rider (riders.rl.constraints) and the human-like pre-trained rider.
+"""Human constraints of the learned rider (riders.ppo.constraints) and the human-like pre-trained rider.
 
 The wrapper and rider tests need no torch; the training smoke run and the rider-vs-training-env
 equivalence skip without Stable-Baselines3.
@@ -18,8 +18,8 @@ from numpy.testing import assert_allclose, assert_array_equal
 from bikegym.envs.vector import TreadmillVectorEnv
 from riders import paper
 from riders.ppo import PRETRAINED_DIR, PPORider, load_rider_file, save_rider_file
+from riders.ppo.constraints import check_constraints, constraints_of, sense, sensing_arrays
 from riders.rl.config import ConfigError, config_to_dict, load_config, save_config
-from riders.rl.constraints import check_constraints, constraints_of, sense, sensing_arrays
 from riders.rl.wrappers import (
     DelayWrapper,
     LQRCostReward,
@@ -173,7 +173,7 @@ def test_the_torque_rate_cost_pays_for_handlebar_torque_changes_and_resets_at_ep
 
 
 def test_the_gain_schedule_features_are_the_inputs_times_powers_of_the_speed():
-    from riders.rl.constraints import schedule_features
+    from riders.ppo.constraints import schedule_features
     from riders.rl.wrappers import ScheduleFeatures
 
     h = np.arange(16.0).reshape(2, 8) / 10
@@ -443,7 +443,7 @@ def test_a_gain_scheduled_linear_rider_is_the_trained_policy(tmp_path):
     import torch
     from stable_baselines3 import PPO
 
-    from riders.rl.constraints import schedule_features
+    from riders.ppo.constraints import schedule_features
     from riders.rl.training import copy_columns, fixed_obs_scales, train
 
     config = _tiny_config(gain_schedule=1, policy_copy=False, torque_rate_cost=1.0, delay=0.02)
@@ -468,7 +468,7 @@ def test_a_gain_scheduled_linear_rider_is_the_trained_policy(tmp_path):
 # ---------------------------------------------------------------------------------- the study
 def test_the_human_fit_with_a_40_ms_delay_falls_at_4_25_m_s():
     """docs/ppo.md, 'The delay': people's identified controller does not ride with 40 ms more delay."""
-    from riders.cli.humanlike_study import LIGHT, human_fit_with_delay
+    from riders.studies.humanlike import LIGHT, human_fit_with_delay
 
     res = human_fit_with_delay(0.04, (252,), LIGHT)
     (entry,) = res["identified"]
@@ -481,7 +481,7 @@ def test_a_fast_lateral_position_loop_is_identified_as_a_steer_angle_gain():
     With a slow loop (tau_y = 4 s) the reduced model at 2.19 m/s keeps the human set; with a fast
     one (1.5 s) it keeps kdelta_p in place of kphi_p.
     """
-    from riders.cli.humanlike_study import LIGHT, human_fit_with_delay
+    from riders.studies.humanlike import LIGHT, human_fit_with_delay
 
     (slow,) = human_fit_with_delay(0.0, (250,), LIGHT, tau_y=4.0)["identified"]
     (fast,) = human_fit_with_delay(0.0, (250,), LIGHT, tau_y=1.5)["identified"]

@@ -11,15 +11,15 @@ import bikegym  # noqa: F401
 from riders import paper
 from riders.base import rollout
 from riders.identification import identify
-from riders.identification.figures import (
+from riders.identification.plots import (
     decomposition_figure,
     fir_figure,
     graybox_figure,
     reduction_figure,
     validation_figure,
 )
-from riders.identification.remnant import RemnantRider, remnant_torque
 from riders.identified import IdentifiedRider
+from riders.remnant import RemnantRider, remnant_torque
 
 pytest.importorskip("matplotlib")
 

@@ -15,8 +15,8 @@ from riders.base import rollout
 from riders.controller import GAIN_NAMES, as_gains
 from riders.identification.graybox import GrayBoxProblem, SampledLoop, fit_graybox, stabilising_start
 from riders.identification.metrics import correlation_matrix, parameter_covariance
-from riders.identification.remnant import RemnantRider, remnant_torque
 from riders.identified import IdentifiedRider
+from riders.remnant import RemnantRider, remnant_torque
 
 RUN = 252
 SPEED = paper.RUN_SPEEDS[RUN]

@@ -11,8 +11,9 @@ from scipy.signal import welch
 import bikegym  # noqa: F401
 from riders import paper
 from riders.base import rollout
-from riders.identification.remnant import RemnantRider, remnant_torque
-from riders.identification.validation import (
+from riders.identified import IdentifiedRider
+from riders.remnant import RemnantRider, remnant_torque
+from riders.studies.validation import (
     TRUE_GAIN_TOLERANCE,
     ValidationCase,
     ValidationReport,
@@ -22,7 +23,6 @@ from riders.identification.validation import (
     run_case,
     validate_runs,
 )
-from riders.identified import IdentifiedRider
 
 
 def test_remnant_is_seeded_coloured_noise_of_the_given_rms():
@@ -76,7 +76,7 @@ def test_cases_and_seeds():
 def test_the_final_run_has_the_calibration_runs_pulses():
     """The remnant is calibrated on the pulses of the case's own env seed, and the identified run
     uses those same pulses (so the calibrated FIR VAF is the one the run gets)."""
-    from riders.identification.validation import simulate_experiment
+    from riders.studies.validation import simulate_experiment
 
     case = next(c for c in paper_cases() if c.name == "table3-252")
     log, info = simulate_experiment(case, seed=3, duration=20.0)

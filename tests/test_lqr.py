@@ -208,8 +208,8 @@ def test_no_hidden_import_cycles():
 
     code = (
         "import importlib, sys\n"
-        "for m in ['riders.ppo', 'riders.neuromuscular', 'riders.lqr', 'riders.evaluation', 'riders.compare',"
-        " 'riders.rl.wrappers', 'riders.rl.config', 'riders.rl.evaluation', 'riders.controller']:\n"
+        "for m in ['riders.ppo', 'riders.neuromuscular', 'riders.lqr', 'riders.evaluation', 'riders.studies.comparison',"
+        " 'riders.rl.wrappers', 'riders.rl.config', 'riders.studies.heldout', 'riders.controller']:\n"
         "    importlib.import_module(m)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

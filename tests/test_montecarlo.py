@@ -10,7 +10,9 @@ import pytest
 
 from bikegym import Bicycle
 from riders.identification.graybox import SampledLoop
-from riders.identification.montecarlo import (
+from riders.loop import closed_loop_eigenvalues
+from riders.schedule import SPEED_RANGE, default_schedule
+from riders.studies.montecarlo import (
     GAIN_SPREAD,
     MIN_DECAY,
     REDUCED,
@@ -23,8 +25,6 @@ from riders.identification.montecarlo import (
     structure_errors,
     structure_errors_table,
 )
-from riders.loop import closed_loop_eigenvalues
-from riders.schedule import SPEED_RANGE, default_schedule
 
 
 def test_draws_are_reproducible_stable_and_independent_of_n():

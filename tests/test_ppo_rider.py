@@ -248,7 +248,7 @@ def test_corrupt_model_file_is_a_clear_error(tmp_path):
 def test_importing_riders_does_not_import_torch():
     import subprocess
 
-    code = "import riders, bikegym; riders.PPORider; import riders.rl.wrappers, riders.rl.config, riders.rl.evaluation; import sys; print('torch' in sys.modules, 'stable_baselines3' in sys.modules)"
+    code = "import riders, bikegym; riders.PPORider; import riders.rl.wrappers, riders.rl.config, riders.studies.heldout; import sys; print('torch' in sys.modules, 'stable_baselines3' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
 
@@ -273,7 +273,7 @@ def test_pretrained_rider_loads_and_rides_one_episode_in_the_plain_env():
 
 
 def test_pretrained_rider_was_made_by_the_shipped_config():
-    """The committed rider's config is riders/pretrained/config.yaml, which is train/ppo.yaml."""
+    """The committed rider's config is riders/ppo/pretrained/config.yaml, which is train/ppo.yaml."""
     from pathlib import Path
 
     from riders.rl.config import config_from_dict, load_config
@@ -288,7 +288,7 @@ def test_pretrained_rider_was_made_by_the_shipped_config():
 
 @pytest.mark.parametrize("which", ["default", "humanlike"])
 def test_pretrained_rider_survives_a_few_episodes_at_every_speed(which):
-    from riders.rl.evaluation import evaluate_rider
+    from riders.studies.heldout import evaluate_rider
 
     result = evaluate_rider(PPORider.pretrained(which), episodes=4, seed=7_000_000)
     assert result.survival() == 1.0, result.summary()
@@ -298,7 +298,7 @@ def test_pretrained_rider_survives_a_few_episodes_at_every_speed(which):
 @pytest.mark.parametrize("which", ["default", "humanlike"])
 def test_pretrained_rider_meets_the_99_percent_goal_on_held_out_episodes(which):
     """The issues' acceptance test: 100 held-out 60 s episodes at each of five speeds."""
-    from riders.rl.evaluation import HELDOUT_SEED, evaluate_rider
+    from riders.studies.heldout import HELDOUT_SEED, evaluate_rider
 
     result = evaluate_rider(PPORider.pretrained(which), episodes=100, seed=HELDOUT_SEED)
     for row in result.summary():

@@ -19,7 +19,11 @@ ROOT = Path(__file__).resolve().parents[1]
 # the kind each public name is documented as (README's package table, docs/riders.md)
 RIDERS = {
     "Rider": "class",
+    "LinearRider": "class",
     "rollout": "function",
+    "EvalResult": "class",
+    "evaluate_rider": "function",
+    "evaluate_episodes": "function",
     "GAIN_NAMES": "tuple",
     "rider_state_space": "function",
     "neuromuscular_state_space": "function",

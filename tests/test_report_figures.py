@@ -9,8 +9,14 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from riders import paper  # noqa: E402
-from riders.compare import RIDER_KINDS, CompareResult, CompareSettings, compare_figure, gains_figure  # noqa: E402
 from riders.controller import GAIN_UNITS  # noqa: E402
+from riders.studies.comparison import (  # noqa: E402
+    RIDER_KINDS,
+    CompareResult,
+    CompareSettings,
+    compare_figure,
+    gains_figure,
+)
 
 RUNS = (249, 250, 184)
 GAIN_NAMES_ALL = tuple(GAIN_UNITS)
@@ -71,7 +77,7 @@ def test_fir_display_smoothing_pads_with_zeros_not_a_reflection():
 
     from scipy.signal import butter, sosfiltfilt
 
-    from riders.identification.figures import fir_figure, smoothed_fir
+    from riders.identification.plots import fir_figure, smoothed_fir
 
     dt, taps = 0.005, 768
     t = dt * np.arange(1, taps + 1)

@@ -55,7 +55,14 @@ def test_training_without_the_rl_extra_is_one_line_and_exit_2(tmp_path, missing)
     import sys
 
     code = (
-        f"import sys; sys.modules[{missing!r}] = None\n"  # makes `import NAME` fail as if not installed
+        # a finder that refuses NAME: `import NAME` fails as if it were not installed (a None in
+        # sys.modules would also fail, but trips SciPy's array-API probe of sys.modules['torch'])
+        "import sys, importlib.abc\n"
+        "class Absent(importlib.abc.MetaPathFinder):\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        f"        if name.split('.')[0] == {missing!r}:\n"
+        "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
+        "sys.meta_path.insert(0, Absent())\n"
         "from riders.cli.train_ppo import main\n"
         f"sys.exit(main(['--out', {str(tmp_path / 'run')!r}]))"
     )

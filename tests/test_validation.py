@@ -1,4 +1,4 @@
-"""bikegym.validation: one set of rules for user-given numbers, flags and bicycles."""
+"""bikegym.checks: one set of rules for user-given numbers, flags and bicycles."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from bikegym import Bicycle
-from bikegym.validation import (
+from bikegym.bicycle import as_bicycle
+from bikegym.checks import (
     NotANumberError,
-    as_bicycle,
     check_speed,
     flag,
     integer,

@@ -120,8 +120,8 @@ def make_zoo_run(tmp_path, timesteps=512):
 
 @pytest.mark.rl
 def test_an_exported_zoo_model_rides_as_the_model(tmp_path, capsys):
+    from riders.cli.export_zoo import main
     from riders.ppo import PPORider
-    from riders.rl.zoo import main
 
     run, model, wrap, hp = make_zoo_run(tmp_path)
     assert main(["export", str(run)]) == 0
@@ -145,7 +145,7 @@ def test_an_exported_zoo_model_rides_as_the_model(tmp_path, capsys):
 
 @pytest.mark.rl
 def test_export_errors_exit_2(tmp_path, capsys):
-    from riders.rl.zoo import main
+    from riders.cli.export_zoo import main
 
     assert main(["export", str(tmp_path)]) == 2
     assert "is not a zoo run folder" in capsys.readouterr().err

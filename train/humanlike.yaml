@@ -1,5 +1,5 @@
 # The human-like PPO rider (PPORider.pretrained("humanlike")): train/ppo.yaml's PPO with human
-# constraints (riders.rl.constraints; docs/ppo.md, "Human constraints" and "The human-like rider"):
+# constraints (riders.ppo.constraints; docs/ppo.md, "Human constraints" and "The human-like rider"):
 #   a gain-scheduled linear feedback (options.gain_schedule: the policy's mean is linear in what it
 #   senses, each gain a quadratic in the speed, as the paper's speed-scheduled rider) behind the
 #   neuromuscular lag G_nm, with no efference copy for the policy (options.policy_copy: false: only

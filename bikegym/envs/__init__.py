@@ -12,7 +12,7 @@ Modules: :mod:`~bikegym.envs.dynamics` (discretisation and transition),
 :mod:`~bikegym.envs.render` (frames). See ``docs/environment.md``.
 """
 
-from .config import (
+from bikegym.envs.config import (
     ENV_DEFAULTS,
     OBS_NAMES,
     OBS_UNITS,
@@ -21,11 +21,11 @@ from .config import (
     TreadmillConfig,
     max_episode_steps,
 )
-from .dynamics import PHYSICS_DT, STATE_NAMES, discrete_model, transition
-from .perturbations import Pulse, PulseDistribution, draw_schedule, pulse_force, sampled_force
-from .rewards import DEFAULT_WEIGHTS, REWARD_TERMS
-from .treadmill import TreadmillEnv
-from .vector import TreadmillVectorEnv
+from bikegym.envs.dynamics import PHYSICS_DT, STATE_NAMES, discrete_model, transition
+from bikegym.envs.perturbations import Pulse, PulseDistribution, draw_schedule, pulse_force, sampled_force
+from bikegym.envs.rewards import DEFAULT_WEIGHTS, REWARD_TERMS
+from bikegym.envs.treadmill import TreadmillEnv
+from bikegym.envs.vector import TreadmillVectorEnv
 
 __all__ = [
     "TreadmillEnv",

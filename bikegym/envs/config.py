@@ -8,7 +8,7 @@ on that (sub-)env's generator, so a sub-env and a single env seeded alike draw t
 
 Limits
 ------
-Arguments are checked before anything is built, with :mod:`bikegym.validation`'s rules (a bool
+Arguments are checked before anything is built, with :mod:`bikegym.checks`'s rules (a bool
 or a string is not a number, a flag is a bool). Beyond the obvious (positive widths, torques and
 periods; finite numbers):
 
@@ -35,12 +35,18 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..bicycle import Bicycle
-from ..validation import as_bicycle, flag, non_negative_number, number_in_range, positive_number, real_number
-from .dynamics import PHYSICS_DT
-from .perturbations import PulseDistribution, PulseTrack, validate_pulses
-from .physics import resolve_model
-from .rewards import DEFAULT_WEIGHTS, REWARD_TERMS
+from bikegym.bicycle import Bicycle, as_bicycle
+from bikegym.checks import (
+    flag,
+    non_negative_number,
+    number_in_range,
+    positive_number,
+    real_number,
+)
+from bikegym.envs.dynamics import PHYSICS_DT
+from bikegym.envs.perturbations import PulseDistribution, PulseTrack, validate_pulses
+from bikegym.envs.physics import resolve_model
+from bikegym.envs.rewards import DEFAULT_WEIGHTS, REWARD_TERMS
 
 __all__ = [
     "OBS_NAMES",

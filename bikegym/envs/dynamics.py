@@ -33,9 +33,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..bicycle import Bicycle
-from ..kinematics import AUGMENTED_STATE_NAMES, augmented_state_space, front_contact_row
-from ..linear import zoh
+from bikegym.bicycle import Bicycle
+from bikegym.kinematics import AUGMENTED_STATE_NAMES, augmented_state_space, front_contact_row
+from bikegym.linear import zoh
 
 __all__ = [
     "PHYSICS_DT",

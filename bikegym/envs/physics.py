@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..bicycle import Bicycle, BicycleParameters
+from bikegym.bicycle import Bicycle, BicycleParameters
 
 __all__ = [
     "MODELS",
@@ -76,7 +76,7 @@ def resolve_model(model: object, bicycle: object) -> tuple[Any, Any]:
         raise ValueError(f"model must be one of {MODELS}, got {model!r}")
     if model == "linear":
         return bicycle, None
-    from ..nonlinear import NonlinearBicycle
+    from bikegym.nonlinear import NonlinearBicycle
 
     if bicycle is None:
         bicycle = "schwab2013"
@@ -108,7 +108,7 @@ def check_max_roll(max_roll: float) -> None:
 
 
 def _fail(where: str, res: float, phi: float) -> None:
-    from ..nonlinear import ConstraintError
+    from bikegym.nonlinear import ConstraintError
 
     raise ConstraintError(
         f"{where}: the nonlinear bicycle left its valid range (contact-constraint residual {res!r} m, "
@@ -120,7 +120,7 @@ class _Nonlinear:
     """What the single and the batched nonlinear physics share: the bicycle, its kernels, the step."""
 
     def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None) -> None:
-        from ..nonlinear import kernels
+        from bikegym.nonlinear import kernels
 
         check_max_roll(max_roll)
         self.bicycle = bicycle

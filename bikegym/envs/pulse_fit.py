@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .perturbations import shape_values
+from bikegym.envs.perturbations import shape_values
 
 __all__ = ["MeasuredPulse", "ShapeFit", "extract_pulses", "fit_measured_shape", "pulse_statistics"]
 

@@ -11,10 +11,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from .. import __version__
-from ..logs import RunLog
-from ..validation import flag
-from .config import (
+from bikegym import __version__
+from bikegym.checks import flag
+from bikegym.envs.config import (
     ENV_DEFAULTS,
     NOISE_CHUNK,
     OBS_NAMES,
@@ -26,11 +25,12 @@ from .config import (
     noise_chunk,
     reset_pulses,
 )
-from .dynamics import ModelCache, front_contact, transition
-from .perturbations import PulseTrack
-from .physics import NonlinearSingle
-from .render import HumanViewer, render_frame
-from .rewards import beyond_linear, episode_end, reward_terms, weighted_reward
+from bikegym.envs.dynamics import ModelCache, front_contact, transition
+from bikegym.envs.perturbations import PulseTrack
+from bikegym.envs.physics import NonlinearSingle
+from bikegym.envs.render import HumanViewer, render_frame
+from bikegym.envs.rewards import beyond_linear, episode_end, reward_terms, weighted_reward
+from bikegym.logs import RunLog
 
 __all__ = ["TreadmillEnv", "check_action"]
 
@@ -211,7 +211,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     2-7.5 m/s); ``dt`` at most 1 s; ``belt_width`` at least 0.01 m and ``max_torque`` at least
     0.01 N m (the rewards divide by their squares); ``initial_noise`` at most pi/2. A bool or a
     string is not a number, and ``terminate_off_belt`` and ``record`` must be bools
-    (:mod:`bikegym.validation`).
+    (:mod:`bikegym.checks`).
 
     ## Attributes (of ``env.unwrapped``)
 

@@ -15,8 +15,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from ..validation import flag
-from .config import (
+from bikegym.checks import flag
+from bikegym.envs.config import (
     ENV_DEFAULTS,
     NOISE_CHUNK,
     OBS_NAMES,
@@ -29,11 +29,11 @@ from .config import (
     draw_episode,
     noise_chunk,
 )
-from .dynamics import BatchModel, ModelCache, front_contact, transition_batch
-from .perturbations import PulseDistribution, PulseTrack, validate_pulses
-from .physics import NonlinearBatch
-from .render import render_frame
-from .rewards import beyond_linear, episode_end, reward_terms, weighted_reward
+from bikegym.envs.dynamics import BatchModel, ModelCache, front_contact, transition_batch
+from bikegym.envs.perturbations import PulseDistribution, PulseTrack, validate_pulses
+from bikegym.envs.physics import NonlinearBatch
+from bikegym.envs.render import render_frame
+from bikegym.envs.rewards import beyond_linear, episode_end, reward_terms, weighted_reward
 
 __all__ = ["TreadmillVectorEnv"]
 

@@ -10,8 +10,8 @@
 See ``docs/nonlinear.md``.
 """
 
-from .kernels import NEWTON_ITERATIONS, STATE_NAMES, kernels, numba_available
-from .model import MAX_ROLL, MODES, ConstraintError, NonlinearBicycle, moore_parameters
+from bikegym.nonlinear.kernels import NEWTON_ITERATIONS, STATE_NAMES, kernels, numba_available
+from bikegym.nonlinear.model import MAX_ROLL, MODES, ConstraintError, NonlinearBicycle, moore_parameters
 
 __all__ = [
     "NonlinearBicycle",

@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from . import _generated as _g
-from ._generated import (
+from bikegym.nonlinear import _generated as _g
+from bikegym.nonlinear._generated import (
     accelerations_coast,
     accelerations_hold,
     constraint,

@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..bicycle import SEAT_POST_HEIGHT, SEAT_POST_X, BicycleParameters
-from . import _generated as g
-from .kernels import STATE_NAMES, kernels
+from bikegym.bicycle import SEAT_POST_HEIGHT, SEAT_POST_X, BicycleParameters
+from bikegym.nonlinear import _generated as g
+from bikegym.nonlinear.kernels import STATE_NAMES, kernels
 
 __all__ = ["NonlinearBicycle", "moore_parameters", "ConstraintError", "MODES", "MAX_ROLL"]
 
@@ -129,7 +129,7 @@ class NonlinearBicycle:
     @classmethod
     def from_name(cls, name: str) -> NonlinearBicycle:
         """``"schwab2013"`` or ``"benchmark"``; anything else raises ``ValueError``."""
-        from ..bicycle import named
+        from bikegym.bicycle import named
 
         return named(cls, name)
 

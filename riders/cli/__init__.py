@@ -11,10 +11,10 @@ Entry point (``[project.scripts]``), module and script in the repository:
 * ``bikegym-pulses``: :mod:`riders.cli.pulses`, ``eval/pulses.py``
 * ``bikegym-belt``: :mod:`riders.cli.belt`, ``eval/belt.py``
 * ``bikegym-train-ppo``: :mod:`riders.cli.train_ppo`, ``train/ppo.py``
-* ``bikegym-tune-ppo``: :mod:`riders.rl.tune`, ``train/tune.py``
-* ``bikegym-evaluate-ppo``: :mod:`riders.rl.evaluation`, ``python -m riders.rl.evaluation``
-* ``bikegym-export-zoo``: :mod:`riders.rl.zoo`, ``python -m riders.rl.zoo export``
-* ``bikegym-cache``: :mod:`riders.cli.cache`, ``python -m riders.cli.cache``
+* ``bikegym-tune-ppo``: :mod:`riders.cli.tune_ppo`, ``train/tune.py``
+* ``bikegym-evaluate-ppo``: :mod:`riders.cli.evaluate_ppo`, ``python -m riders.cli.evaluate_ppo``
+* ``bikegym-export-zoo``: :mod:`riders.cli.export_zoo`, ``python -m riders.cli.export_zoo export``
+* ``bikegym-cache``: :mod:`riders.cli.manage_cache`, ``python -m riders.cli.manage_cache``
 
 The scripts in ``eval/`` and ``train/`` are thin wrappers of these modules, so
 ``python eval/identify.py ...`` and ``bikegym-identify ...`` are the same command. Each module

@@ -1,4 +1,4 @@
-"""Compare every rider on the same seeded perturbation schedules (thin CLI over :mod:`riders.compare`).
+"""Compare every rider on the same seeded perturbation schedules (thin CLI over :mod:`riders.studies.comparison`).
 
 Examples
 --------
@@ -22,8 +22,14 @@ from collections.abc import Sequence
 
 def main(argv: Sequence[str] | None = None) -> int:
     from bikegym.threads import single_threaded_blas
-    from riders.compare import RIDER_KINDS, CompareSettings, format_table, run_comparison, write_outputs
     from riders.experiments import add_arguments, runner_from_args
+    from riders.studies.comparison import (
+        RIDER_KINDS,
+        CompareSettings,
+        format_table,
+        run_comparison,
+        write_outputs,
+    )
 
     single_threaded_blas()
 

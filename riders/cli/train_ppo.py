@@ -18,7 +18,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import add_overrides
+from riders.cli import add_overrides
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -20,7 +20,7 @@ Every run goes through the result cache (--cache, default $BIKEGYM_CACHE or ~/.c
 a run with the same case, seed, settings and code is read back, not computed again.
 --monte-carlo N draws N riders around the speed-scheduled one (gains spread log-normally by
 20 %, speeds 2-7.5 m/s, remnants for steer FIR VAFs of 50-95 %; see
-riders.identification.montecarlo) and writes the operating curve (structure-correct rate and
+riders.studies.montecarlo) and writes the operating curve (structure-correct rate and
 gain error against the FIR VAF, and the structure-correct rate by speed) to --out as
 montecarlo.md, montecarlo.png and montecarlo.json; --replot montecarlo.json --out DIR redraws
 them from the records without simulating.
@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
 
     from riders.identification import IdentificationSettings, write_json
-    from riders.identification.validation import paper_cases, validate_runs
+    from riders.studies.validation import paper_cases, validate_runs
 
     ppo = args.ppo if ("ppo" in args.cases or args.ppo) else None
     if "ppo" in args.cases and ppo is None:
@@ -178,7 +178,7 @@ def _monte_carlo(args, settings, runner) -> int:
     import time
 
     from riders.identification import write_json
-    from riders.identification.montecarlo import run_monte_carlo
+    from riders.studies.montecarlo import run_monte_carlo
 
     t0 = time.perf_counter()
     try:
@@ -213,7 +213,7 @@ def _replot(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     config = data.get("config") if isinstance(data, dict) else None
     if not isinstance(records, list) or not isinstance(config, dict) or "monte_carlo" not in config:
         parser.error(f"--replot: {args.replot} is not a montecarlo.json (no config.monte_carlo and records)")
-    from riders.identification.validation import ValidationReport
+    from riders.studies.validation import ValidationReport
 
     report = ValidationReport(records, config, float(data.get("wall_time", math.nan)))
     where = config.get("wall_time_text") or (
@@ -229,7 +229,7 @@ def _write_monte_carlo(report: Any, where: str, out_dir: str | None) -> None:
     its config) and montecarlo.png."""
     from bikegym.files import write_bytes_atomic, write_text_atomic
     from riders.identification import write_json
-    from riders.identification.montecarlo import (
+    from riders.studies.montecarlo import (
         PAPER_VAF,
         by_speed,
         by_speed_table,

@@ -27,9 +27,16 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .cache import CacheError, CacheWarning, ResultCache, code_fingerprint, default_cache_dir, roundtrip
-from .eta import CostEta, format_seconds
-from .executor import (
+from riders.experiments.cache import (
+    CacheError,
+    CacheWarning,
+    ResultCache,
+    code_fingerprint,
+    default_cache_dir,
+    roundtrip,
+)
+from riders.experiments.eta import CostEta, format_seconds
+from riders.experiments.executor import (
     EXECUTOR_HELP,
     DaskExecutor,
     Executor,

@@ -21,7 +21,7 @@ until the folder fits (:meth:`ResultCache.prune`: a scan of the folder, about 0.
 entries); reading an entry refreshes its modification time, which is what
 "recently used" means, and no entry read or written by this cache object (the current run) is
 removed, so a run whose own entries exceed the limit leaves the folder above it. ``bikegym-cache``
-(:mod:`riders.cli.cache`) shows, prunes and clears a cache folder.
+(:mod:`riders.cli.manage_cache`) shows, prunes and clears a cache folder.
 """
 
 from __future__ import annotations
@@ -41,8 +41,7 @@ from typing import Any
 import numpy as np
 
 from bikegym.files import write_text_atomic
-
-from .closure import closure_digest
+from riders.experiments.closure import closure_digest
 
 __all__ = [
     "CacheError",

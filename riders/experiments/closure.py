@@ -8,8 +8,10 @@ function's ``__module__``), it parses each source file (:mod:`ast`) and follows
 
 - ``import x.y`` and ``from x import y`` (``y`` a submodule or a name in ``x``), absolute and
   relative, at module level and inside functions, ``if`` blocks and ``try`` blocks alike (this
-  code base imports lazily a lot); every parent package of a module found (its ``__init__`` runs
-  on import);
+  code base imports optional dependencies lazily); every parent package of a module found (its
+  ``__init__`` runs on import: its source is hashed, but its own imports are followed only where
+  a module imports the package itself, so that an eager package face, which imports all of its
+  package, does not put every module of the package into every case's key);
 - string constants that name a module, as lazy tables and registries write them
   (``"riders.lqr"``, Gymnasium's ``"bikegym.envs.treadmill:TreadmillEnv"``) and, in a module
   that calls ``importlib.import_module``, names relative to its package (``"fir"`` in
@@ -21,7 +23,7 @@ followed: the key records the project version and the physics' numbers, not the 
 NumPy or SciPy (see :mod:`.cache`).
 
 Data: the non-Python files of every package in the closure that are not in a subpackage (e.g.
-``bikegym/data/riderid/run105.csv`` once ``bikegym.data`` is reached, ``riders/pretrained/*``
+``bikegym/data/riderid/run105.csv`` once ``bikegym.data`` is reached, ``riders/ppo/pretrained/*``
 for any ``riders`` case) are hashed with the source, Markdown files excepted. Files outside the
 packages that a case reads (a rider file given on the command line) belong in its ``inputs``.
 
@@ -126,12 +128,18 @@ def _imports(name: str, path: Path, is_package: bool) -> frozenset[str]:
             base = _resolve_relative(name, is_package, node.level, node.module) if node.level else node.module
             if base is None:
                 continue
-            found.add(base)
-            found.update(f"{base}.{alias.name}" for alias in node.names if alias.name != "*")
+            subs = [f"{base}.{a.name}" for a in node.names if a.name != "*"]
+            found.update(subs)
+            # the package itself only where a name is not a submodule (``from riders import paper``
+            # reaches riders.paper alone; ``from riders import rollout`` reaches the face)
+            if len(subs) < len(node.names) or any(_file_of(m) is None for m in subs):
+                found.add(base)
         elif isinstance(node, ast.Constant) and isinstance(node.value, str):
             text = node.value.split(":", 1)[0].strip()
+            # a bare package name ("riders") in a string is prose, not a reference to its face
             if text and len(text) < 200 and all(p.isidentifier() for p in text.split(".")):
-                found.add(text)
+                if "." in text:
+                    found.add(text)
                 if dynamic and package:
                     found.add(f"{package}.{text}")
     return frozenset(found)
@@ -155,23 +163,30 @@ def _expand_package(name: str, path: Path) -> list[str]:
 def _closure(roots: tuple[str, ...], extra: tuple[str, ...]) -> tuple[tuple[str, str, bool], ...]:
     allowed = set(PACKAGES) | {r.split(".")[0] for r in roots}
     seen: dict[str, tuple[Path, bool]] = {}
-    todo: list[str] = list(roots)
+    followed: set[str] = set()
+    # (module, follow its imports?): a package reached only as the parent of a module is hashed
+    # (its ``__init__`` runs on import) but what it imports is followed only where a module
+    # imports the package itself (``import riders``, ``from riders import rollout``)
+    todo: list[tuple[str, bool]] = [(r, True) for r in roots]
     for name in extra:  # explicit extra roots: a package stands for all of its modules
         found = _file_of(name)
         if found is None:
             raise ValueError(f"cannot fingerprint module {name!r}: not found")
-        todo += _expand_package(name, found[0]) if found[1] else [name]
+        todo += [(m, True) for m in (_expand_package(name, found[0]) if found[1] else [name])]
     while todo:
-        name = todo.pop()
-        if name in seen or name.split(".")[0] not in allowed:
+        name, follow = todo.pop()
+        if name.split(".")[0] not in allowed or name in followed or (name in seen and not follow):
             continue
-        found = _file_of(name)
+        found = seen.get(name) or _file_of(name)
         if found is None:  # a name in a module, not a submodule (from x import y), or not ours
             continue
-        seen[name] = found
-        parts = name.split(".")
-        todo += [".".join(parts[:i]) for i in range(1, len(parts))]  # parent packages run first
-        todo += sorted(_imports(name, *found))
+        if name not in seen:
+            seen[name] = found
+            parts = name.split(".")
+            todo += [(".".join(parts[:i]), False) for i in range(1, len(parts))]  # parents run first
+        if follow:
+            followed.add(name)
+            todo += [(m, True) for m in sorted(_imports(name, *found))]
     return tuple(sorted((n, str(p), pkg) for n, (p, pkg) in seen.items()))
 
 

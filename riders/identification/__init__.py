@@ -9,65 +9,54 @@ The six steps, each its own module and function of arrays and settings:
 5. :mod:`.reduction`, :mod:`.metrics` -- VAF, covariance and backward reduction
 6. :mod:`.delay` -- the rider's delay by profiling the fit (beyond the paper)
 
-:func:`identify` runs them all (:mod:`.pipeline`); :func:`validate_runs` checks them on simulated
-experiments with known riders (:mod:`.validation`); :mod:`.figures` draws Figs. 7, 8, 10 and 12.
-See ``docs/identification.md``. Names are imported lazily.
+:func:`identify` runs them all (:mod:`.pipeline`); :mod:`.plots` draws Figs. 7, 8, 10 and 12.
+The method builds no rider of its own: its validation on simulated riders with known gains is a
+study (:mod:`riders.studies.validation`). See ``docs/identification.md``.
 """
 
-from __future__ import annotations
+from riders.identification.delay import DelayProfile, profile_delay
+from riders.identification.filtering import lowpass_zero_phase
+from riders.identification.fir import FIRModel, FIRProjector, estimate_fir, fir_remnant, fir_simulate
+from riders.identification.graybox import GrayBoxFit, GrayBoxProblem, SampledLoop, fit_graybox
+from riders.identification.metrics import normalised_variance, parameter_covariance, vaf
+from riders.identification.pipeline import (
+    FIRResult,
+    IdentificationResult,
+    IdentificationSettings,
+    identify,
+    write_json,
+)
+from riders.identification.prepare import PreparedRun, Run, as_run, load_run, prepare, run_from_arrays
+from riders.identification.reduction import ReductionPath, ReductionStep, backward_reduction
 
-import importlib
-from typing import Any
-
-_LAZY = {
-    "identify": "pipeline",
-    "IdentificationSettings": "pipeline",
-    "IdentificationResult": "pipeline",
-    "FIRResult": "pipeline",
-    "write_json": "pipeline",
-    "Run": "prepare",
-    "PreparedRun": "prepare",
-    "load_run": "prepare",
-    "run_from_arrays": "prepare",
-    "as_run": "prepare",
-    "prepare": "prepare",
-    "FIRModel": "fir",
-    "FIRProjector": "fir",
-    "estimate_fir": "fir",
-    "fir_simulate": "fir",
-    "fir_remnant": "fir",
-    "lowpass_zero_phase": "filtering",
-    "vaf": "metrics",
-    "parameter_covariance": "metrics",
-    "normalised_variance": "metrics",
-    "SampledLoop": "graybox",
-    "GrayBoxProblem": "graybox",
-    "GrayBoxFit": "graybox",
-    "fit_graybox": "graybox",
-    "ReductionPath": "reduction",
-    "ReductionStep": "reduction",
-    "backward_reduction": "reduction",
-    "DelayProfile": "delay",
-    "profile_delay": "delay",
-    "remnant_torque": "remnant",
-    "RemnantRider": "remnant",
-    "ValidationCase": "validation",
-    "ValidationReport": "validation",
-    "paper_cases": "validation",
-    "run_case": "validation",
-    "validate_runs": "validation",
-}
-
-__all__ = sorted(_LAZY)
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _LAZY:
-        raise AttributeError(f"module 'riders.identification' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__all__ = [
+    "Run",
+    "PreparedRun",
+    "load_run",
+    "run_from_arrays",
+    "as_run",
+    "prepare",
+    "FIRModel",
+    "FIRProjector",
+    "estimate_fir",
+    "fir_simulate",
+    "fir_remnant",
+    "lowpass_zero_phase",
+    "vaf",
+    "parameter_covariance",
+    "normalised_variance",
+    "SampledLoop",
+    "GrayBoxProblem",
+    "GrayBoxFit",
+    "fit_graybox",
+    "ReductionPath",
+    "ReductionStep",
+    "backward_reduction",
+    "DelayProfile",
+    "profile_delay",
+    "identify",
+    "IdentificationSettings",
+    "IdentificationResult",
+    "FIRResult",
+    "write_json",
+]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .graybox import GrayBoxFit
+from riders.identification.graybox import GrayBoxFit
 
 __all__ = ["DelayProfile", "delay_grid", "profile_delay"]
 

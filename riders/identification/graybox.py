@@ -46,10 +46,10 @@ import scipy.fft
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from bikegym.bicycle import Bicycle
+from bikegym.bicycle import Bicycle, as_bicycle
+from bikegym.checks import check_speed, positive_number
 from bikegym.envs.dynamics import PHYSICS_DT, discrete_model
 from bikegym.linear import zoh
-from bikegym.validation import as_bicycle, check_speed, positive_number
 from riders.controller import (
     GAIN_NAMES,
     WC_DEFAULT,
@@ -58,8 +58,7 @@ from riders.controller import (
     discretize_rider,
     rider_state_space,
 )
-
-from .metrics import normalised_variance, parameter_covariance, vaf
+from riders.identification.metrics import normalised_variance, parameter_covariance, vaf
 
 __all__ = [
     "SampledLoop",

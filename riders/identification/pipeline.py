@@ -28,17 +28,23 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from bikegym.bicycle import Bicycle
-from bikegym.validation import as_bicycle, integer, non_negative_number, number_in_range
+from bikegym.bicycle import Bicycle, as_bicycle
+from bikegym.checks import integer, non_negative_number, number_in_range
 from riders.controller import GAIN_NAMES, WC_DEFAULT, ZETA_DEFAULT, delay_steps
-
-from .delay import DelayProfile, delay_grid, profile_delay
-from .filtering import PAPER_CUTOFF, PAPER_ORDER, lowpass_zero_phase
-from .fir import FIRMethod, FIRModel, FIRProjector, estimate_fir, fir_remnant, fir_simulate
-from .graybox import GrayBoxFit, GrayBoxProblem, SampledLoop, fit_graybox
-from .metrics import vaf
-from .prepare import PreparedRun, Run, as_run, check_perturbed, check_responds, prepare
-from .reduction import ReductionPath, backward_reduction
+from riders.identification.delay import DelayProfile, delay_grid, profile_delay
+from riders.identification.filtering import PAPER_CUTOFF, PAPER_ORDER, lowpass_zero_phase
+from riders.identification.fir import (
+    FIRMethod,
+    FIRModel,
+    FIRProjector,
+    estimate_fir,
+    fir_remnant,
+    fir_simulate,
+)
+from riders.identification.graybox import GrayBoxFit, GrayBoxProblem, SampledLoop, fit_graybox
+from riders.identification.metrics import vaf
+from riders.identification.prepare import PreparedRun, Run, as_run, check_perturbed, check_responds, prepare
+from riders.identification.reduction import ReductionPath, backward_reduction
 
 __all__ = ["IdentificationSettings", "FIRResult", "IdentificationResult", "identify", "write_json"]
 

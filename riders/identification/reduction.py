@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .graybox import GrayBoxFit
+from riders.identification.graybox import GrayBoxFit
 
 __all__ = ["ReductionStep", "ReductionPath", "backward_reduction"]
 

@@ -10,7 +10,7 @@ import os
 from collections.abc import Callable
 from typing import Any
 
-from .core import Context, Section, write_report
+from riders.report.core import Context, Section, write_report
 
 __all__ = ["build_report", "sections", "Context", "Section"]
 
@@ -26,14 +26,14 @@ control identification in bicycling using lateral force perturbation tests", Pro
 
 def sections() -> list[Callable[[Context], Section]]:
     """The report's section functions, in order (imported when asked for)."""
-    from .bicycle_section import bicycle_section
-    from .compare_section import compare_section
-    from .filmstrip_section import filmstrip_section
-    from .identification_section import identification_section
-    from .lqr_section import lqr_section
-    from .nonlinear_section import nonlinear_section
-    from .riders_section import riders_section
-    from .run105_section import run105_section
+    from riders.report.bicycle_section import bicycle_section
+    from riders.report.compare_section import compare_section
+    from riders.report.filmstrip_section import filmstrip_section
+    from riders.report.identification_section import identification_section
+    from riders.report.lqr_section import lqr_section
+    from riders.report.nonlinear_section import nonlinear_section
+    from riders.report.riders_section import riders_section
+    from riders.report.run105_section import run105_section
 
     return [
         bicycle_section,

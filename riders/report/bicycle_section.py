@@ -7,8 +7,7 @@ import numpy as np
 from bikegym import Bicycle, BicycleParameters, canonical_matrices
 from bikegym.literature import MEIJAARD2007, SCHWAB2013_TABLE6_MATRICES, SCHWAB2013_WEAVE_SPEED_FIG4
 from bikegym.plotting import eigenvalue_figure
-
-from .core import Context, Section, comparison_table, markdown_table
+from riders.report.core import Context, Section, comparison_table, markdown_table
 
 #: Exact run speeds of the paper's 15 runs (docs/reference.md), marked on Fig. 4.
 _RUN_SPEEDS = (2.15, 2.19, 3.19, 3.18, 3.11, 4.27, 4.25, 5.98, 6.06, 6.07, 7.32, 7.34, 7.36)

@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import paper
-from ..compare import RIDER_KINDS, RIDER_LABELS, CompareSettings, format_table, run_comparison, write_outputs
-from .core import Context, Section, markdown_table
+from riders import paper
+from riders.report.core import Context, Section, markdown_table
+from riders.studies.comparison import (
+    RIDER_KINDS,
+    RIDER_LABELS,
+    CompareSettings,
+    format_table,
+    run_comparison,
+    write_outputs,
+)
 
 
 def _slowest_mode(gains, speed: float) -> float:
     """Real part [1/s] of the slowest eigenvalue of the LQR rider's 5-state loop (Table 4's state)."""
-    from ..lqr import LQR_GAIN_ORDER, lqr_plant
+    from riders.lqr import LQR_GAIN_ORDER, lqr_plant
 
     A, B = lqr_plant(None, speed)
     k = np.array([gains.get(name, 0.0) for name in LQR_GAIN_ORDER])
@@ -152,8 +159,8 @@ def humanlike_gains_text(ctx: Context) -> tuple[str, str | None]:
     """
     import json
 
-    from ..cli.humanlike_study import figure
-    from ..ppo import PRETRAINED_DIR
+    from riders.ppo import PRETRAINED_DIR
+    from riders.studies.humanlike import figure
 
     path = PRETRAINED_DIR / "humanlike" / "identified.json"
     if not path.is_file():

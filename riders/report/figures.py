@@ -7,9 +7,9 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.polynomial import polynomial as P
 
-from ..paper import RUN_IDS, RUN_SPEEDS, TABLE3, TABLE5
-from ..schedule import default_schedule
-from .core import markdown_table
+from riders.paper import RUN_IDS, RUN_SPEEDS, TABLE3, TABLE5
+from riders.report.core import markdown_table
+from riders.schedule import default_schedule
 
 _REDUCED = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 _UNITS = {"kphi_p": "N m/rad", "kphi_d": "N m s/rad", "kdelta_i": "N m/(rad s)", "kdelta_d": "N m s/rad"}

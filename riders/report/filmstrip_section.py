@@ -8,10 +8,9 @@ import gymnasium as gym
 import numpy as np
 
 import bikegym  # noqa: F401  (registers the env)
-
-from ..identified import IdentifiedRider
-from ..paper import TABLE3
-from .core import Context, Section, markdown_table
+from riders.identified import IdentifiedRider
+from riders.paper import TABLE3
+from riders.report.core import Context, Section, markdown_table
 
 #: The run whose rider is filmed, and the pulse that knocks the bicycle.
 FILM_RUN = 252

@@ -8,19 +8,21 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import GAIN_NAMES
-from ..experiments import apply
-from ..identification.figures import (
+from riders.controller import GAIN_NAMES
+from riders.experiments import apply
+from riders.identification.fir import estimate_fir, fir_simulate
+from riders.identification.graybox import SampledLoop
+from riders.identification.pipeline import IdentificationSettings, identify
+from riders.identification.plots import (
     decomposition_figure,
     fir_figure,
     graybox_figure,
     reduction_figure,
     validation_figure,
 )
-from ..identification.fir import estimate_fir, fir_simulate
-from ..identification.graybox import SampledLoop
-from ..identification.pipeline import IdentificationSettings, identify
-from ..identification.validation import (
+from riders.paper import RUN_SPEEDS, TABLE2, TABLE3
+from riders.report.core import Context, Section, fmt, markdown_table
+from riders.studies.validation import (
     TRUE_GAIN_TOLERANCE,
     ValidationCase,
     ValidationReport,
@@ -29,8 +31,6 @@ from ..identification.validation import (
     paper_cases,
     simulate_experiment,
 )
-from ..paper import RUN_SPEEDS, TABLE2, TABLE3
-from .core import Context, Section, fmt, markdown_table
 
 #: The run of the paper's Figs. 7, 8, 10, 11, 12.
 FIGURE_RUN = 252
@@ -429,7 +429,7 @@ window, which is why its Fig. 7 shows neither end.) These end taps carry little 
 {100 * fc["share_delta"]:.1f} % on steer), and the default criterion passes the model's response
 through the same FIR fit, so both sides carry them alike. The smoothed curve is drawn with the
 series padded by zeros, the FIR's own assumption outside its lags
-(`riders.identification.figures.smoothed_fir`): the zero-phase filter's default, reflecting the
+(`riders.identification.plots.smoothed_fir`): the zero-phase filter's default, reflecting the
 series about its first tap, would draw the noisy first taps as a smooth response at lag 0.
 
 ![Fig. 8]({figs["fig08"]})

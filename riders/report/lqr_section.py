@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from bikegym import Bicycle
-
-from ..lqr import LQR_GAIN_ORDER, InverseLQRResult, gain_cost, inverse_lqr, lqr_gains
-from ..paper import RUN_IDS, TABLE3, TABLE4, TABLE5
-from .core import Context, Section, markdown_table
-from .figures import gain_schedule_figure, lqr_weights_figure
+from riders.lqr import LQR_GAIN_ORDER, InverseLQRResult, gain_cost, inverse_lqr, lqr_gains
+from riders.paper import RUN_IDS, TABLE3, TABLE4, TABLE5
+from riders.report.core import Context, Section, markdown_table
+from riders.report.figures import gain_schedule_figure, lqr_weights_figure
 
 #: Runs of the --quick report (the three of Table 2).
 QUICK_RUNS = (249, 252, 256)

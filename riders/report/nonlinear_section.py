@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from .core import Context, Section, markdown_table
+from riders.report.core import Context, Section, markdown_table
 
 #: One Table 3 run per speed group (2.2, 3.2, 4.3, 6.0, 7.3 m/s): each case costs two 90 s
 #: simulations and two identifications, so the full report takes five (docs/nonlinear.md has
@@ -17,7 +17,7 @@ GAINS = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 
 
 def _job(item: tuple[int, int, float]) -> dict[str, Any]:
-    from ..identification.mismatch import bias_case
+    from riders.studies.mismatch import bias_case
 
     run, seed, duration = item
     return bias_case(run, seed, duration)
@@ -28,7 +28,7 @@ def nonlinear_section(ctx: Context) -> Section:
     runs = QUICK_RUNS if ctx.quick else RUNS
     duration = 60.0 if ctx.quick else 90.0
     items = [(int(run), int(ctx.seed), duration) for run in runs]
-    inputs = [{"task": "riders.identification.mismatch.bias_case", "run": r, "seed": s, "duration": d}
+    inputs = [{"task": "riders.studies.mismatch.bias_case", "run": r, "seed": s, "duration": d}
               for r, s, d in items]  # fmt: skip
     results = ctx.map(_job, items, "nonlinear bias", inputs=inputs)
 

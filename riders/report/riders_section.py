@@ -6,11 +6,10 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from bikegym import Bicycle
-
-from ..controller import ZETA_DEFAULT, ZETA_PRINTED
-from ..loop import closed_loop_eigenvalues
-from ..paper import RUN_IDS, TABLE3
-from .core import Context, Section, fmt, markdown_table
+from riders.controller import ZETA_DEFAULT, ZETA_PRINTED
+from riders.loop import closed_loop_eigenvalues
+from riders.paper import RUN_IDS, TABLE3
+from riders.report.core import Context, Section, fmt, markdown_table
 
 
 def match_eigenvalues(ours: np.ndarray, printed: np.ndarray) -> tuple[np.ndarray, float]:
@@ -115,7 +114,7 @@ only **{n_stable_printed} of 15** are. This is why the package follows the origi
 
 def _schedule_part(ctx: Context) -> tuple[str, list[str], list[str]]:
     """The gain-vs-speed fit (Fig. 13 equivalent), from :mod:`riders.schedule`: body, figures, summary."""
-    from .figures import gain_schedule_figure, schedule_table
+    from riders.report.figures import gain_schedule_figure, schedule_table
 
     text, rows_summary = schedule_table()
     fig = gain_schedule_figure()

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..paper import TABLE3
-from .core import Context, Section, markdown_table
+from riders.paper import TABLE3
+from riders.report.core import Context, Section, markdown_table
 
 #: Table 3's runs of the same rider at the same speed (3.11-3.19 m/s).
 NEIGHBOURS = (184, 185, 186)
@@ -21,9 +21,8 @@ def identify_run105(progress: bool = False) -> dict[str, Any]:
     """
     from bikegym import Bicycle
     from bikegym.data import run105_path
-
-    from ..identification import identify
-    from ..loop import closed_loop_eigenvalues
+    from riders.identification import identify
+    from riders.loop import closed_loop_eigenvalues
 
     result = identify(run105_path(), progress=progress)
     reduced = result.reduced
@@ -48,8 +47,7 @@ def _job(_: Any) -> dict[str, Any]:
 def _cached_identification(ctx: Context) -> dict[str, Any]:
     """:func:`identify_run105` through the report's runner: cached under the data file's hash."""
     from bikegym.data import run105_path
-
-    from ..experiments.cache import file_digest
+    from riders.experiments.cache import file_digest
 
     inputs = [{"task": "riders.report.run105_section.identify_run105", "data": file_digest(run105_path())}]
     (r,) = ctx.map(_job, [None], "run 105", inputs=inputs)

@@ -8,7 +8,7 @@ need Stable-Baselines3 and torch, the ``[rl]`` extra; importing this package doe
   neuromuscular lag, LQR-cost reward;
 * :mod:`riders.rl.adapter` -- an SB3 ``VecEnv`` over the batched Gymnasium vector env;
 * :mod:`riders.rl.export` -- an SB3 model and its ``VecNormalize`` statistics to a NumPy rider file;
-* :mod:`riders.rl.evaluation` -- the held-out evaluation command (the evaluator is :mod:`riders.evaluation`);
+* :mod:`riders.studies.heldout` -- the held-out evaluation command (the evaluator is :mod:`riders.evaluation`);
 * :mod:`riders.rl.training` -- the training run (run folder, callbacks, resume).
 
 The neuromuscular lag that the learned riders may ride behind is :mod:`riders.neuromuscular`

@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium.vector import VectorEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from .wrappers import require_same_step
+from riders.rl.wrappers import require_same_step
 
 __all__ = ["SB3VecEnvAdapter"]
 

@@ -34,12 +34,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from bikegym.files import write_text_atomic
+from riders.base import OBS_DIM
 from riders.evaluation import HELDOUT_SPEEDS
-
-from .constraints import MAX_GAIN_SCHEDULE, OBS_NAMES, delay_steps
+from riders.ppo.constraints import MAX_GAIN_SCHEDULE, OBS_NAMES, delay_steps
 
 __all__ = [
     "ACTIVATIONS",
@@ -645,3 +646,34 @@ def save_config(config: TrainConfig, path: str | os.PathLike) -> None:
     """Write ``config`` as YAML keyed by its env id, atomically (temp file + ``os.replace``)."""
     text = yaml.safe_dump({config.env_id: config_to_dict(config)}, sort_keys=False)
     write_text_atomic(path, text)
+
+
+def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets and scales of the policy inputs for ``normalize.obs_scale``.
+
+    The observation's come from the config; an observed lag state ``[m1, m2]`` is scaled by
+    ``normalize.lag_scale``, by default ten times the torque of a unit action and its rate at the
+    cut-off, ``10 [torque_scale, torque_scale wc]``: small inputs at first, because a policy that
+    reacts strongly to its own lag state from the start chatters (its command alternates sign
+    each step); with the unit scales it had not learned to ride after 1.8 M steps.
+    """
+    nrm, opt = config.normalize, config.options
+    offset = list(nrm.obs_offset or [0.0] * 8)
+    assert nrm.obs_scale is not None  # fixed scales: called only without running statistics
+    scale = list(nrm.obs_scale)
+    if opt.neuromuscular and opt.observe_lag:
+        offset += [0.0, 0.0]
+        default = [10.0 * opt.torque_scale, 10.0 * opt.torque_scale * opt.wc]
+        scale += list(nrm.lag_scale) if nrm.lag_scale is not None else default
+    nd = delay_steps(opt.delay, config.env.dt)
+    if nd and opt.observe_delay:
+        offset += [0.0] * nd
+        scale += [nrm.delay_scale if nrm.delay_scale is not None else 10.0 * opt.torque_scale] * nd
+    return np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
+
+
+def policy_input_dim(config: TrainConfig) -> int:
+    """Width of the policy input: 8 observations, 2 observed lag states, the observed pending commands."""
+    opt = config.options
+    nd = delay_steps(opt.delay, config.env.dt)
+    return OBS_DIM + (2 if opt.neuromuscular and opt.observe_lag else 0) + (nd if opt.observe_delay else 0)

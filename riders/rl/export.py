@@ -20,12 +20,12 @@ from typing import Any, cast
 import numpy as np
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
 from riders.ppo import RIDER_FILE, save_rider_file
-
-from .config import TrainConfig, config_to_dict
-from .constraints import constraints_of
+from riders.ppo.constraints import constraints_of
+from riders.rl.config import TrainConfig, config_to_dict, fixed_obs_scales, policy_input_dim
 
 __all__ = ["MODEL_FILE", "VECNORM_FILE", "policy_arrays", "rider_meta", "export_rider", "export_run"]
 
@@ -113,7 +113,6 @@ def export_rider(
     The observation statistics are the running ones of ``vecnormalize`` (``normalize.obs``),
     the fixed ``normalize.obs_scale``, or the identity (mean 0, variance ``1 - epsilon``).
     """
-    from .training import obs_statistics
 
     activation, arrays = policy_arrays(model)
     arrays.update(obs_statistics(vecnormalize, config))
@@ -133,8 +132,8 @@ def export_run(
     unpickled, which runs any code a crafted file holds; an :class:`~riders.rl.trust.UnpicklingWarning`
     says so each time. A rider from elsewhere should come as its ``rider.npz``.
     """
-    from .config import load_config
-    from .trust import warn_unpickling
+    from riders.rl.config import load_config
+    from riders.rl.trust import warn_unpickling
 
     run = Path(run)
     model_path = Path(model_file) if model_file else run / MODEL_FILE
@@ -152,3 +151,19 @@ def export_run(
         with open(stats_path, "rb") as f:
             stats = pickle.load(f)
     return export_rider(model, stats, config, run / RIDER_FILE)
+
+
+def obs_statistics(env: VecNormalize | None, config: TrainConfig) -> dict[str, np.ndarray]:
+    """``obs_mean`` and ``obs_var`` of the rider file: running, fixed, or the identity."""
+    nrm = config.normalize
+    if nrm.obs and env is not None and env.norm_obs:
+        assert isinstance(env.obs_rms, RunningMeanStd)  # a Box observation space, not a dict
+        return {
+            "obs_mean": np.asarray(env.obs_rms.mean, dtype=np.float64).copy(),
+            "obs_var": np.asarray(env.obs_rms.var, dtype=np.float64).copy(),
+        }
+    if nrm.obs_scale is not None:
+        offset, scale = fixed_obs_scales(config)
+        return {"obs_mean": offset, "obs_var": scale**2 - nrm.epsilon}
+    dim = policy_input_dim(config)
+    return {"obs_mean": np.zeros(dim), "obs_var": np.full(dim, 1.0 - nrm.epsilon)}

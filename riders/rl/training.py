@@ -47,7 +47,6 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -55,21 +54,22 @@ from bikegym.envs.vector import TreadmillVectorEnv
 from bikegym.files import atomic_path, write_text_atomic
 from bikegym.progress import progress_bar
 from riders.base import OBS_DIM
-from riders.ppo import RIDER_FILE, PPORider
-
-from .adapter import SB3VecEnvAdapter
-from .config import (
+from riders.evaluation import evaluate_rider
+from riders.ppo import FORMAT, FORMAT_VERSION, RIDER_FILE, PPORider
+from riders.ppo.constraints import delay_steps, is_identity, sensing_arrays
+from riders.rl.adapter import SB3VecEnvAdapter
+from riders.rl.config import (
     ConfigError,
     TrainConfig,
     config_from_dict,
     config_to_dict,
+    fixed_obs_scales,
     load_config,
+    policy_input_dim,
     save_config,
 )
-from .constraints import delay_steps, is_identity, sensing_arrays
-from .evaluation import evaluate_rider
-from .export import MODEL_FILE, VECNORM_FILE, export_rider, policy_arrays, rider_meta
-from .wrappers import (
+from riders.rl.export import MODEL_FILE, VECNORM_FILE, export_rider, obs_statistics, policy_arrays, rider_meta
+from riders.rl.wrappers import (
     DelayWrapper,
     FixedObsNormalization,
     LQRCostReward,
@@ -145,37 +145,6 @@ def make_vector_env(config: TrainConfig, num_envs: int | None = None):
     if opt.gain_schedule is not None:
         env = ScheduleFeatures(env, opt.gain_schedule)
     return ScaledAction(env, opt.torque_scale)
-
-
-def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets and scales of the policy inputs for ``normalize.obs_scale``.
-
-    The observation's come from the config; an observed lag state ``[m1, m2]`` is scaled by
-    ``normalize.lag_scale``, by default ten times the torque of a unit action and its rate at the
-    cut-off, ``10 [torque_scale, torque_scale wc]``: small inputs at first, because a policy that
-    reacts strongly to its own lag state from the start chatters (its command alternates sign
-    each step); with the unit scales it had not learned to ride after 1.8 M steps.
-    """
-    nrm, opt = config.normalize, config.options
-    offset = list(nrm.obs_offset or [0.0] * 8)
-    assert nrm.obs_scale is not None  # fixed scales: called only without running statistics
-    scale = list(nrm.obs_scale)
-    if opt.neuromuscular and opt.observe_lag:
-        offset += [0.0, 0.0]
-        default = [10.0 * opt.torque_scale, 10.0 * opt.torque_scale * opt.wc]
-        scale += list(nrm.lag_scale) if nrm.lag_scale is not None else default
-    nd = delay_steps(opt.delay, config.env.dt)
-    if nd and opt.observe_delay:
-        offset += [0.0] * nd
-        scale += [nrm.delay_scale if nrm.delay_scale is not None else 10.0 * opt.torque_scale] * nd
-    return np.asarray(offset, dtype=np.float64), np.asarray(scale, dtype=np.float64)
-
-
-def policy_input_dim(config: TrainConfig) -> int:
-    """Width of the policy input: 8 observations, 2 observed lag states, the observed pending commands."""
-    opt = config.options
-    nd = delay_steps(opt.delay, config.env.dt)
-    return OBS_DIM + (2 if opt.neuromuscular and opt.observe_lag else 0) + (nd if opt.observe_delay else 0)
 
 
 def make_training_env(config: TrainConfig, monitor_file: str | os.PathLike | None = None) -> VecNormalize:
@@ -271,28 +240,12 @@ def make_model(config: TrainConfig, env: VecNormalize) -> PPO:
     )
 
 
-def obs_statistics(env: VecNormalize | None, config: TrainConfig) -> dict[str, np.ndarray]:
-    """``obs_mean`` and ``obs_var`` of the rider file: running, fixed, or the identity."""
-    nrm = config.normalize
-    if nrm.obs and env is not None and env.norm_obs:
-        assert isinstance(env.obs_rms, RunningMeanStd)  # a Box observation space, not a dict
-        return {
-            "obs_mean": np.asarray(env.obs_rms.mean, dtype=np.float64).copy(),
-            "obs_var": np.asarray(env.obs_rms.var, dtype=np.float64).copy(),
-        }
-    if nrm.obs_scale is not None:
-        offset, scale = fixed_obs_scales(config)
-        return {"obs_mean": offset, "obs_var": scale**2 - nrm.epsilon}
-    dim = policy_input_dim(config)
-    return {"obs_mean": np.zeros(dim), "obs_var": np.full(dim, 1.0 - nrm.epsilon)}
-
-
 def current_rider(model: PPO, env: VecNormalize, config: TrainConfig) -> PPORider:
     """The rider of the model's current policy and statistics (in memory, no file)."""
     activation, arrays = policy_arrays(model)
     arrays.update(obs_statistics(env, config))
     meta = rider_meta(config, model.num_timesteps, activation, sum(1 for k in arrays if k.startswith("w")))
-    meta.update({"format": "bikegym-ppo-rider", "version": 1})
+    meta.update({"format": FORMAT, "version": FORMAT_VERSION})
     return PPORider(meta, arrays, name=f"PPO@{model.num_timesteps}")
 
 
@@ -567,7 +520,7 @@ def train(
                 f"{str(out)!r} already holds a run; pass resume=True (--resume) or choose another folder"
             )
         if overrides:
-            from .config import apply_overrides
+            from riders.rl.config import apply_overrides
 
             config = config_from_dict(apply_overrides(config_to_dict(config), overrides), config.env_id)
     assert config is not None
@@ -581,7 +534,7 @@ def train(
     monitor = out / (f"monitor_resumed_at_{saved_steps}.csv" if resume else "monitor.csv")
     env = make_training_env(config, monitor_file=monitor)
     if resume:
-        from .trust import warn_unpickling
+        from riders.rl.trust import warn_unpickling
 
         warn_unpickling(out, [MODEL_FILE, VECNORM_FILE], stacklevel=2)  # trusted run folders only
         stats = VecNormalize.load(str(out / VECNORM_FILE), env.venv)

@@ -10,7 +10,7 @@ reset at that moment for exactly the sub-envs that ended.
 The training stack built by :func:`riders.rl.training.make_training_env`, from the env outwards:
 
 0. :class:`SensedObservation` (options ``sensed``, ``coarse``): the observation limited to what
-   the rider senses (unsensed components 0, coarse ones rounded; :func:`riders.rl.constraints.sense`).
+   the rider senses (unsensed components 0, coarse ones rounded; :func:`riders.ppo.constraints.sense`).
 1. :class:`NeuromuscularLagWrapper` (option ``neuromuscular``): the action is the rider's
    command [N m]; the handlebar gets ``G_nm`` of it (:mod:`riders.neuromuscular`).
 2. :class:`DelayWrapper` (option ``delay``): the command of step ``k`` reaches the lag (or the
@@ -42,11 +42,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from riders.lqr import TABLE4_GROUPS, table4_run_weights, table4_speed_weights  # noqa: F401 (re-exported)
 from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT, NeuromuscularLag
-
-from .constraints import schedule_features, sense, sensing_arrays
+from riders.ppo.constraints import schedule_features, sense, sensing_arrays
 
 if TYPE_CHECKING:
-    from .config import LQRCostSection
+    from riders.rl.config import LQRCostSection
 
 __all__ = [
     "ScaledAction",
@@ -230,7 +229,7 @@ class FixedObsNormalization(_ObservationMap):
 class ScheduleFeatures(_ObservationMap):
     """The normalised inputs times powers of the normalised speed (option ``gain_schedule``).
 
-    :func:`riders.rl.constraints.schedule_features` of each observation: with a policy whose
+    :func:`riders.ppo.constraints.schedule_features` of each observation: with a policy whose
     mean is one linear layer on them (``net_arch`` ``pi: []``) the policy is a linear feedback
     with gains polynomial in the speed. Placed after :class:`FixedObsNormalization`.
 
@@ -261,7 +260,7 @@ class ScheduleFeatures(_ObservationMap):
 
 
 class SensedObservation(_ObservationMap):
-    """The observation limited to what the rider senses (:func:`riders.rl.constraints.sense`).
+    """The observation limited to what the rider senses (:func:`riders.ppo.constraints.sense`).
 
     Components not in ``sensed`` read 0; components in ``coarse`` are rounded to their resolution
     (``q round(x / q)``). Applied after the env's sensor noise, to ``info["final_obs"]`` alike.
@@ -271,7 +270,7 @@ class SensedObservation(_ObservationMap):
     ----------
     env : VectorEnv
     sensed : sequence of str, optional
-        observation names (:data:`riders.rl.constraints.OBS_NAMES`); None: all
+        observation names (:data:`riders.ppo.constraints.OBS_NAMES`); None: all
     coarse : mapping, optional
         name -> resolution [obs units]
     """

@@ -4,8 +4,8 @@
 
     python -m rl_zoo3.train --algo ppo --env bikegym/Treadmill-v0 --gym-packages bikegym \\
         -conf train/zoo/ppo.yml
-    python -m riders.rl.zoo export logs/ppo/bikegym-Treadmill-v0_1     # -> .../rider.npz
-    python -m riders.rl.evaluation --rider logs/ppo/bikegym-Treadmill-v0_1/rider.npz
+    python -m riders.cli.export_zoo export logs/ppo/bikegym-Treadmill-v0_1     # -> .../rider.npz
+    python -m riders.cli.evaluate_ppo --rider logs/ppo/bikegym-Treadmill-v0_1/rider.npz
 
 A zoo run folder holds the final model ``<env>.zip`` (``bikegym-Treadmill-v0.zip``), the best
 model of zoo's evaluation ``best_model.zip`` and ``<env>/config.yml``, the hyperparameters the
@@ -23,20 +23,18 @@ is refused with the reason.
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
 import os
 import re
-import sys
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from .config import ENV_ID, ConfigError, TrainConfig, config_from_dict
+from riders.rl.config import ENV_ID, ConfigError, TrainConfig, config_from_dict
 
 __all__ = [
     "ZOO_WRAPPERS",
@@ -45,7 +43,6 @@ __all__ = [
     "zoo_config",
     "zoo_policy_arrays",
     "export_zoo_run",
-    "main",
 ]
 
 _OBS = "riders.rl.wrappers.FixedObsNormalizationEnv"
@@ -263,9 +260,7 @@ def export_zoo_run(
         the rider file
     """
     from riders.ppo import RIDER_FILE, save_rider_file
-
-    from .export import rider_meta
-    from .training import obs_statistics
+    from riders.rl.export import obs_statistics, rider_meta
 
     run = Path(run)
     config_file, final = _run_files(run, env_id)
@@ -288,32 +283,3 @@ def export_zoo_run(
     n_layers = sum(1 for k in arrays if k.startswith("w"))
     meta = rider_meta(config, steps, activation, n_layers, zoo={"run": str(run), "model": str(model_path)})
     return save_rider_file(Path(out) if out is not None else run / RIDER_FILE, meta, arrays)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m riders.rl.zoo export RUN``: the rider file of a zoo run."""
-    parser = argparse.ArgumentParser(
-        prog="python -m riders.rl.zoo", description="Riders from rl-baselines3-zoo runs (module docstring)."
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
-    ex = sub.add_parser("export", help="write the rider file of a zoo run folder's model")
-    ex.add_argument("run", help="zoo run folder, e.g. logs/ppo/bikegym-Treadmill-v0_1")
-    ex.add_argument(
-        "--model",
-        default="final",
-        help="'final' (<env>.zip, default), 'best' (best_model.zip) or a model zip",
-    )
-    ex.add_argument("--out", default=None, help="rider file to write (default RUN/rider.npz)")
-    ex.add_argument("--env-id", default=ENV_ID, help=f"the env the run trained on (default: {ENV_ID})")
-    args = parser.parse_args(argv)
-    try:
-        path = export_zoo_run(args.run, args.model, args.out, args.env_id)
-    except (ConfigError, FileNotFoundError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(f"rider: {path} (evaluate: python -m riders.rl.evaluation --rider {path})")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -3,7 +3,7 @@
 #       -conf train/zoo/ppo.yml --num-threads 1
 # (one BLAS and one torch thread: a multi-threaded OpenBLAS makes the env's resets ~20x slower on a small CPU)
 # Plain YAML: nothing here is eval'd by zoo (policy_kwargs and normalize are mappings, not strings).
-# The rider of a zoo run: python -m riders.rl.zoo export logs/ppo/bikegym-Treadmill-v0_1 (docs/ppo.md).
+# The rider of a zoo run: python -m riders.cli.export_zoo export logs/ppo/bikegym-Treadmill-v0_1 (docs/ppo.md).
 bikegym/Treadmill-v0:
   n_envs: 64                       # zoo's DummyVecEnv of 64 single TreadmillEnv
   n_timesteps: !!float 2e6

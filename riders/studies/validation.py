@@ -33,10 +33,10 @@ from typing import Any
 import numpy as np
 
 from riders.controller import GAIN_NAMES, as_gains
-
-from .metrics import vaf
-from .pipeline import IdentificationSettings, identify
-from .remnant import REMNANT_CUTOFF, REMNANT_ORDER, RemnantRider, remnant_torque
+from riders.identification.metrics import vaf
+from riders.identification.pipeline import IdentificationSettings, identify
+from riders.ppo import PRETRAINED_DIR, RIDER_FILE
+from riders.remnant import REMNANT_CUTOFF, REMNANT_ORDER, RemnantRider, remnant_torque
 
 __all__ = [
     "ValidationCase",
@@ -396,7 +396,7 @@ def run_case(
             ),
         )
         if case.kind != "lqr":
-            from .graybox import SampledLoop
+            from riders.identification.graybox import SampledLoop
 
             loop = SampledLoop(result.bicycle, case.speed, result.prepared.dt, settings.wc, settings.zeta)
             nd = int(round(case.delay / result.prepared.dt))
@@ -424,7 +424,7 @@ def case_inputs(
     A PPO case adds the SHA-256 of its rider file (of the shipped rider for ``"pretrained"``).
     """
     inputs: dict[str, Any] = {
-        "task": "riders.identification.validation.run_case",
+        "task": "riders.studies.validation.run_case",
         "case": {**asdict(case), "gains": dict(case.gains) if case.gains is not None else None},
         "seed": int(seed),
         "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in dict(settings).items()},
@@ -443,7 +443,7 @@ def _rider_digest(path: str | None) -> str:
     from riders.experiments.cache import file_digest
 
     if path == "pretrained":
-        return file_digest(Path(__file__).resolve().parents[1] / "pretrained" / "rider.npz")
+        return file_digest(PRETRAINED_DIR / RIDER_FILE)
     p = Path(str(path))
     if p.is_dir():
         files = sorted(p.rglob("*.npz"))

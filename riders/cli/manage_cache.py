@@ -1,4 +1,4 @@
-"""Look at and clean a result cache folder (``bikegym-cache``, ``python -m riders.cli.cache``).
+"""Look at and clean a result cache folder (``bikegym-cache``, ``python -m riders.cli.manage_cache``).
 
 examples:
 

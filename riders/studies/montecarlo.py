@@ -2,7 +2,7 @@
 
 :func:`monte_carlo_cases` draws ``n`` simulated riders around the speed-scheduled rider
 (:mod:`riders.schedule`), and :func:`run_monte_carlo` simulates and identifies each one like the
-validation (:func:`riders.identification.validation.run_case`: the env's random pulses, a
+validation (:func:`riders.studies.validation.run_case`: the env's random pulses, a
 remnant calibrated to a steer FIR VAF, the paper's identification) through the executor and the
 result cache of :mod:`riders.experiments`.
 
@@ -36,8 +36,7 @@ from typing import Any
 import numpy as np
 
 from riders.controller import GAIN_NAMES
-
-from .validation import (
+from riders.studies.validation import (
     ValidationCase,
     ValidationReport,
     _worker,
@@ -105,9 +104,8 @@ def _stable(gains: Mapping[str, float], speed: float) -> bool:
     (200 Hz, the rider discretised by itself: a rider just stable in continuous time can be
     unstable sampled)."""
     from bikegym import Bicycle
+    from riders.identification.graybox import SampledLoop
     from riders.loop import closed_loop_eigenvalues
-
-    from .graybox import SampledLoop
 
     if not closed_loop_eigenvalues(None, gains, speed)[0].real < -MIN_DECAY:
         return False
@@ -151,8 +149,7 @@ def run_monte_carlo(
     import time
 
     from riders.experiments import Runner
-
-    from .pipeline import IdentificationSettings
+    from riders.identification.pipeline import IdentificationSettings
 
     settings = settings or IdentificationSettings()
     draws = monte_carlo_cases(n, seed, spread)
@@ -341,7 +338,7 @@ def operating_curve_figure(
     records: Sequence[Mapping[str, Any]], curve: Sequence[Mapping[str, Any]] | None = None
 ):
     """Structure-correct rate and gain errors against the steer FIR VAF, the paper's range shaded."""
-    from .figures import _figure
+    from riders.identification.plots import _figure
 
     curve = operating_curve(records) if curve is None else curve
     recs = _ok(records)

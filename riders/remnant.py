@@ -9,7 +9,7 @@ at the rider's neural command), scaled to a given RMS. :class:`RemnantRider` add
 sequence to any rider's output, step by step.
 
 The level that gives FIR VAFs like the paper's (60-80 % on steer) is set by the validation
-harness (:func:`riders.identification.validation.calibrate_remnant`).
+harness (:func:`riders.studies.validation.calibrate_remnant`).
 """
 
 from __future__ import annotations

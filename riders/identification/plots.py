@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .filtering import lowpass_zero_phase
+from riders.identification.filtering import lowpass_zero_phase
 
 __all__ = [
     "fir_figure",
@@ -236,7 +236,7 @@ def validation_figure(
 ):
     """Identified (reduced model) against true gains, one panel per gain, over validation records.
 
-    ``records`` is a :class:`~riders.identification.validation.ValidationReport` or its
+    ``records`` is a :class:`~riders.studies.validation.ValidationReport` or its
     ``records``; only records with true gains of the model's form are drawn (removed gains at 0).
     """
     recs = getattr(records, "records", records)

@@ -19,7 +19,7 @@ Rules
 * A flag is a bool (``True``, ``False``, ``numpy.bool_``); ``"no"``, ``0`` or ``1`` are not
   flags (:func:`flag`).
 * A bicycle argument is a :class:`~bikegym.bicycle.Bicycle`, a name (``"schwab2013"``,
-  ``"benchmark"``) or ``None`` for the paper's bicycle (:func:`as_bicycle`).
+  ``"benchmark"``) or ``None`` for the paper's bicycle (:func:`bikegym.bicycle.as_bicycle`).
 """
 
 from __future__ import annotations
@@ -28,8 +28,6 @@ import math
 import numbers
 
 import numpy as np
-
-from .bicycle import Bicycle
 
 __all__ = [
     "NotANumberError",
@@ -40,7 +38,6 @@ __all__ = [
     "integer",
     "flag",
     "check_speed",
-    "as_bicycle",
 ]
 
 
@@ -160,26 +157,3 @@ def flag(value: object, name: str) -> bool:
 def check_speed(speed: object, name: str = "speed") -> float:
     """A forward speed [m/s] as a positive finite float, else an error naming ``name``."""
     return positive_number(speed, name, "m/s")
-
-
-def as_bicycle(bicycle: object, name: str = "bicycle") -> Bicycle:
-    """A :class:`~bikegym.bicycle.Bicycle` from itself, a name (``"schwab2013"``,
-    ``"benchmark"``) or ``None`` (the paper's bicycle, :meth:`Bicycle.schwab2013`).
-
-    Raises
-    ------
-    TypeError
-        for anything else
-    ValueError
-        for an unknown name (from :meth:`Bicycle.from_name`)
-    """
-    if bicycle is None:
-        return Bicycle.schwab2013()
-    if isinstance(bicycle, str):
-        return Bicycle.from_name(bicycle)
-    if not isinstance(bicycle, Bicycle):
-        raise TypeError(
-            f"{name} must be a bikegym.Bicycle, a bicycle name ('schwab2013', 'benchmark') or None, "
-            f"got {type(bicycle).__name__}"
-        )
-    return bicycle

@@ -27,7 +27,7 @@ At each control step the rider (exactly what the training env did around the pol
 2. runs the MLP: ``a = W_out act(... act(W_0 o + b_0) ...) + b_out`` (the Gaussian's mean;
    ``deterministic=False`` adds ``exp(log_std) * N(0, 1)`` from the rider's seeded generator);
    a gain-scheduled linear rider (constraint ``gain_schedule = d``) has one layer on
-   :func:`riders.rl.constraints.schedule_features` of ``o`` instead: ``a = W_0 [o, s o, ..., s^d o] + b_0``,
+   :func:`riders.ppo.constraints.schedule_features` of ``o`` instead: ``a = W_0 [o, s o, ..., s^d o] + b_0``,
    ``s`` the normalised speed;
 3. clips ``a`` to ``[-1, 1]`` and scales it to the command ``u = torque_scale * a`` [N m];
 4. with the neuromuscular lag (``neuromuscular`` in ``meta``), passes ``u`` through
@@ -60,10 +60,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.files import atomic_path, pop_json_entry, read_npz
-
-from .base import OBS_DIM, Rider, needs_fresh_rows
-from .neuromuscular import NeuromuscularLag
-from .rl.constraints import (
+from riders.base import OBS_DIM, Rider, needs_fresh_rows
+from riders.neuromuscular import NeuromuscularLag
+from riders.ppo.constraints import (
     MAX_GAIN_SCHEDULE,
     check_constraints,
     delay_steps,
@@ -302,7 +301,7 @@ def _config_dict(config: Any) -> tuple[dict[str, Any], str]:
     """A training config as a plain dict, and how to name it in messages."""
     import dataclasses
 
-    from .rl.config import config_to_dict, load_config
+    from riders.rl.config import config_to_dict, load_config
 
     if dataclasses.is_dataclass(type(config)):  # a TrainConfig
         return config_to_dict(config), "the given config"
@@ -424,7 +423,7 @@ class PPORider(Rider):
             if the folder has no rider file or the file does not exist.
         config : TrainConfig, mapping or path-like, optional
             a training config (a YAML file keyed by env id, a ``TrainConfig`` or its plain dict)
-            whose human constraints the rider file must have (:mod:`riders.rl.constraints`)
+            whose human constraints the rider file must have (:mod:`riders.ppo.constraints`)
         ValueError
             if the file is corrupt or inconsistent, its constraints differ from ``config``'s, or
             ``dt`` does not divide the training period.
@@ -457,14 +456,14 @@ class PPORider(Rider):
 
     @classmethod
     def pretrained(cls, which: str = "default", dt: float | None = None, seed: int | None = None) -> PPORider:
-        """A pre-trained rider committed under ``riders/pretrained/`` (see ``docs/ppo.md``).
+        """A pre-trained rider committed under ``riders/ppo/pretrained/`` (see ``docs/ppo.md``).
 
         Parameters
         ----------
         which : str
-            ``"default"``: the shipped PPO rider (``riders/pretrained/rider.npz``);
+            ``"default"``: the shipped PPO rider (``riders/ppo/pretrained/rider.npz``);
             ``"humanlike"``: the rider trained under human constraints by ``train/humanlike.yaml``
-            (``riders/pretrained/humanlike/``), checked against the config shipped beside it
+            (``riders/ppo/pretrained/humanlike/``), checked against the config shipped beside it
         dt, seed :
             as :meth:`load`
         """
@@ -614,7 +613,7 @@ class PPORider(Rider):
     def policy_inputs(self, obs: ArrayLike) -> NDArray[np.float64]:
         """The policy's raw inputs for observations (n, 8) in the rider's current state.
 
-        The observation as sensed (:func:`riders.rl.constraints.sense`), then the lag state (with
+        The observation as sensed (:func:`riders.ppo.constraints.sense`), then the lag state (with
         ``observe_lag``), then the pending commands at the training period, oldest first (with
         ``observe_delay``): what the training env's wrappers fed the policy.
         """

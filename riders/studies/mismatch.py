@@ -2,7 +2,7 @@
 
 :func:`bias_case` simulates the paper's validation experiment for one Table 3 rider (the env's
 default random pulses, the rider plus a coloured remnant calibrated to a steer FIR VAF of
-``target_fir_vaf``, :mod:`riders.identification.validation`) twice, on the linear and on the
+``target_fir_vaf``, :mod:`riders.studies.validation`) twice, on the linear and on the
 nonlinear model of the Table 6 parameters, with the same pulses and the same remnant, and
 identifies both logs with the linear model of those parameters, fitting the true rider's
 structure (``free`` = its non-zero gains). The nonlinear log's errors minus the linear log's are
@@ -39,7 +39,7 @@ def bias_case(
     run_id : int
         a Table 3 run
     seed : int
-        the validation seed (:func:`riders.identification.validation.case_seeds`)
+        the validation seed (:func:`riders.studies.validation.case_seeds`)
     duration : float
         length of each simulated run [s]
     target_fir_vaf : float
@@ -61,8 +61,7 @@ def bias_case(
     from riders import paper
     from riders.base import rollout
     from riders.controller import GAIN_NAMES
-
-    from . import validation as val
+    from riders.studies import validation as val
 
     case = val.ValidationCase(f"table3-{run_id}", "table3", paper.RUN_SPEEDS[run_id], run_id)
     table6 = Bicycle.from_parameters(BicycleParameters.schwab2013(), name="table6")

@@ -52,11 +52,10 @@ from typing import Any
 import numpy as np
 
 from bikegym.files import write_bytes_atomic
-
-from . import paper
-from .controller import GAIN_NAMES, GAIN_UNITS
-from .evaluation import evaluate_rider
-from .lqr import table4_run_weights
+from riders import paper
+from riders.controller import GAIN_NAMES, GAIN_UNITS
+from riders.evaluation import evaluate_rider
+from riders.lqr import table4_run_weights
 
 __all__ = [
     "RIDER_KINDS",
@@ -187,7 +186,7 @@ class CompareResult:
 
 
 def _ppo_rider(source: str, dt: float):
-    from .ppo import PPORider
+    from riders.ppo import PPORider
 
     rider = PPORider.pretrained(dt=dt) if source == "pretrained" else PPORider.load(source, dt=dt)
     rider.name = "PPO"
@@ -203,7 +202,7 @@ def _inverse_summary(res: Any) -> dict[str, Any]:
 
 
 def _inverse_lqr_gains(run: int, starts: int) -> dict[str, Any]:
-    from .lqr import inverse_lqr
+    from riders.lqr import inverse_lqr
 
     v = paper.RUN_SPEEDS[run]
     return _inverse_summary(inverse_lqr(None, v, paper.table3_gains(run), n_starts=starts))
@@ -218,10 +217,10 @@ def make_rider(
     inverse: Mapping[int, Mapping[str, Any]] | None = None,
 ):
     """The rider of ``kind`` for a batch of ``len(runs) * episodes`` rows (run-major order)."""
-    from .base import LinearRider
-    from .identified import IdentifiedRider
-    from .lqr import LQRRider
-    from .schedule import ScheduledRider
+    from riders.base import LinearRider
+    from riders.identified import IdentifiedRider
+    from riders.lqr import LQRRider
+    from riders.schedule import ScheduledRider
 
     def per_row(make) -> Any:
         riders = [make(r) for r in runs]
@@ -242,7 +241,7 @@ def make_rider(
     if kind == "ppo":
         return _ppo_rider(ppo, dt)
     if kind == "humanlike":
-        from .ppo import PPORider
+        from riders.ppo import PPORider
 
         rider = PPORider.pretrained("humanlike", dt=dt)
         rider.name = RIDER_LABELS[kind]
@@ -292,9 +291,8 @@ def _identify_case(job: tuple[dict[str, Any], int, int]) -> dict[str, Any]:
 
     import bikegym  # noqa: F401  (registers the env)
     from bikegym.envs import PHYSICS_DT, max_episode_steps
-
-    from .base import rollout
-    from .identification.pipeline import identify
+    from riders.base import rollout
+    from riders.identification.pipeline import identify
 
     raw, i, run = job
     settings = _settings_from_json(raw)
@@ -381,7 +379,7 @@ def _rider_case(job: tuple[dict[str, Any], str, dict[int, dict[str, Any]]]) -> l
 
 
 def _ppo_digest(source: str) -> str:
-    from .identification.validation import _rider_digest
+    from riders.studies.validation import _rider_digest
 
     return _rider_digest(source)
 
@@ -409,7 +407,7 @@ def run_comparison(
     -------
     CompareResult
     """
-    from .experiments import Runner
+    from riders.experiments import Runner
 
     settings = settings or CompareSettings()
     runs = tuple(settings.runs)
@@ -434,12 +432,12 @@ def run_comparison(
     for kind in settings.riders:
         inv = {str(k): v for k, v in inverse.items()} if kind == "inverse_lqr" else {}
         jobs.append(("rider", (raw, kind, inv)))
-        inputs.append({"task": "riders.compare.rider", "settings": raw, "kind": kind, "inverse": inv,
+        inputs.append({"task": "riders.studies.comparison.rider", "settings": raw, "kind": kind, "inverse": inv,
                        "ppo_file": digest if kind == "ppo" else None})  # fmt: skip
     if settings.identify and "ppo" in settings.riders:
         for i, run in enumerate(settings.identify_runs):
             jobs.append(("identify", (raw, i, run)))
-            inputs.append({"task": "riders.compare.identify", "settings": raw, "index": i, "run": run,
+            inputs.append({"task": "riders.studies.comparison.identify", "settings": raw, "index": i, "run": run,
                            "ppo_file": digest})  # fmt: skip
     try:
         out = runner.run(_compare_job, jobs, inputs=inputs, desc="compare")
