@@ -111,7 +111,7 @@ def test_integrator_matches_solve_ivp(benchmark):
     assert err < 1e-6
 
 
-@pytest.mark.skipif(not numba_available(), reason="numba not installed (the [fast] extra)")
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
 def test_numba_equals_numpy(benchmark):
     """The compiled kernel and the pure NumPy batch give the same numbers (to 1e-12)."""
     rng = np.random.default_rng(3)

@@ -3,7 +3,7 @@
 * :class:`NonlinearBicycle`: parameters, contact-constraint (pitch) solve, derivatives,
   ``linearize(v)``, energy, contact positions;
 * :mod:`~bikegym.nonlinear.kernels`: the right-hand side and the fixed-step RK4 integrator on
-  floats or arrays, pure NumPy or compiled by numba (the ``[fast]`` extra);
+  floats or arrays, pure NumPy or compiled by numba (a core dependency);
 * :mod:`~bikegym.nonlinear.derive`: the SymPy (Kane's method) derivation that writes
   :mod:`~bikegym.nonlinear._generated` (SymPy is needed only to run it).
 

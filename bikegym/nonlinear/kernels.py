@@ -174,7 +174,7 @@ _cache: dict[str, Any] = {}
 
 
 def numba_available() -> bool:
-    """Whether numba can be imported (the ``[fast]`` extra)."""
+    """Whether numba can be imported (a core dependency; the pure NumPy path remains for platforms without it)."""
     try:
         import numba  # noqa: F401
     except ImportError:
@@ -204,7 +204,7 @@ def kernels(backend: str = "auto") -> types.SimpleNamespace:
         )  # fmt: skip
     else:
         if not numba_available():
-            raise ImportError("backend='numba' needs numba: pip install 'bikegym[fast]'")
+            raise ImportError("backend='numba' needs numba, a core dependency of bikegym: pip install numba")
         import numba
 
         glob: dict[str, Any] = {
