@@ -32,8 +32,11 @@ only                                                     state and pending comma
                                                          value net still reads them
 ======================  ===============================  ==========================================
 
+The defaults of these keys are defined here, once (:data:`OPTION_DEFAULTS`,
+:data:`LQR_COST_DEFAULTS`, :data:`ENV_KWARG_DEFAULTS`): the training config takes them from here.
 :func:`constraints_of` reduces a training config (as a plain dict, the rider file's
-``meta["config"]``) to the constraints dict that the rider file stores as
+``meta["config"]``, or a config file's section read by :func:`read_config_section` without the
+training package) to the constraints dict that the rider file stores as
 ``meta["constraints"]``; :func:`check_constraints` refuses a file whose stored constraints do not
 match its own config, or a given config (:meth:`riders.PPORider.load` with ``config=``).
 :func:`sense` is the observation a rider with limited observation gets, the same function in
@@ -48,20 +51,36 @@ whenever it rides.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+import yaml
 from numpy.typing import ArrayLike, NDArray
+
+from bikegym.envs import ENV_DEFAULTS
+from bikegym.envs.treadmill import ENV_ID
+from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT
 
 __all__ = [
     "OBS_NAMES",
     "HUMAN_SENSED",
+    "OPTION_DEFAULTS",
+    "LQR_COST_DEFAULTS",
+    "ENV_KWARG_DEFAULTS",
+    "LATER_CONSTRAINTS",
+    "MAX_GAIN_SCHEDULE",
     "constraints_of",
+    "read_config_section",
     "check_constraints",
     "sensing_arrays",
     "sense",
     "delay_steps",
+    "schedule_features",
+    "is_identity",
 ]
 
 #: The env's observation names (:data:`bikegym.envs.OBS_NAMES`), in order.
@@ -69,6 +88,49 @@ OBS_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v")
 #: What a person senses: roll and steer angles and rates, heading, lateral position, speed
 #: (the front contact's position ``y_Q`` is left out).
 HUMAN_SENSED = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "v")
+
+#: The default of each key of a training config's ``options``: the constraint (or the setting
+#: that a constraint is made of) that a config which does not set it has. The one source of
+#: these defaults: :class:`riders.rl.config.OptionsSection` takes its field defaults from here.
+OPTION_DEFAULTS: Mapping[str, Any] = MappingProxyType(
+    {
+        "torque_scale": 50.0,  # steer torque [N m] of a policy action of 1
+        "neuromuscular": False,  # the command reaches the handlebar through G_nm
+        "observe_lag": True,  # with the lag: the policy inputs include its state [N m, N m/s]
+        "wc": WC_DEFAULT,  # the lag's cut-off [rad/s] (riders.neuromuscular)
+        "zeta": ZETA_DEFAULT,  # the lag's damping ratio [-] (riders.neuromuscular)
+        "sensor_noise": 0.0,  # observation noise std [obs units], one value or 8
+        "lqr_cost": None,  # null: the env's named reward terms; else LQR_COST_DEFAULTS filled in
+        "delay": 0.0,  # sensing + transport delay [s]
+        "observe_delay": True,  # with a delay: the policy inputs include the pending commands [N m]
+        "sensed": None,  # observation names the rider senses; null: all of OBS_NAMES
+        "coarse": MappingProxyType({}),  # name -> resolution [obs units]; empty: all exact
+        "policy_copy": True,  # the policy reads the observed lag state and pending commands
+        "gain_schedule": None,  # null: an MLP policy; d: linear, gains polynomial of degree d in speed
+        "torque_rate_cost": 0.0,  # weight of the torque-rate cost [-]
+    }
+)
+
+#: The defaults of an ``options.lqr_cost`` section's keys (:class:`riders.rl.config.LQRCostSection`
+#: takes its field defaults from here; a section must give one of ``Q``, ``run_id`` or ``schedule``).
+LQR_COST_DEFAULTS: Mapping[str, Any] = MappingProxyType(
+    {
+        "Q": None,  # 5 diagonal weights or 5 x 5 [1/unit^2]
+        "R": 1.0,  # [1/(N m)^2]
+        "run_id": None,  # a run of Table 4
+        "schedule": False,  # Table 4's weights at each episode's speed
+        "keep_env_reward": False,  # add the cost to the env's named reward terms
+        "scale": 1.0,  # the reward per second is -(x'Qx + u'Ru) / scale + alive_bonus
+        "alive_bonus": 1.0,  # [1/s]
+        "fall_penalty": 0.0,  # paid once on termination
+    }
+)
+
+#: The defaults of the env keyword arguments (``env.kwargs``) that are constraints: the torque
+#: bound [N m] and the effort weight, the env's own (:data:`bikegym.envs.ENV_DEFAULTS`).
+ENV_KWARG_DEFAULTS: Mapping[str, Any] = MappingProxyType(
+    {key: ENV_DEFAULTS[key] for key in ("max_torque", "effort_reward")}
+)
 
 
 def _plain(x: Any) -> Any:
@@ -81,8 +143,34 @@ def _plain(x: Any) -> Any:
     return x
 
 
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _lqr_cost(section: Any) -> dict[str, Any] | None:
+    """An ``options.lqr_cost`` section with its defaults filled in (its numbers as floats)."""
+    if section is None:
+        return None
+    if not isinstance(section, Mapping):
+        raise ValueError(f"options.lqr_cost must be null or a mapping, got {section!r}")
+    out = {**LQR_COST_DEFAULTS, **section}
+    return {
+        k: float(v) if isinstance(LQR_COST_DEFAULTS.get(k), float) and _number(v) else v
+        for k, v in out.items()
+    }
+
+
 def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
-    """The constraints of a training config given as a plain dict (``config_to_dict``).
+    """The constraints of a training config given as a plain dict.
+
+    Parameters
+    ----------
+    config : mapping
+        a training config as a plain dict: ``riders.rl.config.config_to_dict`` of a
+        ``TrainConfig`` (every key set), a rider file's ``meta["config"]``, or one env's section
+        of a config file (:func:`read_config_section`); a key it does not set has its default
+        (:data:`OPTION_DEFAULTS`, :data:`LQR_COST_DEFAULTS`, :data:`ENV_KWARG_DEFAULTS`), so
+        all three give the same constraints.
 
     Returns
     -------
@@ -93,39 +181,85 @@ def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
         ``effort_reward`` (weight), ``lqr_cost`` (the section or None), ``torque_rate_cost``
         (weight), ``gain_schedule`` (degree or None), ``policy_copy``; JSON-able.
     """
-    opt = dict(config.get("options") or {})
+    opt = {**OPTION_DEFAULTS, **dict(config.get("options") or {})}
     env = dict(config.get("env") or {})
-    kwargs = dict(env.get("kwargs") or {})
-    nm = bool(opt.get("neuromuscular", False))
-    noise = opt.get("sensor_noise", 0.0)
+    kwargs = {**ENV_KWARG_DEFAULTS, **dict(env.get("kwargs") or {})}
+    nm = bool(opt["neuromuscular"])
+    noise = opt["sensor_noise"]
     noise = (
         [float(noise)] * len(OBS_NAMES) if not isinstance(noise, (list, tuple)) else [float(s) for s in noise]
     )
     if len(noise) == 1:
         noise = noise * len(OBS_NAMES)
-    sensed = opt.get("sensed")
+    sensed = opt["sensed"]
+    delay = float(opt["delay"])
     return _plain(
         {
             "neuromuscular": {"wc": float(opt["wc"]), "zeta": float(opt["zeta"])} if nm else None,
-            "observe_lag": bool(nm and opt.get("observe_lag", True)),
-            "delay": float(opt.get("delay", 0.0)),
-            "observe_delay": bool(float(opt.get("delay", 0.0)) > 0 and opt.get("observe_delay", True)),
+            "observe_lag": bool(nm and opt["observe_lag"]),
+            "delay": delay,
+            "observe_delay": bool(delay > 0 and opt["observe_delay"]),
             "sensed": list(OBS_NAMES if sensed is None else sensed),
-            "coarse": {str(k): float(v) for k, v in sorted(dict(opt.get("coarse") or {}).items())},
+            "coarse": {str(k): float(v) for k, v in sorted(dict(opt["coarse"] or {}).items())},
             "sensor_noise": noise,
-            "max_torque": float(kwargs.get("max_torque", 50.0)),
-            "torque_scale": float(opt.get("torque_scale", 50.0)),
-            "effort_reward": float(kwargs.get("effort_reward", 0.1)),
-            "lqr_cost": opt.get("lqr_cost"),
-            "torque_rate_cost": float(opt.get("torque_rate_cost", 0.0)),
-            "gain_schedule": None if opt.get("gain_schedule") is None else int(opt["gain_schedule"]),
-            "policy_copy": bool(opt.get("policy_copy", True)),
+            "max_torque": float(kwargs["max_torque"]),
+            "torque_scale": float(opt["torque_scale"]),
+            "effort_reward": float(kwargs["effort_reward"]),
+            "lqr_cost": _lqr_cost(opt["lqr_cost"]),
+            "torque_rate_cost": float(opt["torque_rate_cost"]),
+            "gain_schedule": None if opt["gain_schedule"] is None else int(opt["gain_schedule"]),
+            "policy_copy": bool(opt["policy_copy"]),
         }
     )
 
 
+def read_config_section(path: str | os.PathLike, env_id: str = ENV_ID) -> dict[str, Any]:
+    """One env's section of a training config file (YAML keyed by env id), as a plain dict.
+
+    The file is read with ``yaml.safe_load``: plain data, no code from the file runs. The
+    section is not validated here; :func:`constraints_of` reads its constraints (the training's
+    :func:`riders.rl.config.load_config` reads the same section and checks every key).
+
+    Parameters
+    ----------
+    path : path-like
+        the YAML file (e.g. ``train/ppo.yaml``)
+    env_id : str
+        the top-level key to read
+
+    Raises
+    ------
+    FileNotFoundError
+        if ``path`` does not exist.
+    ValueError
+        if the file is not valid YAML, has no section ``env_id``, or that section is not a mapping.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {str(path)!r} does not exist")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"config file {str(path)!r} is not valid YAML: {exc}") from None
+    if not isinstance(raw, Mapping) or env_id not in raw:
+        keys = list(raw) if isinstance(raw, Mapping) else []
+        raise ValueError(
+            f"config file {str(path)!r} has no section for env id {env_id!r} (top-level keys: {keys})"
+        )
+    section = raw[env_id] or {}
+    if not isinstance(section, Mapping):
+        raise ValueError(
+            f"config file {str(path)!r}: the section {env_id!r} must be a mapping, got {section!r}"
+        )
+    return dict(section)
+
+
 #: Constraints added after rider files were first written, with the value a file without them had.
-LATER_CONSTRAINTS: dict[str, Any] = {"torque_rate_cost": 0.0, "gain_schedule": None, "policy_copy": True}
+#: (Their defaults: a file without them was trained without the torque-rate cost and the gain
+#: schedule, its policy reading every observed command.)
+LATER_CONSTRAINTS: Mapping[str, Any] = MappingProxyType(
+    {key: OPTION_DEFAULTS[key] for key in ("torque_rate_cost", "gain_schedule", "policy_copy")}
+)
 
 #: Highest polynomial degree of ``options.gain_schedule`` (checked in configs and rider files).
 MAX_GAIN_SCHEDULE = 4

@@ -31,16 +31,23 @@ import types
 import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
+from bikegym.envs.treadmill import ENV_ID  # the env the rider is trained on
 from bikegym.files import write_text_atomic
 from riders.base import OBS_DIM
 from riders.evaluation import HELDOUT_SPEEDS
-from riders.ppo.constraints import MAX_GAIN_SCHEDULE, OBS_NAMES, delay_steps
+from riders.ppo.constraints import (
+    LQR_COST_DEFAULTS,
+    MAX_GAIN_SCHEDULE,
+    OBS_NAMES,
+    OPTION_DEFAULTS,
+    delay_steps,
+    read_config_section,
+)
 
 __all__ = [
     "ACTIVATIONS",
@@ -62,8 +69,6 @@ __all__ = [
     "save_config",
 ]
 
-#: The env the rider is trained on.
-ENV_ID = "bikegym/Treadmill-v0"
 #: Speeds [m/s] of the held-out evaluation (the issue's acceptance test; near the paper's runs).
 EVAL_SPEEDS = HELDOUT_SPEEDS
 #: Activation names accepted in ``ppo.activation`` (mapped to ``torch.nn`` classes by name).
@@ -123,14 +128,18 @@ class LQRCostSection:
     keep the rider on the belt) instead of replacing it.
     """
 
-    Q: list[Any] | None = None  # 5 diagonal weights or 5 x 5 [1/unit^2]
-    R: float = 1.0  # [1/(N m)^2]
-    run_id: int | None = None  # a run of Table 4 (then Q and R come from it)
-    schedule: bool = False  # Table 4's weights at each episode's speed (riders.lqr.table4_speed_weights)
-    keep_env_reward: bool = False  # add the cost to the env's named reward terms instead of replacing them
-    scale: float = 1.0  # the reward per second is -(x'Qx + u'Ru) / scale + alive_bonus
-    alive_bonus: float = 1.0  # paid per second while riding, so that falling never pays [1/s]
-    fall_penalty: float = 0.0  # paid once on termination
+    # the defaults: riders.ppo.constraints.LQR_COST_DEFAULTS (the constraint lqr_cost is this section)
+    Q: list[Any] | None = LQR_COST_DEFAULTS["Q"]  # 5 diagonal weights or 5 x 5 [1/unit^2]
+    R: float = LQR_COST_DEFAULTS["R"]  # [1/(N m)^2]
+    run_id: int | None = LQR_COST_DEFAULTS["run_id"]  # a run of Table 4 (then Q and R come from it)
+    # Table 4's weights at each episode's speed (riders.lqr.table4_speed_weights)
+    schedule: bool = LQR_COST_DEFAULTS["schedule"]
+    # add the cost to the env's named reward terms instead of replacing them
+    keep_env_reward: bool = LQR_COST_DEFAULTS["keep_env_reward"]
+    scale: float = LQR_COST_DEFAULTS["scale"]  # the reward per second is -(x'Qx + u'Ru) / scale + alive_bonus
+    # paid per second while riding, so that falling never pays [1/s]
+    alive_bonus: float = LQR_COST_DEFAULTS["alive_bonus"]
+    fall_penalty: float = LQR_COST_DEFAULTS["fall_penalty"]  # paid once on termination
 
     def __post_init__(self) -> None:
         _require(
@@ -167,23 +176,42 @@ class LQRCostSection:
 
 @dataclass(frozen=True)
 class OptionsSection:
-    """What the learned rider rides with (the options that matter to rider-control research)."""
+    """What the learned rider rides with (the options that matter to rider-control research).
 
-    torque_scale: float = 50.0  # steer torque [N m] of a policy action of 1 (actions are clipped to [-1, 1])
-    neuromuscular: bool = False  # pass the policy's command through G_nm (human arms)
-    observe_lag: bool = True  # with neuromuscular: the policy also sees the lag state (its arms' state)
-    wc: float = 2.0 * math.pi * 2.17  # neuromuscular cut-off [rad/s]
-    zeta: float = 1.0 / math.sqrt(2.0)  # neuromuscular damping ratio [-]
-    sensor_noise: float | list[float] = 0.0  # observation noise std, one value or 8 [obs units]
-    lqr_cost: LQRCostSection | None = None  # reward = -LQR cost (default: the env's named reward terms)
-    delay: float = 0.0  # sensing + transport delay [s], a whole number of control periods
-    observe_delay: bool = True  # with a delay: the policy also sees its pending commands
-    sensed: list[str] | None = None  # observation names the rider senses (others read 0); null: all
-    coarse: dict[str, Any] = field(default_factory=dict)  # name -> resolution [obs units] (rounded to it)
-    policy_copy: bool = True  # the policy reads the efference copy (false: only the value net does)
-    gain_schedule: int | None = None  # null: an MLP policy; d: linear, gains polynomial of degree d in speed
+    These are the rider's human constraints (:mod:`riders.ppo.constraints`); their defaults are
+    :data:`riders.ppo.constraints.OPTION_DEFAULTS` (the lag's ``wc`` and ``zeta``:
+    :data:`riders.neuromuscular.WC_DEFAULT`, :data:`~riders.neuromuscular.ZETA_DEFAULT`).
+    """
+
+    # steer torque [N m] of a policy action of 1 (actions are clipped to [-1, 1])
+    torque_scale: float = OPTION_DEFAULTS["torque_scale"]
+    neuromuscular: bool = OPTION_DEFAULTS[
+        "neuromuscular"
+    ]  # pass the policy's command through G_nm (human arms)
+    # with neuromuscular: the policy also sees the lag state (its arms' state)
+    observe_lag: bool = OPTION_DEFAULTS["observe_lag"]
+    wc: float = OPTION_DEFAULTS["wc"]  # neuromuscular cut-off [rad/s]
+    zeta: float = OPTION_DEFAULTS["zeta"]  # neuromuscular damping ratio [-]
+    # observation noise std, one value or 8 [obs units]
+    sensor_noise: float | list[float] = OPTION_DEFAULTS["sensor_noise"]
+    # reward = -LQR cost (default: the env's named reward terms)
+    lqr_cost: LQRCostSection | None = OPTION_DEFAULTS["lqr_cost"]
+    delay: float = OPTION_DEFAULTS[
+        "delay"
+    ]  # sensing + transport delay [s], a whole number of control periods
+    observe_delay: bool = OPTION_DEFAULTS[
+        "observe_delay"
+    ]  # with a delay: the policy also sees its pending commands
+    # observation names the rider senses (others read 0); null: all
+    sensed: list[str] | None = OPTION_DEFAULTS["sensed"]
+    # name -> resolution [obs units] (rounded to it)
+    coarse: dict[str, Any] = field(default_factory=lambda: dict(OPTION_DEFAULTS["coarse"]))
+    # the policy reads the efference copy (false: only the value net does)
+    policy_copy: bool = OPTION_DEFAULTS["policy_copy"]
+    # null: an MLP policy; d: linear, gains polynomial of degree d in speed
+    gain_schedule: int | None = OPTION_DEFAULTS["gain_schedule"]
     # weight of -(dT/dt / (torque_scale / s))^2, T the handlebar torque (0: none)
-    torque_rate_cost: float = 0.0
+    torque_rate_cost: float = OPTION_DEFAULTS["torque_rate_cost"]
 
     def __post_init__(self) -> None:
         _require(
@@ -625,19 +653,10 @@ def load_config(
     """
     data: dict[str, Any] = {}
     if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"config file {str(path)!r} does not exist")
-        try:
-            raw = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"config file {str(path)!r} is not valid YAML: {exc}") from None
-        if not isinstance(raw, Mapping) or env_id not in raw:
-            keys = list(raw) if isinstance(raw, Mapping) else []
-            raise ConfigError(
-                f"config file {str(path)!r} has no section for env id {env_id!r} (top-level keys: {keys})"
-            )
-        data = dict(raw[env_id] or {})
+        try:  # the file as the ride-time rider reads it (PPORider.load(..., config=path))
+            data = read_config_section(path, env_id)
+        except ValueError as exc:  # not YAML, or no section for env_id
+            raise ConfigError(str(exc)) from None
     data = apply_overrides(data, overrides)
     return config_from_dict(data, env_id)
 
