@@ -12,7 +12,7 @@ import pytest
 from test_ppo_rider import synthetic  # tests/ is on sys.path (pytest's rootdir-less prepend mode)
 
 from riders.ppo import PPORider, load_rider_file, save_rider_file
-from riders.ppo.rider import MAX_TORQUE_SCALE
+from riders.ppo.rider_file import MAX_TORQUE_SCALE
 
 
 def _write_raw(path, meta, arrays):

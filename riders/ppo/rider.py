@@ -1,21 +1,9 @@
 """The PPO rider: a policy trained with Stable-Baselines3, ridden in the plain env with NumPy alone.
 
-A trained run (``train/ppo.py``) exports its policy to a small NumPy file, ``rider.npz``, that
-holds everything the rider needs and nothing SB3-specific:
-
-=================  ==============================================================================
-entry              what
-=================  ==============================================================================
-``meta``           JSON: format name and version, the training control period ``dt`` [s],
-                   ``torque_scale`` [N m], the activation, the observation-normalisation settings,
-                   the neuromuscular-lag setting, the training steps, and the training config
-``obs_mean``       (8,) or (10,): offsets of the policy inputs (SB3 ``VecNormalize.obs_rms`` mean, or
-                   the fixed ``normalize.obs_offset``); 10 with ``observe_lag`` (below)
-``obs_var``        same shape: their variances (``obs_scale^2 - epsilon`` for fixed scales)
-``w0, b0, ...``    weights (out, in) and biases of the policy MLP's hidden layers, then its output
-                   layer (SB3 ``mlp_extractor.policy_net`` and ``action_net``)
-``log_std``        (1,) log standard deviation of the Gaussian policy (for stochastic actions)
-=================  ==============================================================================
+A trained run (``train/ppo.py``) exports its policy to a small NumPy file, ``rider.npz``
+(:mod:`riders.ppo.rider_file`: the policy MLP's weights, its input normalisation and a JSON
+``meta`` with the training control period, the torque scale, the neuromuscular-lag setting and
+the human constraints), that holds everything the rider needs and nothing SB3-specific.
 
 At each control step the rider (exactly what the training env did around the policy)
 
@@ -49,239 +37,46 @@ Neither torch nor Stable-Baselines3 is needed to load or ride (exporting a model
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bikegym.files import atomic_path, pop_json_entry, read_npz
-from riders.base import OBS_DIM, Rider, needs_fresh_rows
+from riders.base import Rider, needs_fresh_rows
 from riders.neuromuscular import NeuromuscularLag
 from riders.ppo.constraints import (
-    MAX_GAIN_SCHEDULE,
     check_constraints,
     delay_steps,
     is_identity,
+    read_config_section,
     schedule_features,
     sense,
     sensing_arrays,
 )
+from riders.ppo.rider_file import (
+    ACTIVATION_FUNCTIONS,
+    RIDER_FILE,
+    check_rider_file,
+    load_rider_file,
+    save_rider_file,
+    with_header,
+)
 
 __all__ = [
-    "RIDER_FILE",
-    "FORMAT",
-    "FORMAT_VERSION",
     "PRETRAINED_DIR",
+    "PRETRAINED_VARIANTS",
     "PPORider",
-    "save_rider_file",
-    "load_rider_file",
 ]
 
-#: Name of the rider file in a run folder.
-RIDER_FILE = "rider.npz"
-#: Format name in ``meta["format"]``.
-FORMAT = "bikegym-ppo-rider"
-#: Current format version.
-FORMAT_VERSION = 1
 #: The committed pre-trained rider.
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 #: Named pre-trained riders besides the default (sub-folders of :data:`PRETRAINED_DIR`).
 PRETRAINED_VARIANTS = ("humanlike",)
-
-_ACTIVATIONS: dict[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = {
-    "tanh": np.tanh,
-    "relu": lambda x: np.maximum(x, 0.0),
-    "elu": lambda x: np.where(x > 0, x, np.expm1(np.minimum(x, 0.0))),
-}
-_REQUIRED_META = (
-    "format",
-    "version",
-    "dt",
-    "torque_scale",
-    "activation",
-    "n_layers",
-    "clip_obs",
-    "epsilon",
-    "neuromuscular",
-)
-
-
-def _atomic_save_npz(path: Path, arrays: Mapping[str, NDArray]) -> None:
-    named: dict[str, Any] = dict(arrays)  # savez's own keyword arguments are typed apart
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        np.savez(f, **named)
-
-
-def save_rider_file(
-    path: str | os.PathLike, meta: Mapping[str, Any], arrays: Mapping[str, ArrayLike]
-) -> Path:
-    """Write a rider file (module docstring) atomically; returns its path.
-
-    Parameters
-    ----------
-    path : path-like
-        the ``.npz`` file to write
-    meta : mapping
-        JSON-able metadata with at least the keys the loader requires (``dt``, ``torque_scale``,
-        ``activation``, ``n_layers``, ``clip_obs``, ``epsilon``, ``neuromuscular``)
-    arrays : mapping
-        ``obs_mean``, ``obs_var``, ``w0, b0, ..., w{n-1}, b{n-1}``, ``log_std``
-    """
-    meta = {"format": FORMAT, "version": FORMAT_VERSION, **dict(meta)}
-    out = {k: np.asarray(v) for k, v in arrays.items()}
-    out["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    _validate(meta, out, str(path))
-    path = Path(path)
-    _atomic_save_npz(path, out)
-    return path
-
-
-#: Largest ``torque_scale`` [N m] a rider file may declare (a human steers with a few N m; the
-#: env's default ``max_torque`` is 50 N m).
-MAX_TORQUE_SCALE = 1000.0
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _validate(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str) -> None:
-    """Check a rider file's ``meta`` and arrays; every error names ``where`` and the field."""
-
-    def bad(msg: str) -> ValueError:
-        return ValueError(f"{where} is not a valid PPO rider file: {msg}")
-
-    def number(key: str, ok: Any, expected: str) -> float:
-        value = meta[key]
-        if not _is_number(value) or not math.isfinite(value) or not ok(value):
-            raise bad(f"meta {key!r} must be {expected}, got {value!r}")
-        return float(value)
-
-    if meta.get("format") != FORMAT:
-        raise bad(f"meta format is {meta.get('format')!r}, expected {FORMAT!r}")
-    if meta.get("version") != FORMAT_VERSION or isinstance(meta.get("version"), bool):
-        raise bad(f"format version {meta.get('version')!r} is not supported (expected {FORMAT_VERSION})")
-    missing = [k for k in _REQUIRED_META if k not in meta]
-    if missing:
-        raise bad(f"meta lacks {missing}")
-    activation = meta["activation"]
-    if not isinstance(activation, str) or activation not in _ACTIVATIONS:
-        raise bad(f"meta 'activation' {activation!r} is not one of {sorted(_ACTIVATIONS)}")
-    n = meta["n_layers"]
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise bad(f"meta 'n_layers' must be a positive integer, got {n!r}")
-    number("dt", lambda x: x > 0, "a positive control period [s]")
-    number("torque_scale", lambda x: 0 < x <= MAX_TORQUE_SCALE, f"a torque in (0, {MAX_TORQUE_SCALE:g}] N m")
-    number("clip_obs", lambda x: x > 0, "a positive bound of the normalised inputs")
-    number("epsilon", lambda x: x >= 0, "a non-negative variance offset")
-    nm = meta["neuromuscular"]
-    if nm is not None:
-        if not isinstance(nm, Mapping) or not {"wc", "zeta"} <= set(nm):
-            raise bad(f"meta 'neuromuscular' must be null or {{'wc': ..., 'zeta': ...}}, got {nm!r}")
-        for key, unit in (("wc", "a positive frequency [rad/s]"), ("zeta", "a positive damping ratio")):
-            value = nm[key]
-            if not _is_number(value) or not math.isfinite(value) or value <= 0:
-                raise bad(f"meta 'neuromuscular' {key!r} must be {unit}, got {value!r}")
-    observe_lag = meta.get("observe_lag", False)
-    if not isinstance(observe_lag, bool):
-        raise bad(f"meta 'observe_lag' must be true or false, got {observe_lag!r}")
-    if observe_lag and not nm:
-        raise bad("observe_lag needs the neuromuscular lag (meta neuromuscular is null)")
-    names = ["obs_mean", "obs_var", "log_std"] + [f"{p}{i}" for i in range(n) for p in ("w", "b")]
-    missing = [k for k in names if k not in arrays]
-    if missing:
-        raise bad(f"arrays {missing} are missing")
-    for k in names:
-        kind = arrays[k].dtype.kind
-        if kind not in "fiu":
-            what = {"c": "complex numbers", "b": "booleans", "U": "strings", "S": "bytes", "O": "objects"}
-            raise bad(
-                f"array {k!r} must hold real numbers, got {what.get(kind, 'dtype')} ({arrays[k].dtype})"
-            )
-    constraints = meta.get("constraints")
-    n_pending = 0
-    schedule = None
-    if constraints is not None:
-        if not isinstance(constraints, dict):
-            raise bad("meta constraints must be a JSON object")
-        if isinstance(meta.get("config"), dict):
-            check_constraints(
-                constraints,
-                meta["config"],
-                f"{where} is not a valid PPO rider file",
-                "its own training config",
-            )
-        nm = constraints.get("neuromuscular")
-        if bool(nm) != bool(meta["neuromuscular"]) or bool(constraints.get("observe_lag")) != observe_lag:
-            raise bad("meta constraints disagree with meta neuromuscular / observe_lag")
-        try:
-            sensing_arrays(constraints)
-            nd = delay_steps(float(constraints.get("delay", 0.0)), float(meta["dt"]))
-        except (TypeError, ValueError) as exc:
-            raise bad(f"meta constraints: {exc}") from None
-        n_pending = nd if constraints.get("observe_delay") else 0
-        schedule = constraints.get("gain_schedule")
-        if schedule is not None and (
-            isinstance(schedule, bool)
-            or not isinstance(schedule, int)
-            or not 0 <= schedule <= MAX_GAIN_SCHEDULE
-        ):
-            raise bad(
-                f"meta constraints gain_schedule must be null or a degree 0-{MAX_GAIN_SCHEDULE}, got {schedule!r}"
-            )
-        mt = constraints.get("max_torque")
-        if not (isinstance(mt, (int, float)) and math.isfinite(mt) and mt > 0):
-            raise bad(f"meta constraints max_torque must be a positive torque [N m], got {mt!r}")
-    dim = OBS_DIM + (2 if observe_lag else 0) + n_pending
-    if arrays["obs_mean"].shape != (dim,) or arrays["obs_var"].shape != (dim,):
-        raise bad(
-            f"obs_mean and obs_var must have shape ({dim},), got {arrays['obs_mean'].shape}, {arrays['obs_var'].shape}"
-        )
-    width = dim * (1 if schedule is None else schedule + 1)  # the schedule's features
-    for i in range(n):
-        w, b = arrays[f"w{i}"], arrays[f"b{i}"]
-        if w.ndim != 2 or w.shape[1] != width or b.shape != (w.shape[0],):
-            raise bad(f"layer {i}: weight {w.shape} and bias {b.shape} do not take an input of width {width}")
-        width = w.shape[0]
-    if width != 1:
-        raise bad(f"the output layer must have 1 output (the normalised steer torque), got {width}")
-    if arrays["log_std"].shape != (1,):
-        raise bad(f"log_std must have shape (1,), got {arrays['log_std'].shape}")
-    for k in names:
-        if not np.all(np.isfinite(arrays[k])):
-            raise bad(f"array {k!r} holds non-finite values")
-    if not np.all(arrays["obs_var"] >= 0):
-        raise bad("array 'obs_var' holds negative values")
-    if not np.all(arrays["obs_var"] + meta["epsilon"] > 0):
-        raise bad("obs_var + epsilon must be positive (it divides the inputs)")
-
-
-def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
-    """Read and validate a rider file: ``(meta, arrays)``.
-
-    Raises
-    ------
-    FileNotFoundError
-        if ``path`` does not exist.
-    ValueError
-        if it is not a readable ``.npz`` rider file or its contents are inconsistent (the
-        message names the file and what is wrong).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"PPO rider file {str(path)!r} does not exist")
-    # without pickle: an object array is refused (bikegym.files.read_npz)
-    arrays = read_npz(path, what="a valid PPO rider file")
-    meta = pop_json_entry(arrays, "meta", repr(str(path)), "a valid PPO rider file")
-    if not isinstance(meta, dict):
-        raise ValueError(f"{str(path)!r} is not a valid PPO rider file: its meta is not a JSON object")
-    _validate(meta, arrays, repr(str(path)))
-    return meta, arrays
 
 
 def _hold_steps(train_dt: float, dt: float) -> int:
@@ -298,16 +93,17 @@ def _hold_steps(train_dt: float, dt: float) -> int:
 
 
 def _config_dict(config: Any) -> tuple[dict[str, Any], str]:
-    """A training config as a plain dict, and how to name it in messages."""
-    import dataclasses
+    """A training config as a plain dict, and how to name it in messages.
 
-    from riders.rl.config import config_to_dict, load_config
-
-    if dataclasses.is_dataclass(type(config)):  # a TrainConfig
-        return config_to_dict(config), "the given config"
+    ``config`` is a ``TrainConfig`` (:mod:`riders.rl.config`, a dataclass), a mapping (its
+    plain dict) or the path of a YAML config file, read here without the training package
+    (:func:`riders.ppo.constraints.read_config_section`).
+    """
+    if dataclasses.is_dataclass(config) and not isinstance(config, type):  # a TrainConfig
+        return dataclasses.asdict(config), "the given config"
     if isinstance(config, Mapping):
         return dict(config), "the given config"
-    return config_to_dict(load_config(config)), f"the config {str(config)!r}"
+    return read_config_section(config), f"the config {str(config)!r}"
 
 
 class PPORider(Rider):
@@ -360,8 +156,8 @@ class PPORider(Rider):
         name: str = "PPO",
     ) -> None:
         values: dict[str, NDArray[Any]] = {k: np.asarray(v) for k, v in arrays.items()}
-        meta = {"format": FORMAT, "version": FORMAT_VERSION, **dict(meta)}
-        _validate(meta, values, "PPORider(meta, arrays)")
+        meta = with_header(meta)
+        check_rider_file(meta, values, "PPORider(meta, arrays)")
         self.meta = meta
         self.name = name
         self.train_dt = float(meta["dt"])
@@ -381,7 +177,7 @@ class PPORider(Rider):
         self.gain_schedule: int | None = c.get("gain_schedule")
         self._senses_all = is_identity(self._sense_mask, self._sense_q)
         self._pending: NDArray[np.float64] | None = None
-        self._act_fn = _ACTIVATIONS[meta["activation"]]
+        self._act_fn = ACTIVATION_FUNCTIONS[meta["activation"]]
         n = int(meta["n_layers"])
         self._layers = [
             (values[f"w{i}"].astype(np.float64), values[f"b{i}"].astype(np.float64)) for i in range(n)
@@ -416,17 +212,24 @@ class PPORider(Rider):
             a run folder written by ``train/ppo.py`` or a ``.npz`` rider file (e.g. a checkpoint's)
         dt : float, optional
             control period [s] of the env to ride (see the class docstring)
+        seed : int, optional
+            seeds the generator of stochastic actions
+        name : str
+            label for logs and tables
+        config : TrainConfig, mapping or path-like, optional
+            a training config (a YAML file keyed by env id, a ``TrainConfig`` or its plain dict)
+            whose human constraints the rider file must have (:mod:`riders.ppo.constraints`);
+            a file is read for its constraints only (the training,
+            :func:`riders.rl.config.load_config`, validates every key)
 
         Raises
         ------
         FileNotFoundError
-            if the folder has no rider file or the file does not exist.
-        config : TrainConfig, mapping or path-like, optional
-            a training config (a YAML file keyed by env id, a ``TrainConfig`` or its plain dict)
-            whose human constraints the rider file must have (:mod:`riders.ppo.constraints`)
+            if the folder has no rider file, the file or the config file does not exist.
         ValueError
-            if the file is corrupt or inconsistent, its constraints differ from ``config``'s, or
-            ``dt`` does not divide the training period.
+            if the file is corrupt or inconsistent, its constraints differ from ``config``'s, the
+            config file is not YAML or has no section for the env, or ``dt`` does not divide the
+            training period.
         """
         path = Path(path)
         if not path.exists():
