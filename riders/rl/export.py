@@ -1,6 +1,6 @@
 """Export a trained SB3 PPO model and its ``VecNormalize`` statistics to a NumPy rider file.
 
-The rider file format is described in :mod:`riders.ppo`. The export reads the policy MLP
+The rider file format is described in :mod:`riders.ppo.rider_file`. The export reads the policy MLP
 (``mlp_extractor.policy_net`` and ``action_net``) and ``log_std`` of an SB3
 ``ActorCriticPolicy`` with an ``MlpPolicy`` (flatten features extractor, no shared layers), and
 the observation running mean and variance of ``VecNormalize``. :func:`export_run` does it for a
