@@ -16,10 +16,12 @@ from riders.experiments.closure import clear_cache, closure_files, module_closur
 ROOT = Path(__file__).resolve().parents[1]
 
 #: The hand-written list the validation's key hashed before the closure (packages: their
-#: __init__ and whatever the worker reaches in them).
+#: __init__ and whatever the worker reaches in them), less riders.evaluation: no module the
+#: validation runs imports the batch evaluator (the ride-time PPO rider does not, nor the
+#: identified, scheduled and LQR riders).
 OLD_VALIDATION_MODULES = (
     "bikegym.bicycle", "bikegym.linear", "bikegym.kinematics", "bikegym.logs", "bikegym.envs",
-    "riders.base", "riders.controller", "riders.neuromuscular", "riders.loop", "riders.evaluation",
+    "riders.base", "riders.controller", "riders.neuromuscular", "riders.loop",
     "riders.identified", "riders.schedule", "riders.lqr", "riders.paper", "riders.ppo",
     "riders.identification",
 )  # fmt: skip
@@ -102,8 +104,10 @@ def test_validation_worker_closure_covers_the_old_hand_list():
     nonlinear = set(module_closure(["riders.report.nonlinear_section"]))
     assert {"riders.studies.mismatch", "bikegym.nonlinear.model", "bikegym.envs.physics"} <= nonlinear
     compare = set(module_closure(["riders.studies.comparison"]))
-    assert {"riders.ppo", "riders.rl", "riders.evaluation", "riders.identification.pipeline"} <= compare
-    assert set(module_closure(["riders.studies.heldout"])) >= {"riders.ppo", "bikegym.envs.vector"}
+    # (the old list's riders.rl is not reached: the ride-time PPO rider does not import the training)
+    assert {"riders.ppo", "riders.evaluation", "riders.identification.pipeline"} <= compare
+    heldout = set(module_closure(["riders.studies.heldout"]))
+    assert heldout >= {"riders.ppo", "riders.evaluation", "bikegym.envs.vector"}
 
 
 def test_a_case_of_the_report_has_the_key_of_the_same_case_in_validate():
