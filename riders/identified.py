@@ -227,7 +227,7 @@ class IdentifiedRider(LinearRider):
             raise ValueError("the rider has no design speed; pass speed=")
         extra = {} if pade_order is None else {"pade_order": pade_order}
         return closed_loop(
-            self.bicycle, self.gains, v, True, self.delay, self.wc, self.zeta,
+            self.bicycle, v, self.gains, True, self.delay, self.wc, self.zeta,
             keep_integrator=self.keep_integrator, outer=self.outer, **extra,
         )  # fmt: skip
 

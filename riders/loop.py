@@ -29,7 +29,7 @@ then the rider's states (:func:`riders.controller.rider_state_names`), then the 
 
 from __future__ import annotations
 
-import inspect
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -86,10 +86,25 @@ def pade_state_space(delay: float, order: int = PADE_ORDER) -> tuple[NDArray, ND
     return A / delay, B / delay, C, D
 
 
+def _speed_gains(speed: Any, gains: Any, func: str) -> tuple[Any, Any]:
+    """``(speed, gains)`` of a call of ``func``; an old-order call ``(bicycle, gains, speed)``
+    (a mapping where the speed belongs, a non-mapping where the gains belong) is swapped with a
+    :class:`DeprecationWarning`."""
+    if isinstance(speed, Mapping) and not isinstance(gains, Mapping):
+        warnings.warn(
+            f"{func}(bicycle, gains, speed, ...) is deprecated and will stop working in the next release; "
+            f"call {func}(bicycle, speed, gains, ...): the bicycle, its speed, then the rider's gains",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return gains, speed
+    return speed, gains
+
+
 def closed_loop_matrices(
     bicycle: Bicycle | str | None,
-    gains: Mapping[str, Any],
     speed: float,
+    gains: Mapping[str, Any],
     neuromuscular: bool = True,
     delay: float = 0.0,
     wc: float = WC_DEFAULT,
@@ -102,15 +117,18 @@ def closed_loop_matrices(
 
     This is the one implementation of the loop: :func:`closed_loop` (a ``control.StateSpace``
     with named signals) and :func:`closed_loop_eigenvalues` take the same arguments and call it.
+    The order is python-control's: the system (the bicycle), its operating point (the speed),
+    then the controller (the rider's gains and lag). The old order ``(bicycle, gains, speed)``
+    still works, with a :class:`DeprecationWarning`.
 
     Parameters
     ----------
     bicycle : Bicycle, str or None
         the bicycle (``None``: the paper's, :meth:`Bicycle.schwab2013`)
-    gains : mapping
-        rider gains by the names of :data:`riders.controller.GAIN_NAMES` (missing ones are 0)
     speed : float
         forward speed [m/s], finite
+    gains : mapping
+        rider gains by the names of :data:`riders.controller.GAIN_NAMES` (missing ones are 0)
     neuromuscular : bool
         include ``G_nm`` (``False``: the paper's Table 3 loop)
     delay : float
@@ -135,6 +153,7 @@ def closed_loop_matrices(
         outputs ``[phi, delta, T_delta]`` (``+ [psi, y_P]``); states in the order of the
         module docstring
     """
+    speed, gains = _speed_gains(speed, gains, "closed_loop_matrices")
     bike = as_bicycle(bicycle)
     v = real_number(speed, "speed", "m/s")
     neuromuscular = flag(neuromuscular, "neuromuscular")
@@ -208,17 +227,21 @@ def closed_loop_matrices(
     return Acl, Bcl, C, D
 
 
-def _arguments(args: tuple, kwargs: dict) -> inspect.BoundArguments:
-    """The arguments of a call of :func:`closed_loop_matrices` by name, defaults filled in."""
-    bound = _SIGNATURE.bind(*args, **kwargs)
-    bound.apply_defaults()
-    return bound
-
-
-def closed_loop(*args: Any, **kwargs: Any):
+def closed_loop(
+    bicycle: Bicycle | str | None,
+    speed: float,
+    gains: Mapping[str, Any],
+    neuromuscular: bool = True,
+    delay: float = 0.0,
+    wc: float = WC_DEFAULT,
+    zeta: float = ZETA_DEFAULT,
+    pade_order: int = PADE_ORDER,
+    keep_integrator: bool = False,
+    outer: Mapping[str, Any] | None = None,
+):
     """The closed loop of bicycle and rider as a :class:`control.StateSpace`.
 
-    Arguments as :func:`closed_loop_matrices` (``bicycle, gains, speed, neuromuscular=True,
+    Parameters as :func:`closed_loop_matrices` (``bicycle, speed, gains, neuromuscular=True,
     delay=0.0, wc, zeta, pade_order, keep_integrator=False, outer=None``).
 
     Returns
@@ -230,43 +253,58 @@ def closed_loop(*args: Any, **kwargs: Any):
     Examples
     --------
     >>> from riders.paper import table3_gains, TABLE3
-    >>> sys = closed_loop(None, table3_gains(252), TABLE3[252].speed)
+    >>> sys = closed_loop(None, TABLE3[252].speed, table3_gains(252))
     >>> sys.nstates, sys.ninputs, sys.noutputs
     (7, 2, 3)
     """
     import control
 
-    A, B, C, D = closed_loop_matrices(*args, **kwargs)
-    a = _arguments(args, kwargs).arguments
-    o = as_outer_gains(a["outer"])
+    speed, gains = _speed_gains(speed, gains, "closed_loop")
+    A, B, C, D = closed_loop_matrices(
+        bicycle, speed, gains, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
+    )
+    o = as_outer_gains(outer)
     bike_states = ["phi", "delta", "phi_dot", "delta_dot"] + (["psi", "y_P"] if o is not None else [])
-    g = as_gains(a["gains"])
-    if not a["neuromuscular"]:
+    g = as_gains(gains)
+    if not neuromuscular:
         g = {k: val for k, val in g.items() if not k.endswith("_d") and not k.endswith("_dd")}
-    rstates = list(rider_state_names(g, bool(a["neuromuscular"]), a["keep_integrator"]))
+    rstates = list(rider_state_names(g, bool(neuromuscular), keep_integrator))
     npd = A.shape[0] - len(bike_states) - len(rstates)
     states = bike_states + rstates + [f"pade{i + 1}" for i in range(npd)]
     outputs = ["phi", "delta", "T_delta"] + (["psi", "y_P"] if o is not None else [])
     return control.StateSpace(A, B, C, D, inputs=["w", "T_remnant"], outputs=outputs, states=states)
 
 
-def closed_loop_eigenvalues(*args: Any, **kwargs: Any) -> NDArray[np.complex128]:
+def closed_loop_eigenvalues(
+    bicycle: Bicycle | str | None,
+    speed: float,
+    gains: Mapping[str, Any],
+    neuromuscular: bool = True,
+    delay: float = 0.0,
+    wc: float = WC_DEFAULT,
+    zeta: float = ZETA_DEFAULT,
+    pade_order: int = PADE_ORDER,
+    keep_integrator: bool = False,
+    outer: Mapping[str, Any] | None = None,
+) -> NDArray[np.complex128]:
     """Eigenvalues [1/s] of the closed loop, sorted by descending real part.
 
-    Arguments as :func:`closed_loop_matrices`. The first entry is thus the slowest (least
+    Parameters as :func:`closed_loop_matrices`. The first entry is thus the slowest (least
     stable) mode; the loop is stable if its real part is negative.
 
     Returns
     -------
     ndarray, shape (n,), complex
+
+    Examples
+    --------
+    >>> from riders.paper import table3_gains, TABLE3
+    >>> bool(closed_loop_eigenvalues(None, TABLE3[252].speed, table3_gains(252))[0].real < 0)
+    True
     """
-    A, _, _, _ = closed_loop_matrices(*args, **kwargs)
+    speed, gains = _speed_gains(speed, gains, "closed_loop_eigenvalues")
+    A, _, _, _ = closed_loop_matrices(
+        bicycle, speed, gains, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
+    )
     lam = np.linalg.eigvals(A)
     return lam[np.lexsort((-lam.imag, -lam.real))]
-
-
-_SIGNATURE = inspect.signature(closed_loop_matrices)
-closed_loop.__signature__ = _SIGNATURE.replace(return_annotation="control.StateSpace")  # type: ignore[attr-defined]
-closed_loop_eigenvalues.__signature__ = _SIGNATURE.replace(  # type: ignore[attr-defined]
-    return_annotation="NDArray[np.complex128]"
-)

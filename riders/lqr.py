@@ -38,6 +38,7 @@ as unconstrained, with the range over which ``J`` stays within 1 %.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -51,8 +52,14 @@ from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import positive_number, real_number
 from riders import paper
 from riders.base import LinearRider
-from riders.controller import WC_DEFAULT, ZETA_DEFAULT, as_gains, discretize_rider, rider_state_space
-from riders.controller import delay_steps as _delay_steps
+from riders.controller import (
+    WC_DEFAULT,
+    ZETA_DEFAULT,
+    as_gains,
+    delay_steps,
+    discretize_rider,
+    rider_state_space,
+)
 
 __all__ = [
     "LQR_STATE_NAMES",
@@ -118,10 +125,53 @@ def _heading_factor(bike: Bicycle, v: float, heading: str) -> float:
     return bike.w / (v * math.cos(bike.lam))
 
 
+def _is_bicycle(value: object) -> bool:
+    """Whether ``value`` can stand for a bicycle (what :func:`bikegym.bicycle.as_bicycle` takes)."""
+    return value is None or isinstance(value, Bicycle | str)
+
+
+def _bicycle_speed_value(bicycle: Any, speed: Any, value: Any, func: str, name: str) -> tuple[Any, Any, Any]:
+    """``(bicycle, speed, value)`` of a call of ``func``; an old-order call ``(value, bicycle,
+    speed)`` (a number or array where the bicycle belongs, a bicycle where the speed belongs) is
+    reordered with a :class:`DeprecationWarning`."""
+    if not _is_bicycle(bicycle) and _is_bicycle(speed):
+        warnings.warn(
+            f"{func}({name}, bicycle, speed, ...) is deprecated and will stop working in the next release; "
+            f"call {func}(bicycle, speed, {name}, ...): the bicycle, its speed, then the value",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        return speed, value, bicycle
+    return bicycle, speed, value
+
+
 def heading_to_intdelta(
-    psi_hat: ArrayLike, bicycle: Bicycle | str | None, speed: float, heading: str = "physical"
+    bicycle: Bicycle | str | None, speed: float, psi_hat: ArrayLike, heading: str = "physical"
 ):
-    """Convert a maximum heading ``psi_hat`` [rad] to the weight ``xhat`` on ``int delta`` [rad s]."""
+    """Convert a maximum heading ``psi_hat`` [rad] to the weight ``xhat`` on ``int delta`` [rad s].
+
+    Parameters
+    ----------
+    bicycle : Bicycle, str or None
+        the bicycle (``None``: the paper's)
+    speed : float
+        forward speed [m/s], positive
+    psi_hat : array_like
+        maximum allowable heading [rad]
+    heading : {"physical", "paper"}
+        the convention (module docstring)
+
+    Returns
+    -------
+    ndarray
+        ``xhat`` on ``int delta`` [rad s], the shape of ``psi_hat``.
+
+    Examples
+    --------
+    >>> float(heading_to_intdelta(None, 4.25, 1.0, heading="paper"))  # v / w
+    4.0
+    """
+    bicycle, speed, psi_hat = _bicycle_speed_value(bicycle, speed, psi_hat, "heading_to_intdelta", "psi_hat")
     bike = as_bicycle(bicycle)
     return np.asarray(psi_hat, dtype=float) * _heading_factor(
         bike, real_number(speed, "speed", "m/s"), heading
@@ -129,9 +179,13 @@ def heading_to_intdelta(
 
 
 def intdelta_to_heading(
-    xhat_int: ArrayLike, bicycle: Bicycle | str | None, speed: float, heading: str = "physical"
+    bicycle: Bicycle | str | None, speed: float, xhat_int: ArrayLike, heading: str = "physical"
 ):
-    """Inverse of :func:`heading_to_intdelta`."""
+    """Inverse of :func:`heading_to_intdelta`: the maximum heading [rad] of a weight ``xhat_int``
+    on ``int delta`` [rad s], same parameters."""
+    bicycle, speed, xhat_int = _bicycle_speed_value(
+        bicycle, speed, xhat_int, "intdelta_to_heading", "xhat_int"
+    )
     bike = as_bicycle(bicycle)
     return np.asarray(xhat_int, dtype=float) / _heading_factor(
         bike, real_number(speed, "speed", "m/s"), heading
@@ -183,7 +237,7 @@ def table4_run_weights(run_id: int) -> tuple[NDArray, float]:
     """
     rid = paper.check_run_id(run_id)
     xhat = 10.0 ** np.array(paper.TABLE4[rid].log10_xhat, dtype=float)
-    xhat[4] = float(heading_to_intdelta(xhat[4], None, paper.RUN_SPEEDS[rid], heading="paper"))
+    xhat[4] = float(heading_to_intdelta(None, paper.RUN_SPEEDS[rid], xhat[4], heading="paper"))
     return bryson_weights(xhat, 1.0)
 
 
@@ -207,7 +261,7 @@ def table4_speed_weights(speed: ArrayLike) -> NDArray[np.float64]:
     for i, vi in enumerate(v):
         logx = np.array([np.interp(vi, centres, med[:, j]) for j in range(5)])
         xhat = 10.0**logx
-        xhat[4] = float(heading_to_intdelta(xhat[4], None, float(vi), heading="paper"))
+        xhat[4] = float(heading_to_intdelta(None, float(vi), xhat[4], heading="paper"))
         out[i] = bryson_weights(xhat, 1.0)[0]
     return out
 
@@ -454,23 +508,29 @@ class LQRRider(LinearRider):
     gains : mapping
         gains by name (rider sign convention); ``kphi_dd`` and ``kdelta_dd`` must be 0 (a
         full-state rider has no accelerations)
+    speed : float, optional
+        the design speed [m/s], kept for reference and reports (the rider itself does not
+        depend on it)
     dt : float
         control period [s] (the env's ``dt``)
-    neuromuscular : bool
-        pass the torque through ``G_nm`` (the paper's LQR design neglects it; default False)
     wc, zeta : float
         neuromuscular cut-off [rad/s] and damping ratio [-] when ``neuromuscular``
     delay : float
         time delay [s], a whole number of control periods
-    speed : float, optional
-        the design speed [m/s], kept for reference and reports
+    neuromuscular : bool
+        pass the torque through ``G_nm`` (the paper's LQR design neglects it; default False)
     name : str
         label
+
+    The order of the first six parameters is that of :class:`~riders.IdentifiedRider`
+    (``gains, speed, dt, wc, zeta, delay``). The old order ``LQRRider(gains, dt, neuromuscular,
+    ...)`` still works where it can be told apart (a ``True``/``False`` where ``dt`` belongs), with
+    a :class:`DeprecationWarning`; ``LQRRider(gains, x)`` now reads ``x`` as the speed.
 
     Examples
     --------
     >>> from riders.paper import table5_gains
-    >>> rider = LQRRider(table5_gains(252), speed=4.25)
+    >>> rider = LQRRider(table5_gains(252), 4.25)
     >>> rider.predict(np.zeros(8))[0].shape
     (1,)
     """
@@ -478,21 +538,35 @@ class LQRRider(LinearRider):
     def __init__(
         self,
         gains: Mapping[str, Any],
+        speed: float | None = None,
         dt: float = 0.005,
-        neuromuscular: bool = False,
         wc: float = WC_DEFAULT,
         zeta: float = ZETA_DEFAULT,
         delay: float = 0.0,
-        speed: float | None = None,
+        *,
+        neuromuscular: bool = False,
         name: str = "LQR rider",
     ) -> None:
+        # the old order LQRRider(gains, dt, neuromuscular, wc, zeta, delay): a flag where dt belongs
+        if isinstance(dt, bool | np.bool_):
+            warnings.warn(
+                "LQRRider(gains, dt, neuromuscular, ...) is deprecated and will stop working in the next "
+                "release; call LQRRider(gains, speed, dt, wc, zeta, delay, neuromuscular=...)",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            if speed is None:
+                raise TypeError("LQRRider(gains, dt, neuromuscular, ...): the old order needs dt, got None")
+            neuromuscular = bool(dt)
+            dt = float(speed)
+            speed = None
         g = as_gains(gains)
         if g["kphi_dd"] != 0.0 or g["kdelta_dd"] != 0.0:
             raise ValueError(
                 f"an LQR (full-state) rider has no acceleration gains, got kphi_dd = {g['kphi_dd']!r}, "
                 f"kdelta_dd = {g['kdelta_dd']!r}"
             )
-        n_delay = _delay_steps(delay, dt)
+        n_delay = delay_steps(delay, dt)
         position = {k: g[k] for k in ("kphi_p", "kphi_i", "kdelta_p", "kdelta_i")}
         rates = np.array([g["kphi_d"], g["kdelta_d"]])
         if neuromuscular:

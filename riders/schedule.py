@@ -283,7 +283,7 @@ class ScheduledRider(LinearRider):
             raise ValueError("this rider reads its speed from the observation; pass speed=")
         v = self.schedule.check_speed(v, self.extrapolate)
         return closed_loop(
-            self.bicycle, self.gains_at(v), v, True, self.delay, self.wc, self.zeta,
+            self.bicycle, v, self.gains_at(v), True, self.delay, self.wc, self.zeta,
             keep_integrator=True, outer=self.outer_at(v),
         )  # fmt: skip
 

@@ -127,8 +127,8 @@ def test_reference_sign_claim_holds():
     bike = Bicycle.schwab2013()
     for sign, stable in ((1.0, 15), (-1.0, 0)):
         n = sum(
-            closed_loop_eigenvalues(bike, {k: sign * g for k, g in paper.table3_gains(r).items()},
-                                    paper.RUN_SPEEDS[r])[0].real < 0
+            closed_loop_eigenvalues(bike, paper.RUN_SPEEDS[r],
+                                    {k: sign * g for k, g in paper.table3_gains(r).items()})[0].real < 0
             for r in paper.RUN_IDS
         )  # fmt: skip
         assert n == stable, (sign, n)

@@ -139,8 +139,8 @@ def test_outer_loop_option():
     assert outer.outer == outer_loop_gains(paper.table3_gains(252), 4.25)
     assert outer.outer["ky_p"] > 0
     # the outer loop is slow: the balance modes of the paper's rider barely move
-    e_plain = closed_loop_eigenvalues(None, plain.gains, 4.25)
-    e_outer = closed_loop_eigenvalues(None, outer.gains, 4.25, outer=outer.outer)
+    e_plain = closed_loop_eigenvalues(None, 4.25, plain.gains)
+    e_outer = closed_loop_eigenvalues(None, 4.25, outer.gains, outer=outer.outer)
     e_outer = e_outer[np.abs(e_outer) > 1e-8]  # psi - (cos lam / w)(v int delta + c delta) is invariant
     assert e_outer[0].real < 0
     assert abs(e_outer[0].real) < 0.5 * abs(e_plain[0].real)  # the new slowest mode is the y_P mode
@@ -190,7 +190,7 @@ def test_schedule_range_and_extrapolation():
 
 def test_scheduled_rider_is_stable_over_its_range():
     s = default_schedule()
-    worst = max(closed_loop_eigenvalues(None, s(v), v)[0].real for v in np.linspace(*SPEED_RANGE, 23))
+    worst = max(closed_loop_eigenvalues(None, v, s(v))[0].real for v in np.linspace(*SPEED_RANGE, 23))
     assert worst < 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import control
 import numpy as np
@@ -65,18 +66,34 @@ def test_lqr_closed_loop_is_stable():
     """An LQR rider stabilises the 5-state loop it was designed on."""
     for v in (2.0, 4.0, 7.5):
         g = lqr_gains(BIKE, v, np.array([1.0, 1.0, 0.1, 0.1, 0.05]))
-        assert closed_loop_eigenvalues(BIKE, g, v, neuromuscular=False)[0].real < 0
+        assert closed_loop_eigenvalues(BIKE, v, g, neuromuscular=False)[0].real < 0
 
 
 def test_heading_conventions():
     v = 4.25
-    assert_allclose(heading_to_intdelta(1.0, BIKE, v, "paper"), v / BIKE.w)
-    assert_allclose(heading_to_intdelta(1.0, BIKE, v, "physical"), BIKE.w / (v * math.cos(BIKE.lam)))
+    assert_allclose(heading_to_intdelta(BIKE, v, 1.0, "paper"), v / BIKE.w)
+    assert_allclose(heading_to_intdelta(BIKE, v, 1.0, "physical"), BIKE.w / (v * math.cos(BIKE.lam)))
     assert_allclose(
-        intdelta_to_heading(heading_to_intdelta(0.3, BIKE, v, "physical"), BIKE, v, "physical"), 0.3
+        intdelta_to_heading(BIKE, v, heading_to_intdelta(BIKE, v, 0.3, "physical"), "physical"), 0.3
     )
     with pytest.raises(ValueError, match="heading"):
         lqr_gains(BIKE, v, np.ones(5), heading="geographic")
+
+
+def test_heading_conversions_old_argument_order_warns_with_the_same_numbers():
+    """(value, bicycle, speed) still works for one release: the same numbers, a DeprecationWarning."""
+    v, x = 4.25, np.array([0.3, 1.0])
+    for func, name in ((heading_to_intdelta, "psi_hat"), (intdelta_to_heading, "xhat_int")):
+        new = func(BIKE, v, x, "physical")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # the new order warns nothing
+            func(None, v, x, heading="paper")
+        with pytest.warns(DeprecationWarning, match=rf"{func.__name__}\(bicycle, speed, {name}") as record:
+            old = func(x, BIKE, v, "physical")
+        assert [w.filename for w in record] == [__file__]
+        assert_array_equal(old, new)
+        with pytest.warns(DeprecationWarning):
+            assert_array_equal(func(1.0, None, v, heading="paper"), func(None, v, 1.0, heading="paper"))
 
 
 def test_lqr_bad_input():
@@ -172,6 +189,28 @@ def test_lqr_rider_from_paper_and_weights():
         LQRRider.from_paper(999)
     with pytest.raises(ValueError, match="acceleration"):
         LQRRider({"kphi_dd": 1.0})
+
+
+def test_lqr_rider_takes_gains_speed_dt_and_the_old_order_warns():
+    """LQRRider(gains, speed, dt, wc, zeta, delay) as IdentifiedRider; the old
+    LQRRider(gains, dt, neuromuscular, ...) still rides the same, with a DeprecationWarning."""
+    g = paper.table5_gains(252)
+    obs = np.array([0.01, 0.02, 0.1, -0.2, 0.0, 0.0, 0.0, 4.25])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the new order warns nothing
+        new = LQRRider(g, 4.25, 0.01, 2 * math.pi * 3.0, 0.8, 0.02, neuromuscular=True)
+    assert (new.speed, new.dt, new.delay, new.neuromuscular) == (4.25, 0.01, 0.02, True)
+    with pytest.warns(DeprecationWarning, match=r"LQRRider\(gains, speed, dt") as record:
+        old = LQRRider(g, 0.01, True, 2 * math.pi * 3.0, 0.8, 0.02)
+    assert [w.filename for w in record] == [__file__]
+    assert (old.dt, old.delay, old.neuromuscular) == (0.01, 0.02, True)
+    for a, b in zip((old.Ad, old.Bd, old.Cd, old.Dd), (new.Ad, new.Bd, new.Cd, new.Dd), strict=True):
+        assert_array_equal(a, b)
+    for _ in range(3):
+        assert_array_equal(old.predict(obs)[0], new.predict(obs)[0])
+    with pytest.warns(DeprecationWarning):
+        plain = LQRRider(g, 0.005, False)
+    assert plain.dt == 0.005 and not plain.neuromuscular and plain.speed is None
 
 
 def test_bryson_weights_live_in_one_place():

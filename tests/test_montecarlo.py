@@ -36,7 +36,7 @@ def test_draws_are_reproducible_stable_and_independent_of_n():
         case = d.case
         assert SPEED_RANGE[0] <= case.speed <= SPEED_RANGE[1]
         assert VAF_RANGE[0] <= d.target <= VAF_RANGE[1]
-        assert closed_loop_eigenvalues(None, case.gains, case.speed)[0].real < -MIN_DECAY
+        assert closed_loop_eigenvalues(None, case.speed, case.gains)[0].real < -MIN_DECAY
         sampled = SampledLoop(Bicycle.schwab2013(), case.speed, 0.005).spectral_radius(case.gains)
         assert sampled < math.exp(-MIN_DECAY * 0.005)
         base = schedule(case.speed)

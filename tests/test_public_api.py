@@ -96,7 +96,7 @@ def test_closed_loop_from_riders_is_callable_as_the_readme_shows():
         "from riders import closed_loop, paper\n"
         "import riders.loop\n"
         "from bikegym import Bicycle\n"
-        "sys = closed_loop(Bicycle.schwab2013(), paper.table3_gains(252), 4.25)\n"
+        "sys = closed_loop(Bicycle.schwab2013(), 4.25, paper.table3_gains(252))\n"
         "print(type(sys).__name__, sys.ninputs, sys.noutputs)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)

@@ -25,13 +25,13 @@ def table3_check(bicycle: Bicycle) -> list[dict]:
     out = []
     for rid in RUN_IDS:
         row = TABLE3[rid]
-        ours = closed_loop_eigenvalues(bicycle, row.gains, row.speed, neuromuscular=False)
+        ours = closed_loop_eigenvalues(bicycle, row.speed, row.gains, neuromuscular=False)
         paired, worst = match_eigenvalues(ours, np.array(row.eigenvalues))
         with_nm = closed_loop_eigenvalues(
-            bicycle, row.gains, row.speed, neuromuscular=True, zeta=ZETA_DEFAULT
+            bicycle, row.speed, row.gains, neuromuscular=True, zeta=ZETA_DEFAULT
         )
         printed_zeta = closed_loop_eigenvalues(
-            bicycle, row.gains, row.speed, neuromuscular=True, zeta=ZETA_PRINTED
+            bicycle, row.speed, row.gains, neuromuscular=True, zeta=ZETA_PRINTED
         )
         out.append(
             dict(run_id=rid, speed=row.speed, gains=dict(row.gains), printed=row.eigenvalues, ours=paired,

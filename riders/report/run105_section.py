@@ -27,7 +27,7 @@ def identify_run105(progress: bool = False) -> dict[str, Any]:
     result = identify(run105_path(), progress=progress)
     reduced = result.reduced
     eig = closed_loop_eigenvalues(
-        Bicycle.schwab2013(), reduced.kept_gains(), result.speed, neuromuscular=False
+        Bicycle.schwab2013(), result.speed, reduced.kept_gains(), neuromuscular=False
     )
     return {
         "speed": float(result.speed),

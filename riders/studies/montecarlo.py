@@ -107,7 +107,7 @@ def _stable(gains: Mapping[str, float], speed: float) -> bool:
     from riders.identification.graybox import SampledLoop
     from riders.loop import closed_loop_eigenvalues
 
-    if not closed_loop_eigenvalues(None, gains, speed)[0].real < -MIN_DECAY:
+    if not closed_loop_eigenvalues(None, speed, gains)[0].real < -MIN_DECAY:
         return False
     loop = SampledLoop(Bicycle.schwab2013(), speed, 0.005)
     return loop.spectral_radius(gains) < math.exp(-MIN_DECAY * 0.005)
