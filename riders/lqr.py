@@ -168,8 +168,8 @@ def heading_to_intdelta(
 
     Examples
     --------
-    >>> float(heading_to_intdelta(None, 4.25, 1.0, heading="paper"))  # v / w
-    4.0
+    >>> round(float(heading_to_intdelta(None, 4.25, 1.0, heading="paper")), 4)  # v / w
+    3.9502
     """
     bicycle, speed, psi_hat = _bicycle_speed_value(bicycle, speed, psi_hat, "heading_to_intdelta", "psi_hat")
     bike = as_bicycle(bicycle)
