@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from riders.identification import identify
     from riders.identification.fir import estimate_fir
-    from riders.identification.graybox import SampledLoop, _Convolver, _impulse
+    from riders.identification.graybox import CausalConvolver, SampledLoop, markov_parameters
     from riders.identification.prepare import as_run, prepare
     from riders.studies.validation import paper_cases, simulate_experiment, validate_runs
 
@@ -98,10 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     loop = SampledLoop("schwab2013", case.speed)
     gains = info["true_gains"]
     A, B, C = loop.matrices(gains)
-    conv = _Convolver(prep.w)
+    conv = CausalConvolver(prep.w)
 
     def fast_sim() -> np.ndarray:
-        return conv.apply(_impulse(A, B[:, 0], C[1:2], prep.n)[:, 0])
+        return conv.apply(markov_parameters(A, B[:, 0], C[1:2], prep.n)[:, 0])
 
     def stepped() -> np.ndarray:
         s, out = np.zeros(A.shape[0]), np.empty(prep.n)

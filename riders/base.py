@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bikegym.checks import integer, positive_number
 
-__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
+__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rider_for_dt", "rollout"]
 
 #: Length of the treadmill observation ``[phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]``.
 OBS_DIM = 8
@@ -318,9 +318,17 @@ class StackedRider(LinearRider):
         return self._stack
 
 
-def _rider_for(rider: Rider, dt: float) -> Rider:
-    """``rider`` itself if it rides control period ``dt`` [s]; a copy from ``rider.with_dt(dt)``
-    where it can re-time itself (the PPO rider); otherwise ``ValueError``."""
+def rider_for_dt(rider: Rider, dt: float) -> Rider:
+    """The rider for the control period ``dt`` [s] (the env's): ``rider`` itself if it rides that
+    period (or has none), else a copy from ``rider.with_dt(dt)`` where it can re-time itself (the
+    PPO rider).
+
+    Raises
+    ------
+    ValueError
+        if the rider was discretised for another period and cannot re-time itself (a linear
+        rider: build it with ``dt=env.unwrapped.dt``).
+    """
     if rider.dt is None or abs(rider.dt - dt) <= 1e-12 * dt:
         return rider
     if hasattr(rider, "with_dt"):
@@ -368,7 +376,7 @@ def rollout(
     """
     base = env.unwrapped
     dt = float(base.dt)
-    rider = _rider_for(rider, dt)
+    rider = rider_for_dt(rider, dt)
     if duration is not None:
         duration = positive_number(duration, "duration", "s")
     options: dict[str, Any] = {}

@@ -67,3 +67,70 @@ def test_riders_face_is_typed_as_its_classes():
 
     assert riders.IdentifiedRider is IdentifiedRider
     assert importlib.import_module("riders").rollout.__module__ == "riders.base"
+
+
+def _private_imports(path: Path) -> list[str]:
+    """Private names (one leading underscore) of ``bikegym``/``riders`` that ``path`` takes from
+    another module: ``from m import _x``, ``m._x``, or a private module outside its own package."""
+    where = path.relative_to(ROOT).as_posix()
+    rel = path.relative_to(ROOT).with_suffix("").parts
+    here = ".".join(rel[:-1] if rel[-1] == "__init__" else rel)
+    package = here if rel[-1] == "__init__" else here.rpartition(".")[0]
+
+    def private(name: str) -> bool:
+        return name.startswith("_") and not name.startswith("__")
+
+    def is_module(dotted: str) -> bool:
+        base = ROOT.joinpath(*dotted.split("."))
+        return base.with_suffix(".py").exists() or (base / "__init__.py").exists()
+
+    def foreign(dotted: str) -> bool:
+        """A private name in ``dotted`` that is not ours to use: any private name of another
+        module; a private module outside its parent package."""
+        parts = dotted.split(".")
+        for i, p in enumerate(parts):
+            if not private(p):
+                continue
+            if not is_module(".".join(parts[: i + 1])):
+                return True
+            if not (package + ".").startswith(".".join(parts[:i]) + "."):
+                return True
+        return False
+
+    found, modules = [], {}
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (
+            isinstance(node, ast.ImportFrom)
+            and node.module
+            and node.module.split(".")[0] in ("bikegym", "riders")
+        ):
+            if foreign(node.module):
+                found.append(f"{where}:{node.lineno}: from {node.module} import ...")
+            for a in node.names:
+                if private(a.name) and foreign(f"{node.module}.{a.name}"):
+                    found.append(f"{where}:{node.lineno}: from {node.module} import {a.name}")
+                modules[a.asname or a.name] = f"{node.module}.{a.name}"
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] in ("bikegym", "riders"):
+                    if foreign(a.name):
+                        found.append(f"{where}:{node.lineno}: import {a.name}")
+                    top = a.name.split(".")[0]
+                    modules[a.asname or top] = a.name if a.asname else top
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in modules:
+            if private(node.attr) and foreign(f"{modules[node.value.id]}.{node.attr}"):
+                found.append(f"{where}:{node.lineno}: {node.value.id}.{node.attr}")
+    return found
+
+
+def test_no_private_name_is_imported_across_modules():
+    """What another module needs is public (named without an underscore, documented); a private
+    module (``bikegym.nonlinear._generated``) is used only inside its own package."""
+    files = [
+        p
+        for top in ("bikegym", "riders", "tests", "eval", "train", "benchmarks")
+        for p in (ROOT / top).rglob("*.py")
+    ]
+    found = [hit for path in sorted(files) for hit in _private_imports(path)]
+    assert not found, "\n".join(found)

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
+import re
 import socket
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,10 +25,11 @@ from riders.experiments import (
     SerialExecutor,
     make_executor,
     parse_executor,
+    task_label,
 )
 from riders.experiments.cache import decode, encode, roundtrip
 from riders.identification import IdentificationSettings
-from riders.studies.validation import paper_cases, validate_runs
+from riders.studies.validation import case_inputs, paper_cases, run_case_job, validate_runs
 
 #: A light identification: the executor/cache tests check plumbing, not accuracy.
 LIGHT = IdentificationSettings(n_walk=8, n_score=3, n_polish=1, max_nfev=8, refit_walk=4, refit_polish=1)
@@ -264,3 +268,23 @@ def test_ppo_evaluation_by_speed_cases_equals_one_batch(tmp_path):
     for name in ("speed", "seed", "survived", "time", "rms_phi", "rms_delta", "rms_torque", "peak_torque"):
         assert np.array_equal(getattr(whole, name), getattr(cases, name)), name
         assert np.array_equal(getattr(cases, name), getattr(again, name)), name
+
+
+def test_task_labels_are_derived_from_the_function():
+    assert task_label(run_case_job) == "riders.studies.validation.run_case_job"
+    assert case_inputs(CASES[0], 0, {}, 12.0, 0.7, None)["task"] == task_label(run_case_job)
+    assert task_label(functools.partial(run_case_job)) == task_label(run_case_job)
+    assert task_label(Runner.run) == "riders.experiments.Runner.run"
+    with pytest.raises(ValueError, match="module level"):
+        task_label(lambda job: job)
+    with pytest.raises(TypeError, match="module and a qualified name"):
+        task_label(3)  # type: ignore[arg-type]
+    # no hand-written label is left in the package: each goes stale on a rename
+    root = Path(__file__).resolve().parents[1] / "riders"
+    written = [
+        f"{p.relative_to(root)}:{i}"
+        for p in sorted(root.rglob("*.py"))
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if re.search(r"[\"']task[\"']\s*:\s*[\"']", line)
+    ]
+    assert not written, written

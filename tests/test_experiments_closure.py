@@ -107,10 +107,10 @@ def test_validation_worker_closure_covers_the_old_hand_list():
 
 
 def test_a_case_of_the_report_has_the_key_of_the_same_case_in_validate():
-    from riders.experiments import _roots
-    from riders.studies.validation import _worker
+    from riders.experiments import code_roots
+    from riders.studies.validation import run_case_job
 
-    (roots,) = _roots(apply, [(_worker, None)])
+    (roots,) = code_roots(apply, [(run_case_job, None)])
     assert set(roots) == {"riders.experiments", "riders.studies.validation"}
     # riders.experiments is in the validation's closure: the same files, the same code hash
     assert code_fingerprint(roots=roots) == code_fingerprint(roots=["riders.studies.validation"])

@@ -176,15 +176,13 @@ def test_zero_phase_lowpass_with_a_cached_design_is_scipys_sosfiltfilt_bit_for_b
 
 
 def test_projector_with_cached_spectra_is_the_fft_convolution_bit_for_bit():
-    import scipy.linalg
-
-    from riders.identification.fir import FIRProjector, _correlation
+    from riders.identification.fir import FIRProjector
 
     rng = np.random.default_rng(1)
     for n, taps, lag in ((6000, 768, 1), (3000, 300, -20)):
         w = rng.standard_normal(n)
         projector = FIRProjector(w, taps, lag)
         for x in (rng.standard_normal(n), rng.standard_normal((n, 3))):
-            c = scipy.linalg.cho_solve(projector._factor, _correlation(x, projector.w, projector.lags))
+            c = estimate_fir(w, x, taps, lag).coefficients  # the same factor, the FFT correlation
             np.testing.assert_array_equal(projector.coefficients(x), c)
             np.testing.assert_array_equal(projector(x), fir_simulate(c, projector.w, lag))

@@ -101,17 +101,17 @@ def test_fir_display_smoothing_pads_with_zeros_not_a_reflection():
 
 def test_lqr_riders_without_heading_feedback_have_a_free_heading_mode():
     """The report's explanation of the LQR riders' drift: Table 5's kdelta_i = 0 leaves a mode at 0."""
-    from riders.report.compare_section import _slowest_mode
+    from riders.report.compare_section import slowest_lqr_mode
 
     for run in (248, 250):
         assert paper.table5_gains(run)["kdelta_i"] == 0.0
-        assert abs(_slowest_mode(paper.table5_gains(run), paper.RUN_SPEEDS[run])) < 1e-9
+        assert abs(slowest_lqr_mode(None, paper.RUN_SPEEDS[run], paper.table5_gains(run))) < 1e-9
     for run in (184, 252, 256):  # heading fed back: every mode decays faster than exp(-t)
-        assert _slowest_mode(paper.table5_gains(run), paper.RUN_SPEEDS[run]) < -1.0
+        assert slowest_lqr_mode(None, paper.RUN_SPEEDS[run], paper.table5_gains(run)) < -1.0
 
 
 def test_failed_validation_runs_are_diagnosed_from_their_records():
-    from riders.report.identification_section import _diagnose
+    from riders.report.identification_section import diagnose_failure
 
     true = {g: 0.0 for g in GAIN_UNITS} | {"kphi_p": 5.17, "kphi_d": 27.2, "kdelta_i": 14.4, "kdelta_d": -1.9}
     true_kept = ["kphi_p", "kphi_d", "kdelta_i", "kdelta_d"]
@@ -122,12 +122,12 @@ def test_failed_validation_runs_are_diagnosed_from_their_records():
     rec = {"true_gains": true, "true_kept": true_kept, "reduction": steps, "true_vaf": 98.2,
            "reduced": {"kept": ["kphi_d", "kdelta_i", "kdelta_d"], "vaf": 97.3},
            "relative_errors": {"kphi_p": -1.0, "kphi_d": -0.02, "kdelta_i": -0.22, "kdelta_d": 0.0}}  # fmt: skip
-    kind, how, why = _diagnose(rec)
+    kind, how, why = diagnose_failure(rec)
     assert kind == "structure" and "removed kphi_p" in how and "kdelta_i -22.0 %" in how
     assert why.startswith("wrong branch") and "0.01 VAF points" in why
     rec |= {"reduced": {"kept": true_kept, "vaf": 99.2},
             "relative_errors": {"kphi_p": -0.117, "kphi_d": 0.0, "kdelta_i": -0.09, "kdelta_d": 0.0}}  # fmt: skip
-    kind, how, why = _diagnose(rec)
+    kind, how, why = diagnose_failure(rec)
     assert kind == "gains" and how == "kphi_p -11.7 % (tolerance 10 %)"
     assert "at least as well as the true ones" in why  # 99.2 % >= the true gains' 98.2 %
 

@@ -21,12 +21,14 @@ from __future__ import annotations
 import math
 import os
 import sys
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FRAME_SHAPE", "render_frame", "display_available", "HumanViewer"]
+__all__ = ["FRAME_SHAPE", "COLOURS", "render_frame", "display_available", "HumanViewer"]
 
 #: Shape of a frame: (height, width, RGB).
 FRAME_SHAPE = (400, 600, 3)
@@ -47,6 +49,27 @@ _RIDER = (60, 60, 60)
 _STEER = (240, 140, 20)
 _TORQUE = (130, 50, 170)
 _LIMIT = (200, 200, 200)
+
+#: The colours (RGB, 0-255) of what :func:`render_frame` draws, by name: for a legend beside its
+#: frames. ``"wheel_off"`` is a wheel whose contact is off the belt, ``"rear_background"`` the
+#: rear view's background, ``"limit"`` the roll limits and the bars' scale marks.
+COLOURS: Mapping[str, tuple[int, int, int]] = MappingProxyType(
+    {
+        "off_belt": _OFF_BELT,
+        "belt": _BELT,
+        "stripe": _STRIPE,
+        "edge": _EDGE,
+        "frame": _FRAME,
+        "wheel": _WHEEL,
+        "wheel_off": _WHEEL_OFF,
+        "force": _FORCE,
+        "rear_background": _REAR_BG,
+        "rider": _RIDER,
+        "steer": _STEER,
+        "torque": _TORQUE,
+        "limit": _LIMIT,
+    }
+)
 
 
 def _segment(

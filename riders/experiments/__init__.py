@@ -52,6 +52,8 @@ __all__ = [
     "Runner",
     "Batch",
     "apply",
+    "task_label",
+    "code_roots",
     "run_cases",
     "add_arguments",
     "runner_from_args",
@@ -87,6 +89,40 @@ def _module_of(func: Any) -> str | None:
         spec = getattr(sys.modules.get("__main__"), "__spec__", None)
         name = getattr(spec, "name", None) or name
     return name
+
+
+def task_label(func: Callable[..., Any]) -> str:
+    """The label ``"module.qualname"`` of the function a case runs, for its cache key's inputs.
+
+    Put it in each item's ``inputs`` (``{"task": task_label(func), ...}``) so that the key names
+    the function it was computed by, derived from the function itself and so never stale after
+    a rename. A :func:`functools.partial` is labelled by the function it wraps; a function of a
+    module run as ``python -m pkg.mod`` by that module's name, not ``__main__``.
+
+    Raises
+    ------
+    TypeError
+        if ``func`` has no module and qualified name (not a function or class).
+    ValueError
+        for a lambda or a function defined inside another (a case's function is module-level).
+
+    Examples
+    --------
+    >>> from riders.experiments import task_label
+    >>> task_label(task_label)
+    'riders.experiments.task_label'
+    """
+    inner = func
+    while isinstance(inner, functools.partial):
+        inner = inner.func
+    module, qualname = _module_of(inner), getattr(inner, "__qualname__", None)
+    if not isinstance(module, str) or not isinstance(qualname, str):
+        raise TypeError(f"a task label needs a function with a module and a qualified name, got {func!r}")
+    if "<" in qualname:
+        raise ValueError(
+            f"a case's function must be defined at module level to be labelled (and pickled), got {qualname!r}"
+        )
+    return f"{module}.{qualname}"
 
 
 @dataclass
@@ -289,7 +325,7 @@ def run_cases(
             raise ValueError(f"inputs must give one entry per item ({n}), got {len(inputs)}")
         todo = []
         per_item = _per_item_modules(modules, n)
-        roots = _roots(func, items)
+        roots = code_roots(func, items)
         codes: dict[tuple[tuple[str, ...], tuple[str, ...]], str] = {}  # once per batch and code
         for i, inp in enumerate(inputs):
             which = (per_item[i], roots[i])
@@ -363,9 +399,22 @@ def run_cases(
     return results
 
 
-def _roots(func: Callable[[Any], Any], items: list[Any]) -> list[tuple[str, ...]]:
-    """Per item, the modules whose import closure its key covers: ``func``'s own, and with
-    :func:`apply` each item's function's."""
+def code_roots(func: Callable[[Any], Any], items: Sequence[Any]) -> list[tuple[str, ...]]:
+    """Per item, the modules whose import closure its cache key covers (:func:`code_fingerprint`
+    ``roots``): ``func``'s own module, and with ``func=``:func:`apply` each item's function's too.
+
+    Parameters
+    ----------
+    func : callable
+        the function of the batch (as given to :func:`run_cases`)
+    items : sequence
+        the batch's items (``(function, argument)`` pairs with :func:`apply`)
+
+    Returns
+    -------
+    list of tuple of str
+        one tuple of module names per item
+    """
     own = tuple(m for m in (_module_of(func),) if m)
     if func is not apply:
         return [own] * len(items)

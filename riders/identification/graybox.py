@@ -62,6 +62,8 @@ from riders.identification.metrics import normalised_variance, parameter_covaria
 
 __all__ = [
     "SampledLoop",
+    "markov_parameters",
+    "CausalConvolver",
     "GrayBoxProblem",
     "GrayBoxFit",
     "fit_graybox",
@@ -226,7 +228,7 @@ class SampledLoop:
             raise ValueError(
                 f"the closed loop is unstable (spectral radius {rho:.6f}) for gains {dict(gains)}"
             )
-        return _impulse(A, B[:, 0 if input == "w" else 1], C, n)
+        return markov_parameters(A, B[:, 0 if input == "w" else 1], C, n)
 
     def simulate(
         self,
@@ -254,12 +256,12 @@ class SampledLoop:
         """
         w = np.asarray(w, dtype=float)
         h = self.impulse_response(gains, w.size, delay_steps)
-        y = _Convolver(w).apply(h)
+        y = CausalConvolver(w).apply(h)
         if torque is not None:
             e = np.asarray(torque, dtype=float)
             if e.shape != w.shape:
                 raise ValueError(f"torque must have the shape of w {w.shape}, got {e.shape}")
-            y = y + _Convolver(e).apply(self.impulse_response(gains, w.size, delay_steps, "torque"))
+            y = y + CausalConvolver(e).apply(self.impulse_response(gains, w.size, delay_steps, "torque"))
         return y
 
 
@@ -269,12 +271,29 @@ def _check_delay_steps(delay_steps: int) -> int:
     return int(delay_steps)
 
 
-def _impulse(A: NDArray, b: NDArray, C: NDArray, n: int, block: int = 1024) -> NDArray[np.float64]:
-    """``h_k = C A^(k-1) b`` for k = 1 .. n-1, ``h_0 = 0``, shape (n, rows of C), by blocks of powers.
+def markov_parameters(A: NDArray, b: NDArray, C: NDArray, n: int, block: int = 1024) -> NDArray[np.float64]:
+    """The impulse response ``h_k = C A^(k-1) b`` (k = 1 .. n-1, ``h_0 = 0``) of a discrete system.
 
     The first block ``[b, A b, ..., A^(L-1) b]`` is built by doubling (``[X, A^j X]``), the later
     ones as ``A^L`` times the previous. Stops early (zeros after) once a whole block of states
     has decayed below 1e-17 of the first.
+
+    Parameters
+    ----------
+    A : ndarray, shape (nx, nx)
+        discrete state matrix (stable, for the early stop to apply)
+    b : ndarray, shape (nx,)
+        input column
+    C : ndarray, shape (p, nx)
+        output rows
+    n : int
+        samples of the response
+    block : int
+        powers of ``A`` per block
+
+    Returns
+    -------
+    ndarray, shape (n, p)
     """
     h = np.zeros((n, C.shape[0]))
     if n <= 1:
@@ -300,8 +319,12 @@ def _impulse(A: NDArray, b: NDArray, C: NDArray, n: int, block: int = 1024) -> N
     return h
 
 
-class _Convolver:
-    """Causal convolution with a fixed signal ``w`` (its FFT computed once): ``(w * h)[:n]``."""
+class CausalConvolver:
+    """Causal convolution with a fixed signal ``w`` (its FFT computed once): ``(w * h)[:n]``.
+
+    ``CausalConvolver(w).apply(h)`` is the response of a system with impulse response ``h``
+    (e.g. :func:`markov_parameters`) to the input ``w``, over ``w``'s ``n`` samples.
+    """
 
     def __init__(self, w: NDArray) -> None:
         self.n = w.size
@@ -365,7 +388,7 @@ class GrayBoxProblem:
             raise ValueError(f"gains {overlap} cannot be both free and fixed")
         self.fixed = {k: v for k, v in as_gains(self.fixed).items() if k not in self.free}
         self.delay_steps = _check_delay_steps(self.delay_steps)
-        self._conv = _Convolver(self.w)
+        self._conv = CausalConvolver(self.w)
         self._last: tuple[bytes, NDArray | None, NDArray | None] | None = None
 
     @property
@@ -399,7 +422,7 @@ class GrayBoxProblem:
         if not np.max(np.abs(np.linalg.eigvals(A))) < 1.0:
             return None
         self.nfev += 1
-        return _impulse(A, B[:, 0], C[1:2], self.n)[:, 0]
+        return markov_parameters(A, B[:, 0], C[1:2], self.n)[:, 0]
 
     def response(self, theta: ArrayLike) -> NDArray[np.float64] | None:
         """Model steer response ``G_delta(q, theta) w`` [rad], shape (n,); None if unstable."""

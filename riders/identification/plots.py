@@ -22,6 +22,7 @@ import numpy as np
 from riders.identification.filtering import lowpass_zero_phase
 
 __all__ = [
+    "new_figure",
     "fir_figure",
     "smoothed_fir",
     "decomposition_figure",
@@ -42,7 +43,26 @@ _LABELS = {
 }
 
 
-def _figure(figsize: tuple[float, float], nrows: int = 1, ncols: int = 1, **kw: Any):
+def new_figure(figsize: tuple[float, float], nrows: int = 1, ncols: int = 1, **kw: Any):
+    """A new matplotlib figure with a grid of axes, as this module's figures are drawn.
+
+    A :class:`matplotlib.figure.Figure` (not pyplot: no global state, nothing shown) with the
+    constrained layout.
+
+    Parameters
+    ----------
+    figsize : (float, float)
+        width and height [in]
+    nrows, ncols : int
+        the grid of axes
+    **kw
+        further arguments of :meth:`matplotlib.figure.Figure.subplots` (``sharex``, ...)
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    axes : ndarray of Axes, shape (nrows, ncols)
+    """
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=figsize, layout="constrained")
@@ -78,7 +98,7 @@ def fir_figure(result: Any, title: str | None = None, true: np.ndarray | None = 
     t = model.times
     g = model.coefficients / model.dt
     smooth = smoothed_fir(result)
-    fig, axes = _figure((7.0, 5.4), 2, 1, sharex=True)
+    fig, axes = new_figure((7.0, 5.4), 2, 1, sharex=True)
     for ax, i, name, unit in (
         (axes[0, 0], 0, r"roll $\phi$", "rad/(N s)"),
         (axes[1, 0], 1, r"steer $\delta$", "rad/(N s)"),
@@ -126,7 +146,7 @@ def decomposition_figure(result: Any, start: float | None = 0.0, length: float |
     y = result.prepared.delta[win]
     yd = result.fir.output[win, 1]
     v = result.fir.remnant[win, 1]
-    fig, axes = _figure((8.0, 5.5), 3, 1, sharex=True)
+    fig, axes = new_figure((8.0, 5.5), 3, 1, sharex=True)
     for ax, sig, label, color in (
         (axes[0, 0], y, r"measured $y(t)$", "k"),
         (axes[1, 0], yd, r"input related $\hat G(q) w(t)$", "C0"),
@@ -150,7 +170,7 @@ def graybox_figure(result: Any, start: float | None = None, length: float = 6.0,
     """
     t = result.prepared.t - result.prepared.t[0]
     win = _window(result, start, length)
-    fig, axes = _figure((8.0, 4.0))
+    fig, axes = new_figure((8.0, 4.0))
     ax = axes[0, 0]
     ax.plot(t[win], np.degrees(result.fir.output[win, 1]), color="0.75", lw=0.8, label="FIR output (raw)")
     ax.plot(t[win], np.degrees(result.fir.smoothed[win, 1]), color="k", lw=1.5, label="FIR output (filtered)")
@@ -189,7 +209,7 @@ def reduction_figure(result: Any):
     n = len(steps)
     ncols = min(n, 4)
     nrows = math.ceil(n / ncols)
-    fig, axes = _figure((2.6 * ncols, 2.6 * nrows + 0.4), nrows, ncols)
+    fig, axes = new_figure((2.6 * ncols, 2.6 * nrows + 0.4), nrows, ncols)
     mats = []
     for s in steps:
         cov, th = s.fit.covariance, s.fit.theta
@@ -241,7 +261,7 @@ def validation_figure(
     """
     recs = getattr(records, "records", records)
     recs = [r for r in recs if "true_gains" in r and r.get("kind") not in ("lqr", "ppo")]
-    fig, axes = _figure((3.0 * len(gains), 3.2), 1, len(gains))
+    fig, axes = new_figure((3.0 * len(gains), 3.2), 1, len(gains))
     for ax, g in zip(axes[0], gains, strict=True):
         true = np.array([r["true_gains"][g] for r in recs])
         found = np.array([r["reduced"]["gains"][g] for r in recs])

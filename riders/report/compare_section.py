@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
+from bikegym.bicycle import Bicycle
 from riders import paper
+from riders.lqr import LQR_GAIN_ORDER, lqr_plant
 from riders.report.core import Context, Section, markdown_table
 from riders.studies.comparison import (
     RIDER_KINDS,
@@ -15,12 +19,28 @@ from riders.studies.comparison import (
     write_outputs,
 )
 
+__all__ = ["compare_settings", "compare_section", "humanlike_gains_text", "slowest_lqr_mode"]
 
-def _slowest_mode(gains, speed: float) -> float:
-    """Real part [1/s] of the slowest eigenvalue of the LQR rider's 5-state loop (Table 4's state)."""
-    from riders.lqr import LQR_GAIN_ORDER, lqr_plant
 
-    A, B = lqr_plant(None, speed)
+def slowest_lqr_mode(bicycle: Bicycle | str | None, speed: float, gains: Mapping[str, float]) -> float:
+    """Real part [1/s] of the slowest eigenvalue of an LQR rider's 5-state loop (Table 4's state).
+
+    Parameters
+    ----------
+    bicycle : Bicycle, str or None
+        the bicycle (``None``: the paper's)
+    speed : float
+        forward speed [m/s]
+    gains : mapping
+        the rider's gains by name (:data:`riders.lqr.LQR_GAIN_ORDER` enter; missing ones are 0)
+
+    Returns
+    -------
+    float
+        0 (to rounding) for a rider without heading feedback (``kdelta_i = 0``): its heading is
+        free; negative where every mode decays.
+    """
+    A, B = lqr_plant(bicycle, speed)
     k = np.array([gains.get(name, 0.0) for name in LQR_GAIN_ORDER])
     return float(np.max(np.linalg.eigvals(A + B @ k[None, :]).real))  # u = +k x (the rider's signs)
 
@@ -37,7 +57,7 @@ def _drift_text(result) -> str:
             run = r["run"]
             gains = paper.table5_gains(run) if kind == "lqr" else result.inverse_lqr[run]["gains"]
             rows.append((RIDER_LABELS[kind], run, r["speed"], gains.get("kdelta_i", 0.0),
-                         _slowest_mode(gains, r["speed"]), r["rms_y"],
+                         slowest_lqr_mode(None, r["speed"], gains), r["rms_y"],
                          paper.TABLE4[run].log10_xhat[4] if kind == "lqr"
                          else result.inverse_lqr[run]["log10_xhat_paper"][4]))  # fmt: skip
     if not rows:

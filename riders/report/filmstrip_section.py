@@ -47,25 +47,19 @@ def _legend_handles():
 
     from bikegym.envs import render
 
-    def rgb(c):
-        return tuple(x / 255 for x in c)
-
+    c = {name: tuple(x / 255 for x in rgb) for name, rgb in render.COLOURS.items()}
     env = gym.make("bikegym/Treadmill-v0")
     max_torque, max_roll = env.unwrapped.config.max_torque, env.unwrapped.config.max_roll
     env.close()
     return [
-        Line2D([], [], color=rgb(render._WHEEL), lw=4, label="wheels (red once a contact is off the belt)"),
-        Line2D([], [], color=rgb(render._FRAME), lw=2, label="frame, rear to front contact (top view)"),
-        Line2D(
-            [], [], color=rgb(render._FORCE), lw=2, marker=">", label="seat-post force w (0.4 m per 280 N)"
-        ),
-        Patch(color=rgb(render._BELT), label="belt, 1 m wide (top view, left; section, right)"),
-        Line2D(
-            [], [], color=rgb(render._RIDER), lw=3, label="bicycle and rider from behind, leaning by roll"
-        ),
-        Line2D([], [], color=rgb(render._LIMIT), lw=1, label=f"roll limit +-{np.degrees(max_roll):.0f} deg"),
-        Patch(color=rgb(render._STEER), label="bar: steer angle (full width +-0.3 rad)"),
-        Patch(color=rgb(render._TORQUE), label=f"bar: steer torque (full width +-{max_torque:g} N m)"),
+        Line2D([], [], color=c["wheel"], lw=4, label="wheels (red once a contact is off the belt)"),
+        Line2D([], [], color=c["frame"], lw=2, label="frame, rear to front contact (top view)"),
+        Line2D([], [], color=c["force"], lw=2, marker=">", label="seat-post force w (0.4 m per 280 N)"),
+        Patch(color=c["belt"], label="belt, 1 m wide (top view, left; section, right)"),
+        Line2D([], [], color=c["rider"], lw=3, label="bicycle and rider from behind, leaning by roll"),
+        Line2D([], [], color=c["limit"], lw=1, label=f"roll limit +-{np.degrees(max_roll):.0f} deg"),
+        Patch(color=c["steer"], label="bar: steer angle (full width +-0.3 rad)"),
+        Patch(color=c["torque"], label=f"bar: steer torque (full width +-{max_torque:g} N m)"),
     ]
 
 

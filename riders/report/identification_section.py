@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from riders.controller import GAIN_NAMES
-from riders.experiments import apply
+from riders.experiments import apply, task_label
 from riders.identification.fir import estimate_fir, fir_simulate
 from riders.identification.graybox import SampledLoop
 from riders.identification.pipeline import IdentificationSettings, identify
@@ -26,11 +26,13 @@ from riders.studies.validation import (
     TRUE_GAIN_TOLERANCE,
     ValidationCase,
     ValidationReport,
-    _worker,
     case_inputs,
     paper_cases,
+    run_case_job,
     simulate_experiment,
 )
+
+__all__ = ["FIGURE_RUN", "identification_section", "diagnose_failure"]
 
 #: The run of the paper's Figs. 7, 8, 10, 11, 12.
 FIGURE_RUN = 252
@@ -163,8 +165,24 @@ def _tolerance(gain: str) -> float:
     return TRUE_GAIN_TOLERANCE.get(gain, TRUE_GAIN_TOLERANCE["default"])
 
 
-def _diagnose(rec) -> tuple[str, str, str]:
-    """How a Table 3 run failed (kind, what) and why, read from its validation record."""
+def diagnose_failure(rec: dict[str, Any]) -> tuple[str, str, str]:
+    """How a validation run of a Table 3 rider failed, and why, read from its record.
+
+    Parameters
+    ----------
+    rec : dict
+        a :func:`riders.studies.validation.run_case` record (``true_gains``, ``true_kept``,
+        ``reduced``, ``reduction``, ``relative_errors``, ``true_vaf``)
+
+    Returns
+    -------
+    kind : {"structure", "gains", "VAF"}
+        a wrong set of kept gains, gains outside the tolerance, or a reduced-model VAF below 90 %
+    how : str
+        what went wrong (the gains removed or kept wrongly, the errors beyond tolerance)
+    why : str
+        the reason read from the reduction path and the VAFs ("—" where none is found)
+    """
     true_kept = set(rec["true_kept"])
     kept = set(rec["reduced"]["kept"])
     missing = [g for g in GAIN_NAMES if g in true_kept - kept]
@@ -249,9 +267,9 @@ def identification_section(ctx: Context) -> Section:
     tasks = [(c, int(sd), asdict(settings), duration, 0.70, None) for c in cases for sd in seeds]
     figure_job = (FIGURE_RUN, duration, seeds[0])
     # (function, argument): each case keyed on its own function's code (riders.experiments.apply)
-    jobs = [(_worker, t) for t in tasks] + [(_figure_run, figure_job)]
+    jobs = [(run_case_job, t) for t in tasks] + [(_figure_run, figure_job)]
     inputs = [case_inputs(*t) for t in tasks] + [
-        {"task": "riders.report.identification_section._figure_run", "job": list(figure_job),
+        {"task": task_label(_figure_run), "job": list(figure_job),
          "dpi": 110, "settings": settings.to_json()}
     ]  # fmt: skip
     t0 = time.perf_counter()
@@ -285,9 +303,9 @@ def identification_section(ctx: Context) -> Section:
     worst = {g: max((abs(r["relative_errors"][g]) for r in right), default=float("nan")) for g in _REDUCED}
     wrong = [r for r in t3 if not r["structure_correct"]]
     structure_text = "; ".join(
-        f"{r['case'].split('-')[1]} (seed {r['seed']}): {_diagnose(r)[1]}" for r in wrong
+        f"{r['case'].split('-')[1]} (seed {r['seed']}): {diagnose_failure(r)[1]}" for r in wrong
     )
-    fails = [(r, *_diagnose(r)) for r in t3 if not passed(r)]
+    fails = [(r, *diagnose_failure(r)) for r in t3 if not passed(r)]
     fail_rows = [(r["case"].split("-")[1], r["seed"], r["speed"], r["fir_vaf"]["delta"], kind, how, why)
                  for r, kind, how, why in fails]  # fmt: skip
     by_kind = {k: sum(1 for _, kk, *_ in fails if kk == k) for k in ("structure", "gains", "VAF")}

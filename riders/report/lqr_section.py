@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from bikegym import Bicycle
+from riders.experiments import task_label
 from riders.lqr import LQR_GAIN_ORDER, InverseLQRResult, gain_cost, inverse_lqr, lqr_gains
 from riders.paper import RUN_IDS, TABLE3, TABLE4, TABLE5
 from riders.report.core import Context, Section, markdown_table
@@ -49,7 +50,7 @@ def lqr_section(ctx: Context) -> Section:
     n_starts = 32 if ctx.quick else 256
     runs = QUICK_RUNS if ctx.quick else RUN_IDS
     jobs = [(rid, n_starts, ctx.seed) for rid in runs]
-    inputs = [{"task": "riders.report.lqr_section._inverse", "job": list(j)} for j in jobs]
+    inputs = [{"task": task_label(_inverse), "job": list(j)} for j in jobs]
     out = ctx.map(_inverse, jobs, "inverse LQR", inputs=inputs)
     results = {rid: _result(d) for rid, d in zip(runs, out)}
     ctx.cache["inverse_lqr"] = results

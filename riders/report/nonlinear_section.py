@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from riders.experiments import task_label
 from riders.report.core import Context, Section, markdown_table
 
 #: One Table 3 run per speed group (2.2, 3.2, 4.3, 6.0, 7.3 m/s): each case costs two 90 s
@@ -28,7 +29,7 @@ def nonlinear_section(ctx: Context) -> Section:
     runs = QUICK_RUNS if ctx.quick else RUNS
     duration = 60.0 if ctx.quick else 90.0
     items = [(int(run), int(ctx.seed), duration) for run in runs]
-    inputs = [{"task": "riders.studies.mismatch.bias_case", "run": r, "seed": s, "duration": d}
+    inputs = [{"task": task_label(_job), "run": r, "seed": s, "duration": d}
               for r, s, d in items]  # fmt: skip
     results = ctx.map(_job, items, "nonlinear bias", inputs=inputs)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from riders.experiments import task_label
 from riders.paper import TABLE3
 from riders.report.core import Context, Section, markdown_table
 
@@ -49,7 +50,7 @@ def _cached_identification(ctx: Context) -> dict[str, Any]:
     from bikegym.data import run105_path
     from riders.experiments.cache import file_digest
 
-    inputs = [{"task": "riders.report.run105_section.identify_run105", "data": file_digest(run105_path())}]
+    inputs = [{"task": task_label(_job), "data": file_digest(run105_path())}]
     (r,) = ctx.map(_job, [None], "run 105", inputs=inputs)
     r["eigenvalues"] = [complex(z) for z in r["eigenvalues"]]
     return r

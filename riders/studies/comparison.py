@@ -55,7 +55,9 @@ from bikegym.files import write_bytes_atomic
 from riders import paper
 from riders.controller import GAIN_NAMES, GAIN_UNITS
 from riders.evaluation import evaluate_rider
+from riders.experiments import task_label
 from riders.lqr import table4_run_weights
+from riders.studies.validation import rider_file_digest
 
 __all__ = [
     "RIDER_KINDS",
@@ -378,12 +380,6 @@ def _rider_case(job: tuple[dict[str, Any], str, dict[int, dict[str, Any]]]) -> l
     return rows
 
 
-def _ppo_digest(source: str) -> str:
-    from riders.studies.validation import _rider_digest
-
-    return _rider_digest(source)
-
-
 def run_comparison(
     settings: CompareSettings | None = None,
     progress: bool = True,
@@ -425,19 +421,19 @@ def run_comparison(
     own = runner is None
     runner = runner or Runner("local", progress=progress)
     raw = _settings_json(settings)
-    digest = _ppo_digest(settings.ppo) if "ppo" in settings.riders else None
+    digest = rider_file_digest(settings.ppo) if "ppo" in settings.riders else None
     # every rider kind is one case (all runs in one batched env), every identification another
     jobs: list[tuple[Any, ...]] = []
     inputs: list[dict[str, Any]] = []
     for kind in settings.riders:
         inv = {str(k): v for k, v in inverse.items()} if kind == "inverse_lqr" else {}
         jobs.append(("rider", (raw, kind, inv)))
-        inputs.append({"task": "riders.studies.comparison.rider", "settings": raw, "kind": kind, "inverse": inv,
+        inputs.append({"task": task_label(_rider_case), "settings": raw, "kind": kind, "inverse": inv,
                        "ppo_file": digest if kind == "ppo" else None})  # fmt: skip
     if settings.identify and "ppo" in settings.riders:
         for i, run in enumerate(settings.identify_runs):
             jobs.append(("identify", (raw, i, run)))
-            inputs.append({"task": "riders.studies.comparison.identify", "settings": raw, "index": i, "run": run,
+            inputs.append({"task": task_label(_identify_case), "settings": raw, "index": i, "run": run,
                            "ppo_file": digest})  # fmt: skip
     try:
         out = runner.run(_compare_job, jobs, inputs=inputs, desc="compare")

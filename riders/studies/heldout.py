@@ -21,6 +21,8 @@ from riders.evaluation import (
     evaluate_rider,
     format_summary,
 )
+from riders.experiments import Runner, task_label
+from riders.studies.validation import rider_file_digest
 
 __all__ = ["HELDOUT_SEED", "EvalResult", "evaluate_rider", "evaluate_ppo", "format_summary"]
 
@@ -56,9 +58,6 @@ def evaluate_ppo(
     speed's episodes are one case of ``runner`` (:class:`riders.experiments.Runner`: executor and
     result cache, keyed by the rider file's SHA-256 and these arguments).
     """
-    from riders.experiments import Runner
-    from riders.studies.validation import _rider_digest
-
     load_ppo_rider(source, dt)  # a bad rider file fails here, once, with its own message
     # the same checks and seeds as evaluate_rider: speed s's episodes start at row s * episodes
     speed, seeds = episode_layout(speeds, episodes, seed)
@@ -66,10 +65,8 @@ def evaluate_ppo(
     jobs = [
         (source, float(speed[r]), ep, float(duration), int(seeds[r]), dt) for r in range(0, speed.size, ep)
     ]
-    digest = _rider_digest(source)
-    inputs = [
-        {"task": "riders.studies.heldout._speed_case", "job": list(j[1:]), "rider_file": digest} for j in jobs
-    ]
+    digest = rider_file_digest(source)
+    inputs = [{"task": task_label(_speed_case), "job": list(j[1:]), "rider_file": digest} for j in jobs]
     own = runner is None
     runner = runner or Runner("local", workers=1, progress=False)
     try:

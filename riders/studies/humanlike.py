@@ -63,14 +63,14 @@ def identify_rider(
     import bikegym  # noqa: F401
     from bikegym.envs import PHYSICS_DT, max_episode_steps
     from riders import paper
-    from riders.base import _rider_for, rollout
+    from riders.base import rider_for_dt, rollout
     from riders.identification.pipeline import identify
     from riders.remnant import RemnantRider, remnant_torque
     from riders.schedule import GainSchedule
     from riders.studies.validation import calibrate_remnant
 
     v = paper.RUN_SPEEDS[run]
-    rider = _rider_for(rider, PHYSICS_DT)  # a PPO rider is re-timed to 200 Hz
+    rider = rider_for_dt(rider, PHYSICS_DT)  # a PPO rider is re-timed to 200 Hz
     env = gym.make(
         "bikegym/Treadmill-v0",
         speed=v,

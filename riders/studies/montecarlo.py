@@ -39,8 +39,8 @@ from riders.controller import GAIN_NAMES
 from riders.studies.validation import (
     ValidationCase,
     ValidationReport,
-    _worker,
     case_inputs,
+    run_case_job,
 )
 
 __all__ = [
@@ -159,7 +159,7 @@ def run_monte_carlo(
     t0 = time.perf_counter()
     try:
         records = runner.run(
-            _worker, tasks, inputs=[case_inputs(*t) for t in tasks],
+            run_case_job, tasks, inputs=[case_inputs(*t) for t in tasks],
             desc="Monte Carlo",
         )  # fmt: skip
     finally:
@@ -338,11 +338,11 @@ def operating_curve_figure(
     records: Sequence[Mapping[str, Any]], curve: Sequence[Mapping[str, Any]] | None = None
 ):
     """Structure-correct rate and gain errors against the steer FIR VAF, the paper's range shaded."""
-    from riders.identification.plots import _figure
+    from riders.identification.plots import new_figure
 
     curve = operating_curve(records) if curve is None else curve
     recs = _ok(records)
-    fig, axes = _figure((17.0, 4.6), 1, 3)
+    fig, axes = new_figure((17.0, 4.6), 1, 3)
     ax1, ax2, ax3 = axes[0]
     mid = np.array([0.5 * sum(r["fir_vaf"]) for r in curve])
     for ax in (ax1, ax2):

@@ -28,11 +28,14 @@ import time
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from riders.controller import GAIN_NAMES, as_gains
+from riders.experiments import task_label
+from riders.experiments.cache import file_digest
 from riders.identification.metrics import vaf
 from riders.identification.pipeline import IdentificationSettings, identify
 from riders.ppo import PRETRAINED_DIR, RIDER_FILE
@@ -47,6 +50,9 @@ __all__ = [
     "calibrate_remnant",
     "simulate_experiment",
     "run_case",
+    "run_case_job",
+    "case_inputs",
+    "rider_file_digest",
     "case_seeds",
     "validate_runs",
     "TRUE_GAIN_TOLERANCE",
@@ -419,12 +425,13 @@ def case_inputs(
     target_fir_vaf: float | None,
     remnant_rms: float | None,
 ) -> dict[str, Any]:
-    """Everything a :func:`run_case` record depends on besides the code: its cache key's inputs.
+    """Everything a :func:`run_case_job` record depends on besides the code: its cache key's inputs.
 
-    A PPO case adds the SHA-256 of its rider file (of the shipped rider for ``"pretrained"``).
+    The arguments are those of :func:`run_case_job`'s job. A PPO case adds the SHA-256 of its
+    rider file (:func:`rider_file_digest`).
     """
     inputs: dict[str, Any] = {
-        "task": "riders.studies.validation.run_case",
+        "task": task_label(run_case_job),
         "case": {**asdict(case), "gains": dict(case.gains) if case.gains is not None else None},
         "seed": int(seed),
         "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in dict(settings).items()},
@@ -433,15 +440,25 @@ def case_inputs(
         "remnant_rms": remnant_rms,
     }
     if case.kind == "ppo":
-        inputs["rider_file"] = _rider_digest(case.path)
+        inputs["rider_file"] = rider_file_digest(case.path)
     return inputs
 
 
-def _rider_digest(path: str | None) -> str:
-    from pathlib import Path
+def rider_file_digest(path: str | os.PathLike | None) -> str:
+    """The SHA-256 of a PPO rider file, for the cache key of a case that rides it.
 
-    from riders.experiments.cache import file_digest
+    Parameters
+    ----------
+    path : str, path or None
+        ``"pretrained"`` (the shipped rider), a rider ``.npz`` or a run folder (every ``.npz``
+        under it, in sorted order, their digests joined by commas)
 
+    Returns
+    -------
+    str
+        the hex digest(s), or ``"missing"`` where there is no such file (the case itself then
+        fails with its own message)
+    """
     if path == "pretrained":
         return file_digest(PRETRAINED_DIR / RIDER_FILE)
     p = Path(str(path))
@@ -451,10 +468,17 @@ def _rider_digest(path: str | None) -> str:
     return file_digest(p) if p.exists() else "missing"
 
 
-def _worker(
-    args: tuple[ValidationCase, int, dict[str, Any], float, float | None, float | None],
+def run_case_job(
+    job: tuple[ValidationCase, int, dict[str, Any], float, float | None, float | None],
 ) -> dict[str, Any]:
-    case, seed, settings, duration, target, rms = args
+    """:func:`run_case` of one job ``(case, seed, settings, duration, target_fir_vaf, remnant_rms)``
+    (``settings`` as :func:`dataclasses.asdict` of :class:`IdentificationSettings`), the function
+    of the validation's batches (:func:`validate_runs`, the report, the Monte Carlo).
+
+    A case that raises gives the record ``{"case", "kind", "seed", "speed", "error"}`` instead
+    (``error`` is the exception's ``repr``), so that one failed case does not stop the others.
+    """
+    case, seed, settings, duration, target, rms = job
     try:
         return run_case(case, seed, IdentificationSettings(**settings), duration, target, rms)
     except Exception as exc:  # reported per case, the others go on
@@ -618,7 +642,7 @@ def validate_runs(
         show a tqdm progress bar
     runner : riders.experiments.Runner, optional
         where the runs go (``--executor``: a local pool, Dask) and the result cache: a run whose
-        inputs (:func:`case_inputs`) and code (every module :func:`_worker` reaches) are unchanged is read
+        inputs (:func:`case_inputs`) and code (every module :func:`run_case_job` reaches) are unchanged is read
         back. Replaces ``processes`` and ``progress``.
 
     Returns
@@ -641,7 +665,7 @@ def validate_runs(
     t0 = time.perf_counter()
     try:
         records = runner.run(
-            _worker,
+            run_case_job,
             tasks,
             inputs=[case_inputs(*t) for t in tasks],
             desc="validate",
