@@ -132,3 +132,36 @@ def test_reference_sign_claim_holds():
             for r in paper.RUN_IDS
         )  # fmt: skip
         assert n == stable, (sign, n)
+
+
+def _doc_names(texts: dict[str, str]) -> list[str]:
+    return [n for n in texts if n == "README.md" or (n.startswith("docs/") and n.endswith(".md"))]
+
+
+def test_readme_is_short(texts):
+    """The README is a front page (at most about 100 lines); measured numbers live in docs/."""
+    n = texts["README.md"].count("\n")
+    assert n <= 110, f"README.md has {n} lines; move detail into docs/"
+
+
+def test_relative_links_resolve(texts):
+    """Every relative Markdown link and image in the README and docs/ names a file that exists."""
+    link = re.compile(r"\]\(([^)\s]+)\)")
+    missing = []
+    for name in _doc_names(texts):
+        base = (ROOT / name).parent
+        for target in link.findall(texts[name]):
+            if re.match(r"[a-z]+:", target) or target.startswith("#"):
+                continue  # a web address or an anchor in the same page
+            path = target.split("#", 1)[0]
+            if not (base / path).exists():
+                missing.append(f"{name}: {target}")
+    assert not missing, "links to missing files: " + "; ".join(missing)
+
+
+def test_docs_speak_to_users(texts):
+    """No doc names an issue number or a commit hash: the docs describe the package, not its history."""
+    sha = r"(?=[0-9a-f]*[a-f])(?=[0-9a-f]*[0-9])[0-9a-f]{7,40}"  # hex with a letter and a digit
+    pattern = re.compile(rf"\bissues? \d+|#\d+\b|\bcommit {sha}\b|`{sha}`", re.I)
+    hits = [f"{n}: {m.group(0)}" for n in _doc_names(texts) for m in pattern.finditer(texts[n])]
+    assert not hits, "docs that speak of issues or commits: " + "; ".join(hits)
