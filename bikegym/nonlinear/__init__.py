@@ -11,7 +11,14 @@ See ``docs/nonlinear.md``.
 """
 
 from bikegym.nonlinear.kernels import NEWTON_ITERATIONS, STATE_NAMES, kernels, numba_available
-from bikegym.nonlinear.model import MAX_ROLL, MODES, ConstraintError, NonlinearBicycle, moore_parameters
+from bikegym.nonlinear.model import (
+    JACKKNIFE_LIMIT,
+    MAX_ROLL,
+    MODES,
+    ConstraintError,
+    NonlinearBicycle,
+    moore_parameters,
+)
 
 __all__ = [
     "NonlinearBicycle",
@@ -21,6 +28,7 @@ __all__ = [
     "numba_available",
     "MODES",
     "MAX_ROLL",
+    "JACKKNIFE_LIMIT",
     "STATE_NAMES",
     "NEWTON_ITERATIONS",
 ]

@@ -39,13 +39,33 @@ from bikegym.nonlinear._generated import (
     holonomic,
 )
 
-__all__ = ["STATE_NAMES", "NEWTON_ITERATIONS", "kernels", "numba_available"]
+__all__ = [
+    "STATE_NAMES",
+    "NEWTON_ITERATIONS",
+    "COAST",
+    "HOLD",
+    "FREEWHEEL",
+    "STEP_OUTPUTS",
+    "kernels",
+    "numba_available",
+]
 
 STATE_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "x_P", "omega")
 #: Newton iterations for the pitch at each evaluation (quadratic convergence from a warm start:
 #: within one physics step the pitch changes by less than 1e-3 rad, solved to round-off in two;
 #: the third covers violent motion).
 NEWTON_ITERATIONS = 3
+#: Rear-wheel drive modes of the kernels' ``hold`` argument (``False``/``True`` are ``COAST``/``HOLD``):
+#: free coasting (no torque on the rear wheel); its rate held (the torque is whatever that takes);
+#: a freewheel driven at the rate ``om_set`` (the hold may push, never brake: the wheel is held
+#: while it would otherwise fall below ``om_set`` and coasts when it runs faster or when holding
+#: it would need a braking torque).
+COAST, HOLD, FREEWHEEL = 0, 1, 2
+#: What :func:`step` returns, in order: the 8 states (:data:`STATE_NAMES`), then the pitch ``q5``
+#: [rad], the largest constraint residual [m], the smallest jackknife margin (:func:`jackknife`)
+#: met at the step's stages, and the mean drive torque [N m] on the rear wheel and its mean
+#: power [W] over the step.
+STEP_OUTPUTS = STATE_NAMES + ("q5", "residual", "jackknife", "drive_torque", "drive_power")
 
 
 def pitch(p, q4, q7, q5):
@@ -57,45 +77,90 @@ def pitch(p, q4, q7, q5):
     return q5, h
 
 
+def jackknife(A):
+    """The jackknife margin of the constraint matrix ``A`` (18 values of ``constraint``): 1 upright, 0 singular.
+
+    The cosine of the angle between the front wheel's rolling direction and the line from the
+    rear to the front contact (both horizontal), signed: 1 running straight, 0 where the front
+    wheel rolls perpendicular to that line, negative beyond. The yaw rate ``u3`` and the front
+    wheel rate ``u8`` move the front contact horizontally only (their columns of ``A`` have no
+    vertical entry), so the determinant of the dependent columns ``[u3, u5, u8]`` factors as
+    ``det Ad = A[2, u5] (A[0, u8] A[1, u3] - A[0, u3] A[1, u8])``; this is the second factor
+    divided by the lengths of the two horizontal columns, the factor that vanishes when the
+    front wheel jackknifes.
+    """
+    (a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16, a17) = A
+    return (a5 * a6 - a0 * a11) / np.sqrt((a0 * a0 + a6 * a6) * (a5 * a5 + a11 * a11))
+
+
+def rhs_full(p, hold, phi, delta, phid, deltad, psi, om, q5, T4, T7, Fw, om_set):
+    """:func:`rhs` with the jackknife margin and the drive torque: ``(dx, q5, res, margin, torque)``.
+
+    ``hold``: :data:`COAST` (or False), :data:`HOLD` (or True) or :data:`FREEWHEEL` (driven at
+    the rate ``om_set`` [rad/s], which the other modes ignore). ``torque`` [N m] is the drive
+    torque on the rear wheel (from the rear frame, positive driving it forward), zero coasting.
+    """
+    q5, res = pitch(p, phi, delta, q5)
+    A = constraint(p, phi, q5, delta)
+    D = dependent(A)
+    u6 = -om
+    u3, u5, u8 = dependent_speeds(D, phid, u6, deltad)
+    dyn = dynamics(p, phi, q5, delta, u3, phid, u5, u6, deltad, u8, T4, T7, Fw)
+    if hold == HOLD:
+        a4, a7, T6 = accelerations_hold(D, dyn)
+        a6 = 0.0 * a4
+        torque = -T6
+    elif hold == COAST:
+        a4, a6, a7 = accelerations_coast(D, dyn)
+        torque = 0.0 * a4
+    else:  # freewheel: held where the wheel is not faster than om_set and the hold would push
+        h4, h7, T6 = accelerations_hold(D, dyn)
+        c4, c6, c7 = accelerations_coast(D, dyn)
+        e = 1.0 * ((om <= om_set) & (T6 <= 0.0))
+        f = 1.0 - e
+        a4 = e * h4 + f * c4
+        a7 = e * h7 + f * c7
+        a6 = f * c6
+        torque = -(e * T6)
+    v = p[1] * (om - u5)  # rear contact speed over the ground, -rr (u5 + u6)
+    return (phid, deltad, a4, a7, u3, v * np.sin(psi), v * np.cos(psi), -a6), q5, res, jackknife(A), torque
+
+
 def rhs(p, hold, phi, delta, phid, deltad, psi, om, q5, T4, T7, Fw):
     """Time derivative of the state (8 values), the pitch and the constraint residual.
 
     ``hold``: the rear wheel's rate ``omega`` is held (``omega' = 0``: the treadmill mode);
-    otherwise it is free (coasting, no torque on the rear wheel).
+    otherwise it is free (coasting, no torque on the rear wheel). :func:`rhs_full` also
+    returns the jackknife margin and the drive torque, and has the freewheel.
     """
-    q5, res = pitch(p, phi, delta, q5)
-    D = dependent(constraint(p, phi, q5, delta))
-    u6 = -om
-    u3, u5, u8 = dependent_speeds(D, phid, u6, deltad)
-    dyn = dynamics(p, phi, q5, delta, u3, phid, u5, u6, deltad, u8, T4, T7, Fw)
-    if hold:
-        a4, a7, _ = accelerations_hold(D, dyn)
-        a6 = 0.0 * a4
-    else:
-        a4, a6, a7 = accelerations_coast(D, dyn)
-    v = p[1] * (om - u5)  # rear contact speed over the ground, -rr (u5 + u6)
-    return (phid, deltad, a4, a7, u3, v * np.sin(psi), v * np.cos(psi), -a6), q5, res
+    dx, q5, res, _, _ = rhs_full(p, hold, phi, delta, phid, deltad, psi, om, q5, T4, T7, Fw, 0.0)
+    return dx, q5, res
 
 
-def rk4(p, hold, h, y0, y1, y2, y3, y4, y5, y6, y7, q5, T4, T7, Fw):
+def rk4(p, hold, h, y0, y1, y2, y3, y4, y5, y6, y7, q5, T4, T7, Fw, om_set=0.0):
     """One classical Runge-Kutta (order 4) step of ``h`` [s] with the inputs held.
 
-    Returns the 8 new states, the pitch at the new state and the largest constraint residual
-    [m] met in the step.
+    Returns the 8 new states, the pitch at the new state, the largest constraint residual [m]
+    met in the step, the smallest jackknife margin of its four stages, and the drive torque
+    [N m] and power [W] averaged over the step (the stages weighted as the states are). With
+    :data:`FREEWHEEL` the new wheel rate is at least ``om_set`` (the freewheel engages).
     """
-    k1, q5a, r1 = rhs(p, hold, y0, y1, y2, y3, y4, y7, q5, T4, T7, Fw)
+    k1, q5a, r1, j1, t1 = rhs_full(p, hold, y0, y1, y2, y3, y4, y7, q5, T4, T7, Fw, om_set)
     g = 0.5 * h
-    k2, q5b, r2 = rhs(
+    o2 = y7 + g * k1[7]
+    k2, q5b, r2, j2, t2 = rhs_full(
         p, hold, y0 + g * k1[0], y1 + g * k1[1], y2 + g * k1[2], y3 + g * k1[3], y4 + g * k1[4],
-        y7 + g * k1[7], q5a, T4, T7, Fw,
+        o2, q5a, T4, T7, Fw, om_set,
     )  # fmt: skip
-    k3, q5c, r3 = rhs(
+    o3 = y7 + g * k2[7]
+    k3, q5c, r3, j3, t3 = rhs_full(
         p, hold, y0 + g * k2[0], y1 + g * k2[1], y2 + g * k2[2], y3 + g * k2[3], y4 + g * k2[4],
-        y7 + g * k2[7], q5b, T4, T7, Fw,
+        o3, q5b, T4, T7, Fw, om_set,
     )  # fmt: skip
-    k4, q5d, r4 = rhs(
+    o4 = y7 + h * k3[7]
+    k4, q5d, r4, j4, t4 = rhs_full(
         p, hold, y0 + h * k3[0], y1 + h * k3[1], y2 + h * k3[2], y3 + h * k3[3], y4 + h * k3[4],
-        y7 + h * k3[7], q5c, T4, T7, Fw,
+        o4, q5c, T4, T7, Fw, om_set,
     )  # fmt: skip
     s = h / 6.0
     z0 = y0 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
@@ -106,26 +171,38 @@ def rk4(p, hold, h, y0, y1, y2, y3, y4, y5, y6, y7, q5, T4, T7, Fw):
     z5 = y5 + s * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
     z6 = y6 + s * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6])
     z7 = y7 + s * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7])
+    if hold == FREEWHEEL:
+        z7 = np.maximum(z7, om_set)
     q5e, r5 = pitch(p, z0, z1, q5d)
     res = np.maximum(
         np.maximum(np.maximum(np.abs(r1), np.abs(r2)), np.maximum(np.abs(r3), np.abs(r4))), np.abs(r5)
     )
-    return z0, z1, z2, z3, z4, z5, z6, z7, q5e, res
+    jack = np.minimum(np.minimum(j1, j2), np.minimum(j3, j4))
+    torque = (t1 + 2.0 * t2 + 2.0 * t3 + t4) / 6.0
+    power = (t1 * y7 + 2.0 * t2 * o2 + 2.0 * t3 * o3 + t4 * o4) / 6.0
+    return z0, z1, z2, z3, z4, z5, z6, z7, q5e, res, jack, torque, power
 
 
-def step(p, hold, dt, n_sub, y0, y1, y2, y3, y4, y5, y6, y7, q5, T4, T7, Fw):
+def step(p, hold, dt, n_sub, y0, y1, y2, y3, y4, y5, y6, y7, q5, T4, T7, Fw, om_set=0.0):
     """``n_sub`` RK4 steps of ``dt / n_sub`` [s]: one physics step with the inputs held.
 
-    Returns the 8 new states, the new pitch and the largest constraint residual [m].
+    Returns :data:`STEP_OUTPUTS`: the 8 new states, the new pitch, the largest constraint
+    residual [m], the smallest jackknife margin, the mean drive torque [N m] and power [W].
     """
     h = dt / n_sub
     res = 0.0 * q5
+    jack = 1.0 + res
+    torque = 0.0 * q5
+    power = 0.0 * q5
     for _ in range(n_sub):
-        y0, y1, y2, y3, y4, y5, y6, y7, q5, r = rk4(
-            p, hold, h, y0, y1, y2, y3, y4, y5, y6, y7, q5, T4, T7, Fw
+        y0, y1, y2, y3, y4, y5, y6, y7, q5, r, j, t, w = rk4(
+            p, hold, h, y0, y1, y2, y3, y4, y5, y6, y7, q5, T4, T7, Fw, om_set
         )
         res = np.maximum(res, r)
-    return y0, y1, y2, y3, y4, y5, y6, y7, q5, res
+        jack = np.minimum(jack, j)
+        torque = torque + t
+        power = power + w
+    return y0, y1, y2, y3, y4, y5, y6, y7, q5, res, jack, torque / n_sub, power / n_sub
 
 
 def front_lateral(p, phi, delta, psi, y_P, q5):
@@ -134,27 +211,36 @@ def front_lateral(p, phi, delta, psi, y_P, q5):
     return y_P + ax * np.sin(psi) + ay * np.cos(psi)
 
 
-def step_batch_numpy(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw):
-    """:func:`step` on a batch in place: ``Y`` (8, N) states, ``Q5`` (N,) pitches; returns the residuals (N,)."""
-    out = step(p, hold, dt, n_sub, *Y, Q5, T4, T7, Fw)
+def step_batch_numpy(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw, om_set=0.0):
+    """:func:`step` on a batch in place: ``Y`` (8, N) states, ``Q5`` (N,) pitches.
+
+    Returns ``(residual, jackknife, drive_torque, drive_power)``, each (N,) (:data:`STEP_OUTPUTS`).
+    """
+    out = step(p, hold, dt, n_sub, *Y, Q5, T4, T7, Fw, om_set)
     Y[...] = out[:8]
     Q5[...] = out[8]
-    return out[9]
+    return out[9], out[10], out[11], out[12]
 
 
-def _step_batch_loop(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw):  # compiled by numba only
+def _step_batch_loop(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw, om_set):  # compiled by numba only
     n = Y.shape[1]
     res = np.empty(n)
+    jack = np.empty(n)
+    torque = np.empty(n)
+    power = np.empty(n)
     for i in range(n):
         out = step(
             p, hold, dt, n_sub, Y[0, i], Y[1, i], Y[2, i], Y[3, i], Y[4, i], Y[5, i], Y[6, i], Y[7, i],
-            Q5[i], T4[i], T7[i], Fw[i],
+            Q5[i], T4[i], T7[i], Fw[i], om_set[i],
         )  # fmt: skip
         Y[0, i], Y[1, i], Y[2, i], Y[3, i] = out[0], out[1], out[2], out[3]
         Y[4, i], Y[5, i], Y[6, i], Y[7, i] = out[4], out[5], out[6], out[7]
         Q5[i] = out[8]
         res[i] = out[9]
-    return res
+        jack[i] = out[10]
+        torque[i] = out[11]
+        power[i] = out[12]
+    return res, jack, torque, power
 
 
 def _front_batch_loop(p, phi, delta, psi, y_P, q5):  # compiled by numba only
@@ -169,8 +255,26 @@ _GENERATED = (
     _g.constraint, _g.dynamics, _g.holonomic, _g.contact, _g.energy, _g.dependent, _g.dependent_speeds,
     _g.accelerations_coast, _g.accelerations_hold,
 )  # fmt: skip
-_KERNELS = (pitch, rhs, rk4, step, front_lateral, _step_batch_loop, _front_batch_loop)
+_KERNELS = (jackknife, pitch, rhs_full, rhs, rk4, step, front_lateral, _step_batch_loop, _front_batch_loop)
 _cache: dict[str, Any] = {}
+
+
+def _batch_functions(loop: Any, fill: bool) -> tuple[Any, Any]:
+    """``(step_batch, step_batch_full)`` around a batch stepper ``loop(..., om_set)``.
+
+    ``fill``: the loop needs ``om_set`` as an array (the compiled one); it defaults to zeros
+    (only :data:`FREEWHEEL` reads it).
+    """
+
+    def step_batch_full(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw, om_set=None):
+        if om_set is None:
+            om_set = np.zeros(Y.shape[1]) if fill else 0.0
+        return loop(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw, om_set)
+
+    def step_batch(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw, om_set=None):
+        return step_batch_full(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw, om_set)[0]
+
+    return step_batch, step_batch_full
 
 
 def numba_available() -> bool:
@@ -185,11 +289,14 @@ def numba_available() -> bool:
 def kernels(backend: str = "auto") -> types.SimpleNamespace:
     """The kernels of ``backend``: ``"numpy"``, ``"numba"`` or ``"auto"`` (numba if installed).
 
-    Returns a namespace with ``step`` (floats or arrays), ``step_batch(p, hold, dt, n_sub, Y,
-    Q5, T4, T7, Fw)`` (in place on ``Y`` (8, N) and ``Q5`` (N,), returns residuals (N,)),
-    ``pitch``, ``rhs``, ``front_lateral`` (floats or arrays), ``front_batch`` (arrays) and
-    ``backend`` (the name). The numba kernels are
-    compiled at first use and cached on disk.
+    Returns a namespace with ``step`` (floats or arrays, returns :data:`STEP_OUTPUTS`),
+    ``step_batch(p, hold, dt, n_sub, Y, Q5, T4, T7, Fw, om_set=None)`` (in place on ``Y``
+    (8, N) and ``Q5`` (N,), returns residuals (N,)), ``step_batch_full`` (the same, returns
+    ``(residual, jackknife, drive_torque, drive_power)``, each (N,)), ``pitch``, ``rhs``,
+    ``rhs_full``, ``front_lateral`` (floats or arrays), ``front_batch`` (arrays) and ``backend``
+    (the name). ``hold`` is :data:`COAST`, :data:`HOLD` or :data:`FREEWHEEL` (``om_set``: the
+    freewheel's rate [rad/s], (N,) in a batch). The numba kernels are compiled at first use
+    and cached on disk.
     """
     if backend == "auto":
         backend = "numba" if numba_available() else "numpy"
@@ -198,9 +305,10 @@ def kernels(backend: str = "auto") -> types.SimpleNamespace:
     if backend in _cache:
         return _cache[backend]
     if backend == "numpy":
+        batch, batch_full = _batch_functions(step_batch_numpy, fill=False)
         ns = types.SimpleNamespace(
-            backend="numpy", step=step, step_batch=step_batch_numpy, pitch=pitch, rhs=rhs,
-            front_lateral=front_lateral, front_batch=front_lateral,
+            backend="numpy", step=step, step_batch=batch, step_batch_full=batch_full, pitch=pitch,
+            rhs=rhs, rhs_full=rhs_full, front_lateral=front_lateral, front_batch=front_lateral,
         )  # fmt: skip
     else:
         if not numba_available():
@@ -209,15 +317,18 @@ def kernels(backend: str = "auto") -> types.SimpleNamespace:
 
         glob: dict[str, Any] = {
             "np": np, "cos": np.cos, "sin": np.sin, "sqrt": np.sqrt, "NEWTON_ITERATIONS": NEWTON_ITERATIONS,
+            "COAST": COAST, "HOLD": HOLD, "FREEWHEEL": FREEWHEEL,
         }  # fmt: skip
         for f in _GENERATED + _KERNELS:
             clone = types.FunctionType(f.__code__, glob, f.__name__, f.__defaults__, f.__closure__)
             clone.__module__ = f.__module__
             clone.__qualname__ = f.__qualname__
             glob[f.__name__] = numba.njit(cache=True, error_model="numpy")(clone)
+        batch, batch_full = _batch_functions(glob["_step_batch_loop"], fill=True)
         ns = types.SimpleNamespace(
-            backend="numba", step=glob["step"], step_batch=glob["_step_batch_loop"], pitch=glob["pitch"],
-            rhs=glob["rhs"], front_lateral=glob["front_lateral"], front_batch=glob["_front_batch_loop"],
+            backend="numba", step=glob["step"], step_batch=batch, step_batch_full=batch_full,
+            pitch=glob["pitch"], rhs=glob["rhs"], rhs_full=glob["rhs_full"], front_lateral=glob["front_lateral"],
+            front_batch=glob["_front_batch_loop"],
         )  # fmt: skip
     _cache[backend] = ns
     return ns

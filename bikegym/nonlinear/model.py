@@ -10,9 +10,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from bikegym.bicycle import SEAT_POST_HEIGHT, SEAT_POST_X, BicycleParameters
 from bikegym.nonlinear import _generated as g
-from bikegym.nonlinear.kernels import STATE_NAMES, kernels
+from bikegym.nonlinear.kernels import COAST, FREEWHEEL, HOLD, STATE_NAMES, jackknife, kernels
 
-__all__ = ["NonlinearBicycle", "moore_parameters", "ConstraintError", "MODES", "MAX_ROLL"]
+__all__ = ["NonlinearBicycle", "moore_parameters", "ConstraintError", "MODES", "MAX_ROLL", "JACKKNIFE_LIMIT"]
 
 #: Largest roll [rad] the model is defined for: at pi/2 the wheel planes lie flat and the
 #: knife-edge contact points are undefined (long before, the real bicycle's frame, pedals or
@@ -20,12 +20,23 @@ __all__ = ["NonlinearBicycle", "moore_parameters", "ConstraintError", "MODES", "
 MAX_ROLL = math.pi / 2
 
 #: How the rear wheel's rate is treated: ``"hold"`` (treadmill: held at ``v / rR`` by the rider's
-#: pedalling) or ``"coast"`` (free, no torque on the rear wheel).
-MODES = ("hold", "coast")
+#: pedalling, whatever torque that takes), ``"coast"`` (free, no torque on the rear wheel) or
+#: ``"freewheel"`` (:meth:`NonlinearBicycle.simulate` only: driven through a freewheel at the
+#: starting rate, which may push but never brake).
+MODES = ("hold", "coast", "freewheel")
+#: Smallest jackknife margin (:meth:`NonlinearBicycle.jackknife`: the cosine of the angle between
+#: the front wheel's rolling direction and the line between the contacts; 1 running straight, 0
+#: where the front contact constraint cannot be solved for the yaw, pitch and front wheel rates)
+#: that is integrated. Far from any ride (a ride with the paper's riders stays above 0.75, a
+#: rider-less capsize reaches 0.3 when it passes 45 deg of roll) and reached 3-12 deg of steer
+#: before the singular steer (92.5 deg upright, 83.1 deg at 57 deg of roll, 67.5 deg at 69 deg,
+#: Table 6 bicycle), before a 5 ms RK4 step loses the energy (docs/nonlinear.md).
+JACKKNIFE_LIMIT = 0.1
 
 
 class ConstraintError(ArithmeticError):
-    """The contact constraint (pitch) could not be solved: the state is beyond the model."""
+    """The contact constraint could not be solved (for the pitch, or, near a jackknife, for the
+    dependent rates): the state is beyond the model."""
 
 
 def moore_parameters(
@@ -179,6 +190,29 @@ class NonlinearBicycle:
         u3, u5, u8 = g.dependent_speeds(D, x[2], -x[7], x[3])
         return float(u3), float(u5), float(u8), q5
 
+    def jackknife(self, x: ArrayLike) -> float:
+        """The jackknife margin of state ``x``: 1 running straight, 0 where the contact constraint is singular.
+
+        The cosine of the angle between the front wheel's rolling direction and the line from
+        the rear to the front contact (on the ground), signed: where the front wheel rolls
+        perpendicular to that line (steer about 90 deg upright, less when rolled) the yaw rate
+        that keeps it rolling is unbounded and the constraint cannot be solved for the dependent
+        rates; beyond, it is negative. :meth:`simulate` and :meth:`derivatives` refuse a state
+        below :data:`JACKKNIFE_LIMIT`. The determinant of the dependent columns of the
+        constraint matrix is this margin times the two horizontal columns' lengths times the
+        pitch column's vertical entry (:func:`bikegym.nonlinear.kernels.jackknife`).
+        """
+        x, q5 = self._prepare(x, None)
+        return float(jackknife(g.constraint(self.p, x[0], q5, x[1])))
+
+    def _check_jackknife(self, x: NDArray, q5: float, where: str) -> tuple:
+        """The constraint matrix of ``x`` at pitch ``q5``, or ConstraintError below :data:`JACKKNIFE_LIMIT`."""
+        A = g.constraint(self.p, x[0], q5, x[1])
+        margin = float(jackknife(A))
+        if not margin >= JACKKNIFE_LIMIT:
+            raise ConstraintError(_jackknife_message(where, margin, x))
+        return A
+
     def upright(self, speed: float) -> NDArray[np.float64]:
         """The state of upright straight running at ``speed`` [m/s]: ``omega = speed / rR``."""
         x = np.zeros(8)
@@ -189,13 +223,37 @@ class NonlinearBicycle:
     def derivatives(
         self, x: ArrayLike, T_phi: float = 0.0, T_delta: float = 0.0, w: float = 0.0, mode: str = "hold"
     ) -> NDArray[np.float64]:
-        """Time derivative of state ``x`` (8,) under the inputs (for ``scipy.integrate.solve_ivp``)."""
-        hold = _check_mode(mode)
+        """Time derivative of state ``x`` (8,) under the inputs (for ``scipy.integrate.solve_ivp``).
+
+        ``mode`` is ``"hold"`` or ``"coast"``.
+
+        Raises
+        ------
+        ConstraintError
+            where the pitch cannot be solved or the jackknife margin is below
+            :data:`JACKKNIFE_LIMIT` (so an adaptive integrator driven into a jackknife stops
+            with this error instead of shrinking its step without end).
+        """
+        hold = _check_mode(mode, simulate=False)
         x, q5 = self._prepare(x, None)
+        self._check_jackknife(x, q5, "derivatives")
         dx, _, _ = kernels("numpy").rhs(
             self.p, hold, x[0], x[1], x[2], x[3], x[4], x[7], q5, T_phi, T_delta, w
         )
         return np.array(dx, dtype=float)
+
+    def hold_torque(self, x: ArrayLike, T_phi: float = 0.0, T_delta: float = 0.0, w: float = 0.0) -> float:
+        """The drive torque [N m] on the rear wheel that holds its rate at state ``x`` (``mode="hold"``).
+
+        From the rear frame, about the wheel's axle, positive driving the wheel forward (the
+        rider pushing on the pedals), negative braking it; its power is ``torque * omega`` [W].
+        """
+        x, q5 = self._prepare(x, None)
+        self._check_jackknife(x, q5, "hold_torque")
+        out = kernels("numpy").rhs_full(
+            self.p, HOLD, x[0], x[1], x[2], x[3], x[4], x[7], q5, T_phi, T_delta, w, 0.0
+        )
+        return float(out[4])
 
     def accelerations(
         self, q4: float, q5: float, q7: float, u4: float, u6: float, u7: float, T_phi: float = 0.0,
@@ -226,11 +284,12 @@ class NonlinearBicycle:
         The multipliers ``lambda`` of ``M u' = f + A^T lambda``: from the dependent rows,
         ``lambda = Ad^-T (M u' - f)_d``. The normal force (upward) is ``-lambda[2]``; the front
         wheel would lift off where it is negative, which the model does not allow (it keeps the
-        wheel on the ground whatever the force).
+        wheel on the ground whatever the force). ``mode`` is ``"hold"`` or ``"coast"``; a state
+        below :data:`JACKKNIFE_LIMIT` raises :class:`ConstraintError`.
         """
-        hold = _check_mode(mode)
+        hold = _check_mode(mode, simulate=False)
         x, q5 = self._prepare(x, None)
-        A = g.constraint(self.p, x[0], q5, x[1])
+        A = self._check_jackknife(x, q5, "contact_force")
         D = g.dependent(A)
         u4, u6, u7 = x[2], -x[7], x[3]
         u3, u5, u8 = g.dependent_speeds(D, u4, u6, u7)
@@ -295,12 +354,16 @@ class NonlinearBicycle:
 
         The env's integrator (:func:`bikegym.nonlinear.kernels.step`: ``n_sub`` classical RK4
         steps per step of ``dt`` [s]). Returns the states (n + 1, 8), the pitches (n + 1,) and the
-        largest constraint residual [m] of each step (n,).
+        largest constraint residual [m] of each step (n,). ``mode="freewheel"`` drives the rear
+        wheel through a freewheel at ``x0``'s rate (:data:`MODES`).
 
         Raises
         ------
         ConstraintError
-            if a step's constraint residual exceeds 1e-9 m or the state stops being finite.
+            if a step's constraint residual exceeds 1e-9 m, the state stops being finite, or
+            the jackknife margin (:meth:`jackknife`) at one of the step's stages is below
+            :data:`JACKKNIFE_LIMIT` (the message names the step, the margin and the state the
+            step started from; nothing of that step is kept).
         """
         hold = _check_mode(mode)
         k = kernels(backend)
@@ -311,15 +374,21 @@ class NonlinearBicycle:
         residuals = np.empty(len(u))
         states[0], pitches[0] = x, q5
         y = tuple(float(v) for v in x)
-        for i, (T4, T7, Fw) in enumerate(u):
-            out = k.step(self.p, hold, float(dt), int(n_sub), *y, q5, float(T4), float(T7), float(Fw))
-            y, q5, res = tuple(out[:8]), out[8], out[9]
-            if not (res <= 1e-9 and abs(y[0]) < MAX_ROLL and all(math.isfinite(v) for v in y)):
-                raise ConstraintError(
-                    f"step {i}: the contact constraint failed (residual {float(res)} m) at phi = {float(y[0])} rad, "
-                    f"delta = {float(y[1])} rad: the state is beyond the model"
+        om_set = y[7]
+        with np.errstate(all="ignore"):  # a step beyond the model is computed, then refused
+            for i, (T4, T7, Fw) in enumerate(u):
+                out = k.step(
+                    self.p, hold, float(dt), int(n_sub), *y, q5, float(T4), float(T7), float(Fw), om_set
                 )
-            states[i + 1], pitches[i + 1], residuals[i] = y, q5, res
+                if not out[10] >= JACKKNIFE_LIMIT:
+                    raise ConstraintError(_jackknife_message(f"step {i}", float(out[10]), np.array(y)))
+                y, q5, res = tuple(out[:8]), out[8], out[9]
+                if not (res <= 1e-9 and abs(y[0]) < MAX_ROLL and all(math.isfinite(v) for v in y)):
+                    raise ConstraintError(
+                        f"step {i}: the contact constraint failed (residual {float(res)} m) at phi = {float(y[0])} rad, "
+                        f"delta = {float(y[1])} rad: the state is beyond the model"
+                    )
+                states[i + 1], pitches[i + 1], residuals[i] = y, q5, res
         return states, pitches, residuals
 
     def energy(self, x: ArrayLike) -> float:
@@ -344,7 +413,19 @@ class NonlinearBicycle:
         return float(h)
 
 
-def _check_mode(mode: str) -> bool:
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    return mode == "hold"
+def _check_mode(mode: str, simulate: bool = True) -> int:
+    """The kernels' code of ``mode`` (:data:`MODES`; ``"freewheel"`` only with ``simulate``)."""
+    modes = MODES if simulate else MODES[:2]
+    if mode not in modes:
+        hint = " (a rule over time: only simulate has it)" if mode == "freewheel" else ""
+        raise ValueError(f"mode must be one of {modes}, got {mode!r}{hint}")
+    return {"hold": HOLD, "coast": COAST, "freewheel": FREEWHEEL}[mode]
+
+
+def _jackknife_message(where: str, margin: float, x: NDArray) -> str:
+    return (
+        f"{where}: the front contact constraint is near singular (jackknife margin {margin!r} < "
+        f"{JACKKNIFE_LIMIT}: the front wheel rolls nearly across the line between the contacts, where the "
+        f"yaw rate that keeps it rolling is unbounded) at phi = {float(x[0])!r} rad, delta = {float(x[1])!r} rad, "
+        f"state {[float(v) for v in x]} {STATE_NAMES}: the state is beyond the model"
+    )
