@@ -20,6 +20,22 @@ column       unit    meaning
 ``T_delta``  N m     steer torque applied by the rider
 ===========  ======  =======================================================
 
+The env with ``model="nonlinear"`` adds three columns after these (:data:`OPTIONAL_COLUMNS`;
+a log may have any of them, in this order, and a log without them, such as every log of the
+linear model and every log written before they existed, loads as before):
+
+============  ======  ======================================================
+column        unit    meaning
+============  ======  ======================================================
+``T_rear``    N m     drive torque on the rear wheel (from the rear frame) that the speed
+                      hold applies, mean over the step; positive pushes forward, negative
+                      brakes (``docs/environment.md``, "Speed hold")
+``P_rear``    W       its mean power over the step: positive, the rider's work into the
+                      bicycle; negative, the hold absorbs energy (braking through the drive)
+``v_rear``    m/s     the rear wheel's rolling speed ``rR omega`` at ``t[k]`` (``v`` but with
+                      ``speed_hold="freewheel"``, after a pulse)
+============  ======  ======================================================
+
 Metadata always has the keys ``bicycle`` (name), ``speed`` [m/s], ``seed`` and ``rider``
 (``None`` where unknown); the env adds ``episode``, ``dt``, ``physics_dt``, ``belt_width``,
 ``pulses`` and more. Values must be JSON-serialisable.
@@ -57,13 +73,19 @@ from numpy.typing import ArrayLike, NDArray
 
 from bikegym.files import pop_json_entry, read_npz, write_bytes_atomic
 
-__all__ = ["RunLog", "COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
+__all__ = ["RunLog", "COLUMNS", "OPTIONAL_COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
 
-#: Column names, in file order.
+#: Column names, in file order (every log has them).
 COLUMNS = ("t", "v", "phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "w", "T_delta")
+#: Columns a log may have after :data:`COLUMNS`, in file order (the nonlinear model's drive).
+OPTIONAL_COLUMNS = ("T_rear", "P_rear", "v_rear")
 #: Unit of each column.
 COLUMN_UNITS = dict(
-    zip(COLUMNS, ("s", "m/s", "rad", "rad", "rad/s", "rad/s", "rad", "m", "m", "N", "N m"), strict=True)
+    zip(
+        COLUMNS + OPTIONAL_COLUMNS,
+        ("s", "m/s", "rad", "rad", "rad/s", "rad/s", "rad", "m", "m", "N", "N m", "N m", "W", "m/s"),
+        strict=True,
+    )
 )
 #: Metadata keys always present (``None`` when unknown).
 METADATA_KEYS = ("bicycle", "speed", "seed", "rider")
@@ -126,8 +148,8 @@ class RunLog:
     Parameters
     ----------
     columns : mapping of str to array_like, shape (n,)
-        exactly the names of :data:`COLUMNS`, real and finite, all of one length, ``t``
-        strictly increasing
+        the names of :data:`COLUMNS` and any of :data:`OPTIONAL_COLUMNS`, real and finite,
+        all of one length, ``t`` strictly increasing
     metadata : mapping, optional
         JSON-serialisable; :data:`METADATA_KEYS` are filled with ``None`` if missing
 
@@ -156,10 +178,14 @@ class RunLog:
         missing = [name for name in COLUMNS if name not in self.columns]
         if missing:
             raise ValueError(f"RunLog is missing column(s) {missing}; required: {list(COLUMNS)}")
-        extra = [name for name in self.columns if name not in COLUMNS]
+        extra = [name for name in self.columns if name not in COLUMNS + OPTIONAL_COLUMNS]
         if extra:
-            raise ValueError(f"RunLog has unexpected column(s) {extra}; allowed: {list(COLUMNS)}")
-        cols = {name: _check_column(name, self.columns[name]) for name in COLUMNS}
+            raise ValueError(
+                f"RunLog has unexpected column(s) {extra}; allowed: {list(COLUMNS)}, "
+                f"optionally {list(OPTIONAL_COLUMNS)}"
+            )
+        names = COLUMNS + tuple(name for name in OPTIONAL_COLUMNS if name in self.columns)
+        cols = {name: _check_column(name, self.columns[name]) for name in names}
         n = len(cols["t"])
         for name, arr in cols.items():
             if len(arr) != n:
@@ -174,41 +200,53 @@ class RunLog:
     def __len__(self) -> int:
         return len(self.columns["t"])
 
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The log's column names in file order: :data:`COLUMNS`, then those of :data:`OPTIONAL_COLUMNS` it has."""
+        return tuple(self.columns)
+
     def __getitem__(self, name: str) -> NDArray[np.float64]:
         """A column by name (read-only array)."""
         try:
             return self.columns[name]
         except KeyError:
-            raise KeyError(f"RunLog has no column {name!r}; columns: {list(COLUMNS)}") from None
+            hint = " (written by the env with model='nonlinear' only)" if name in OPTIONAL_COLUMNS else ""
+            raise KeyError(f"RunLog has no column {name!r}{hint}; columns: {list(self.columns)}") from None
 
     def __getattr__(self, name: str) -> NDArray[np.float64]:
         # columns as attributes: log.phi, log.w, ...
-        if name in COLUMNS:
-            return self.__dict__["columns"][name]
+        columns = self.__dict__.get("columns", {})
+        if name in columns:
+            return columns[name]
         raise AttributeError(f"'RunLog' object has no attribute {name!r}")
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, RunLog):
             return NotImplemented
-        return self.metadata == other.metadata and all(
-            np.array_equal(self.columns[c], other.columns[c]) for c in COLUMNS
+        return (
+            self.metadata == other.metadata
+            and self.names == other.names
+            and all(np.array_equal(self.columns[c], other.columns[c]) for c in self.names)
         )
 
     __hash__ = None  # type: ignore[assignment]
 
     def to_array(self) -> NDArray[np.float64]:
-        """The samples as an array of shape (n, 11), columns in :data:`COLUMNS` order."""
-        return (
-            np.column_stack([self.columns[c] for c in COLUMNS]) if len(self) else np.zeros((0, len(COLUMNS)))
-        )
+        """The samples as an array of shape (n, len(names)): :data:`COLUMNS` (11), then the optional ones present."""
+        names = self.names
+        return np.column_stack([self.columns[c] for c in names]) if len(self) else np.zeros((0, len(names)))
 
     @classmethod
     def from_array(cls, data: ArrayLike, metadata: Mapping[str, Any] | None = None) -> RunLog:
-        """From an array of shape (n, 11) in :data:`COLUMNS` order."""
+        """From an array of shape (n, 11) in :data:`COLUMNS` order, or (n, 14) with :data:`OPTIONAL_COLUMNS` after them."""
         data = np.asarray(data)
-        if data.ndim != 2 or data.shape[1] != len(COLUMNS):
-            raise ValueError(f"RunLog.from_array needs shape (n, {len(COLUMNS)}), got {data.shape}")
-        return cls({c: data[:, i] for i, c in enumerate(COLUMNS)}, dict(metadata or {}))
+        widths = (len(COLUMNS), len(COLUMNS) + len(OPTIONAL_COLUMNS))
+        if data.ndim != 2 or data.shape[1] not in widths:
+            raise ValueError(
+                f"RunLog.from_array needs shape (n, {widths[0]}) or (n, {widths[1]}), got {data.shape}"
+            )
+        names = (COLUMNS + OPTIONAL_COLUMNS)[: data.shape[1]]
+        return cls({c: data[:, i] for i, c in enumerate(names)}, dict(metadata or {}))
 
     def __repr__(self) -> str:
         return f"RunLog({len(self)} rows, metadata={self.metadata!r})"
@@ -218,7 +256,7 @@ class RunLog:
         """Write the log as CSV (lossless, see the module docstring); returns the path."""
         buf = io.StringIO()
         buf.write(_MAGIC + json.dumps(self.metadata, sort_keys=True) + "\n")
-        buf.write(",".join(COLUMNS) + "\n")
+        buf.write(",".join(self.names) + "\n")
         if len(self):
             np.savetxt(buf, self.to_array(), fmt="%.17g", delimiter=",")
         write_bytes_atomic(path, buf.getvalue().encode("utf-8"))

@@ -154,3 +154,81 @@ def test_numba_equals_numpy_with_the_new_outputs(benchmark, hold):
     one, ref = kernels("numba").step(*args), kernels("numpy").step(*args)
     assert len(one) == len(ref) == 13
     assert_allclose(one, ref, rtol=1e-12, atol=1e-12)
+
+
+# -- the envs -----------------------------------------------------------------------------------
+def _bang_bang(i: int) -> float:
+    """+-50 N m, switching every 20 control steps: it steers a 4.3 m/s bicycle into a jackknife."""
+    return 50.0 if (i // 20) % 2 == 0 else -50.0
+
+
+JACKKNIFE_RIDE = dict(
+    model="nonlinear", speed=4.3, pulses=None, terminate_off_belt=False, max_roll=math.radians(80)
+)
+
+
+@pytest.mark.parametrize("roll_deg", sorted(BENCHMARK_SINGULAR))
+def test_the_physics_layer_does_not_step_a_jackknifed_bicycle(roll_deg):
+    """NonlinearSingle and NonlinearBatch at the three singular configurations: a fall, state kept.
+
+    (Upright the singular steer, 91.8 deg, is beyond the env's 90 deg steer limit, which ends the
+    ride first; at 57 and 69 deg of roll it is within it, and the jackknife check ends it.)
+    """
+    from bikegym.envs.physics import NonlinearBatch, NonlinearSingle
+
+    bike = NonlinearBicycle.benchmark()
+    delta = singular_steer(bike, roll_deg)
+    x0 = [math.radians(roll_deg), delta, 0.0, 0.0, 0.0, 0.0]
+    single = NonlinearSingle(bike, 0.005, math.radians(80))
+    single.reset(2.0, x0)
+    assert single.step(list(x0), 0.0, 0.0) == x0
+    assert single.roll_for_end(x0) == math.inf and single.torque == 0.0
+    assert single.singular == (delta < math.pi / 2)
+    batch = NonlinearBatch(bike, 3, 0.005, math.radians(80))
+    X = np.zeros((6, 3))
+    X[:, 1] = x0  # sub-env 1 jackknifes, 0 and 2 ride upright
+    batch.reset(np.arange(3), np.full(3, 2.0), X.T)
+    out = batch.step(X, np.zeros(3), None)
+    assert_allclose(out[:, 1], x0, rtol=0, atol=0)
+    assert batch.singular.tolist() == [False, delta < math.pi / 2, False]
+    assert batch.roll_for_end(out).tolist() == [0.0, math.inf, 0.0]
+    batch.reset(np.array([1]), np.array([2.0]), np.zeros((1, 6)))
+    assert not batch.singular.any()
+
+
+def test_a_jackknife_ends_the_episode_as_a_fall():
+    """Full steer torque back and forth at 4.3 m/s (max_roll 80 deg): the front wheel jackknifes at
+    about 60 deg of roll; the episode ends, fallen, constraint_singular, the state before that step."""
+    from gymnasium.vector import AutoresetMode
+
+    from bikegym.envs import TreadmillEnv, TreadmillVectorEnv
+
+    env = TreadmillEnv(**JACKKNIFE_RIDE)
+    env.reset(seed=0)
+    infos = []
+    for i in range(400):
+        _, _, terminated, truncated, info = env.step(np.array([_bang_bang(i)], np.float32))
+        infos.append(info)
+        if terminated:
+            break
+    assert terminated and not truncated
+    assert info["fallen"] and info["constraint_singular"] and not infos[-2]["constraint_singular"]
+    assert abs(info["phi"]) < math.radians(80) and abs(info["delta"]) < math.pi / 2  # not the other ends
+    x = env.nonlinear.upright(4.3)
+    x[:6] = env.state
+    x[6] = 0.0  # (the forward position does not enter the margin)
+    assert env.nonlinear.jackknife(x) >= JACKKNIFE_LIMIT  # the discarded step's start: still valid
+    frozen = env.state
+    env.step(np.zeros(1, np.float32))
+    assert_allclose(env.state, frozen, rtol=0, atol=0)
+    # the vector env: sub-env 1 takes that ride, 0 and 2 ride without torque, all as the single env
+    vec = TreadmillVectorEnv(3, autoreset_mode=AutoresetMode.DISABLED, **JACKKNIFE_RIDE)
+    vec.reset(seed=[5, 0, 7])
+    for i in range(len(infos)):
+        actions = np.array([[0.0], [_bang_bang(i)], [0.0]], np.float32)
+        _, _, terminated, _, vinfo = vec.step(actions)
+    assert terminated.tolist() == [False, True, False]
+    assert vinfo["constraint_singular"].tolist() == [False, True, False]
+    assert vinfo["fallen"].tolist() == [False, True, False]
+    for key in ("phi", "delta", "T_rear", "P_rear", "v_rear"):
+        assert vinfo[key][1] == pytest.approx(info[key], rel=1e-12, abs=1e-12), key

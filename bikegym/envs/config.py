@@ -45,7 +45,7 @@ from bikegym.checks import (
 )
 from bikegym.envs.dynamics import PHYSICS_DT
 from bikegym.envs.perturbations import PulseDistribution, PulseTrack, validate_pulses
-from bikegym.envs.physics import resolve_model
+from bikegym.envs.physics import check_speed_hold, resolve_model
 from bikegym.envs.rewards import DEFAULT_WEIGHTS, REWARD_TERMS
 
 __all__ = [
@@ -109,6 +109,7 @@ ENV_DEFAULTS: Mapping[str, Any] = MappingProxyType(
         "obs_noise": 0.0,  # standard deviation(s) in OBS_UNITS
         **DEFAULT_WEIGHTS,
         "model": "linear",  # the physics, "linear" or "nonlinear" (bikegym.envs.physics)
+        "speed_hold": "fixed",  # model="nonlinear": "fixed" or "freewheel" (bikegym.envs.physics)
     }
 )
 
@@ -263,6 +264,7 @@ class TreadmillConfig:
     physics_dt: float = PHYSICS_DT
     model: str = "linear"  # the physics (bikegym.envs.physics.MODELS)
     nonlinear: Any = None  # the bikegym.nonlinear.NonlinearBicycle for model="nonlinear"
+    speed_hold: str = "fixed"  # the rear-wheel drive (bikegym.envs.physics.SPEED_HOLDS)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> TreadmillConfig:
@@ -308,6 +310,7 @@ class TreadmillConfig:
             weights=weights,
             model=kw["model"],
             nonlinear=nonlinear,
+            speed_hold=check_speed_hold(kw["speed_hold"], kw["model"]),
         )
 
     @property

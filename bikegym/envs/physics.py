@@ -7,8 +7,13 @@ before.
 
 On the treadmill the rear wheel's rate relative to the rear frame is held at ``v / rR``
 (``mode="hold"`` of :mod:`bikegym.nonlinear`): the rider pedals at the cadence that keeps the
-bicycle on a belt running at ``v``, and the pedalling torque is whatever that takes. The belt,
-at constant speed, is an inertial frame, so the bicycle rides on it as on the ground.
+bicycle on a belt running at ``v``, and the pedalling torque is whatever that takes (the env
+argument ``speed_hold="fixed"``, an ideal fixed-gear drive that also brakes). With
+``speed_hold="freewheel"`` the drive may push but not brake: the wheel is held at ``v / rR``
+while that needs a forward torque and coasts otherwise, so after a pulse it may run faster than
+the belt until it slows to the cadence again. The envs report the drive torque on the rear wheel
+and its power (:attr:`NonlinearSingle.torque`, :attr:`NonlinearSingle.power`). The belt, at
+constant speed, is an inertial frame, so the bicycle rides on it as on the ground.
 
 Each physics step (200 Hz) is :data:`N_SUB` classical RK4 steps with the steer torque and the
 seat-post force held, the pitch solved at every stage (:mod:`bikegym.nonlinear.kernels`).
@@ -17,7 +22,10 @@ A bicycle whose roll is beyond ``max_roll`` (it has fallen) or whose steer is be
 stop) is not stepped further and counts as fallen (the envs' end condition, through
 :meth:`NonlinearSingle.roll_for_end`), so the model is never asked for a roll near 90 deg,
 where its knife-edge contact stops being defined; ``max_roll`` must therefore be at most
-:data:`MAX_ROLL_NONLINEAR`.
+:data:`MAX_ROLL_NONLINEAR`. A step that meets a jackknife margin below
+:data:`bikegym.nonlinear.JACKKNIFE_LIMIT` (the front wheel rolling nearly across the line between
+the contacts, where the contact constraint cannot be solved for the dependent rates) is discarded
+and the bicycle counts as fallen too (:attr:`NonlinearSingle.singular`).
 """
 
 from __future__ import annotations
@@ -32,15 +40,21 @@ from bikegym.bicycle import Bicycle, BicycleParameters
 
 __all__ = [
     "MODELS",
+    "SPEED_HOLDS",
     "N_SUB",
     "MAX_ROLL_NONLINEAR",
     "resolve_model",
+    "check_speed_hold",
     "NonlinearSingle",
     "NonlinearBatch",
 ]
 
 #: The physics a treadmill env can run.
 MODELS = ("linear", "nonlinear")
+#: How the rider keeps pace with the belt (env argument ``speed_hold``, ``model="nonlinear"``):
+#: ``"fixed"`` holds the rear wheel's rate whatever the torque, pushing or braking (a fixed gear);
+#: ``"freewheel"`` may push but not brake.
+SPEED_HOLDS = ("fixed", "freewheel")
 #: RK4 steps per 5 ms physics step (the integration error is then below 1e-6 rad over 10 s of a
 #: perturbed ride against solve_ivp, tests/test_nonlinear_env.py).
 N_SUB = 1
@@ -99,6 +113,23 @@ def resolve_model(model: object, bicycle: object) -> tuple[Any, Any]:
     return linear, nonlinear
 
 
+def check_speed_hold(speed_hold: object, model: str) -> str:
+    """The env argument ``speed_hold`` (:data:`SPEED_HOLDS`), or a ``ValueError``.
+
+    ``"freewheel"`` needs ``model="nonlinear"``: the linear model's forward speed is constant by
+    construction (it has no rear-wheel rate to hold or let go), so there the request is refused
+    rather than ignored.
+    """
+    if not isinstance(speed_hold, str) or speed_hold not in SPEED_HOLDS:
+        raise ValueError(f"speed_hold must be one of {SPEED_HOLDS}, got {speed_hold!r}")
+    if speed_hold == "freewheel" and model != "nonlinear":
+        raise ValueError(
+            "speed_hold='freewheel' needs model='nonlinear': the linear model's forward speed is constant "
+            f"by construction, there is no rear-wheel drive to let go (got model={model!r})"
+        )
+    return speed_hold
+
+
 def check_max_roll(max_roll: float) -> None:
     if not max_roll <= MAX_ROLL_NONLINEAR:
         raise ValueError(
@@ -119,8 +150,11 @@ def _fail(where: str, res: float, phi: float) -> None:
 class _Nonlinear:
     """What the single and the batched nonlinear physics share: the bicycle, its kernels, the step."""
 
-    def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None) -> None:
-        from bikegym.nonlinear import kernels
+    def __init__(
+        self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None, speed_hold: str
+    ) -> None:
+        from bikegym.nonlinear import JACKKNIFE_LIMIT, kernels
+        from bikegym.nonlinear.kernels import FREEWHEEL, HOLD
 
         check_max_roll(max_roll)
         self.bicycle = bicycle
@@ -129,31 +163,69 @@ class _Nonlinear:
         self.dt = float(physics_dt)
         self.max_roll = float(max_roll)
         self.rR = bicycle.params.rR
+        self.speed_hold = check_speed_hold(speed_hold, "nonlinear")
+        self.freewheel = speed_hold == "freewheel"
+        self.mode = FREEWHEEL if self.freewheel else HOLD
+        self.jackknife_limit = JACKKNIFE_LIMIT
 
 
 class NonlinearSingle(_Nonlinear):
-    """One nonlinear bicycle for :class:`~bikegym.envs.TreadmillEnv` (floats, numba when installed)."""
+    """One nonlinear bicycle for :class:`~bikegym.envs.TreadmillEnv` (floats, numba when installed).
 
-    def __init__(self, bicycle: Any, physics_dt: float, max_roll: float, backend: str | None = None) -> None:
-        super().__init__(bicycle, physics_dt, max_roll, backend)
+    After each :meth:`step`: ``torque`` [N m], the mean drive torque on the rear wheel over the
+    step (from the rear frame, positive pushing forward, negative braking; 0 when not stepped),
+    ``power`` [W] its mean power (positive: the rider's work into the bicycle), ``singular``
+    whether a step met the jackknife (then discarded: the bicycle is not stepped further).
+    """
+
+    def __init__(
+        self,
+        bicycle: Any,
+        physics_dt: float,
+        max_roll: float,
+        backend: str | None = None,
+        speed_hold: str = "fixed",
+    ) -> None:
+        super().__init__(bicycle, physics_dt, max_roll, backend, speed_hold)
         self.x_P = 0.0
         self.omega = 0.0
+        self.om_set = 0.0
         self.q5 = bicycle.params.lam
+        self.singular = False
+        self.torque = 0.0
+        self.power = 0.0
 
     def reset(self, speed: float, x0: Any) -> None:
         """Start at speed [m/s] from the augmented state ``x0`` (6,), rear contact at x_P = 0."""
         self.x_P = 0.0
-        self.omega = float(speed) / self.rR
+        self.omega = self.om_set = float(speed) / self.rR
         self.q5 = self.bicycle.pitch(float(x0[0]), float(x0[1]))
+        self.singular = False
+        self.torque = self.power = 0.0
+
+    @property
+    def v_rear(self) -> float:
+        """The rear wheel's rolling speed ``rR omega`` [m/s] (the belt speed but with a freewheel)."""
+        return self.rR * self.omega
 
     def step(self, x: list, T: float, w: float) -> list:
         """One physics step of the augmented state ``x`` (6 floats) under ``T`` [N m], ``w`` [N]."""
-        if abs(x[0]) > self.max_roll or abs(x[1]) > MAX_STEER:  # fallen: not stepped further
+        if self.singular or abs(x[0]) > self.max_roll or abs(x[1]) > MAX_STEER:  # fallen: not stepped
+            self.torque = self.power = 0.0
             return x
-        out = self.backend.step(self.p, True, self.dt, N_SUB, *x, self.x_P, self.omega, self.q5, 0.0, T, w)
+        out = self.backend.step(
+            self.p, self.mode, self.dt, N_SUB, *x, self.x_P, self.omega, self.q5, 0.0, T, w, self.om_set
+        )
+        if not out[10] >= self.jackknife_limit:  # the step met the jackknife: discarded, a fall
+            self.singular = True
+            self.torque = self.power = 0.0
+            return x
         if not out[9] <= RESIDUAL_LIMIT:
             _fail("TreadmillEnv", out[9], out[0])
         self.x_P, self.q5 = out[6], out[8]
+        if self.freewheel:
+            self.omega = out[7]
+        self.torque, self.power = out[11], out[12]
         return [out[0], out[1], out[2], out[3], out[4], out[5]]
 
     def front(self, x: list) -> float:
@@ -161,21 +233,36 @@ class NonlinearSingle(_Nonlinear):
         return float(self.backend.front_lateral(self.p, x[0], x[1], x[4], x[5], self.q5))
 
     def roll_for_end(self, x: list) -> float:
-        """The roll the end condition sees: infinite once the steer is beyond :data:`MAX_STEER`."""
-        return x[0] if abs(x[1]) <= MAX_STEER else math.inf
+        """The roll the end condition sees: infinite once the steer is beyond :data:`MAX_STEER`
+        or a step met the jackknife."""
+        return x[0] if abs(x[1]) <= MAX_STEER and not self.singular else math.inf
 
 
 class NonlinearBatch(_Nonlinear):
-    """N nonlinear bicycles for :class:`~bikegym.envs.TreadmillVectorEnv` (one kernel call per step)."""
+    """N nonlinear bicycles for :class:`~bikegym.envs.TreadmillVectorEnv` (one kernel call per step).
+
+    ``torque``, ``power`` (N,) and ``singular`` (N,) as :class:`NonlinearSingle`'s; each step
+    makes new arrays (the env hands them out).
+    """
 
     def __init__(
-        self, bicycle: Any, num_envs: int, physics_dt: float, max_roll: float, backend: str | None = None
+        self,
+        bicycle: Any,
+        num_envs: int,
+        physics_dt: float,
+        max_roll: float,
+        backend: str | None = None,
+        speed_hold: str = "fixed",
     ) -> None:
-        super().__init__(bicycle, physics_dt, max_roll, backend)
+        super().__init__(bicycle, physics_dt, max_roll, backend, speed_hold)
         n = int(num_envs)
         self.x_P = np.zeros(n)
         self.omega = np.zeros(n)
+        self.om_set = np.zeros(n)
         self.q5 = np.full(n, bicycle.params.lam)
+        self.singular = np.zeros(n, dtype=bool)
+        self.torque = np.zeros(n)
+        self.power = np.zeros(n)
         self._Y = np.zeros((8, n))
         self._zero = np.zeros(n)
 
@@ -183,9 +270,18 @@ class NonlinearBatch(_Nonlinear):
         """Sub-envs ``idx`` start at ``speeds`` (len(idx),) from augmented states ``x0`` (len(idx), 6)."""
         self.x_P[idx] = 0.0
         self.omega[idx] = np.asarray(speeds, dtype=float) / self.rR
+        self.om_set[idx] = self.omega[idx]
         self.q5[idx] = [
             self.bicycle.pitch(float(a), float(b)) for a, b in zip(x0[:, 0], x0[:, 1], strict=True)
         ]
+        if self.singular[idx].any():
+            self.singular = self.singular.copy()
+            self.singular[idx] = False
+
+    @property
+    def v_rear(self) -> NDArray:
+        """The rear wheels' rolling speeds ``rR omega`` [m/s], shape (N,) (a new array)."""
+        return self.rR * self.omega
 
     def step(self, x: NDArray, T: NDArray, w: NDArray | None) -> NDArray:
         """One physics step of the augmented states ``x`` (6, N); returns a new array."""
@@ -195,23 +291,40 @@ class NonlinearBatch(_Nonlinear):
         Y[7] = self.omega
         q5 = self.q5.copy()
         old = None
-        fallen = (np.abs(x[0]) > self.max_roll) | (np.abs(x[1]) > MAX_STEER)
+        fallen = (np.abs(x[0]) > self.max_roll) | (np.abs(x[1]) > MAX_STEER) | self.singular
         any_fallen = bool(fallen.any())
         if any_fallen:
             old = (Y.copy(), q5.copy())
         with np.errstate(all="ignore"):  # a fallen bicycle's step is computed, then discarded
-            res = self.backend.step_batch(
-                self.p, True, self.dt, N_SUB, Y, q5, self._zero, T, self._zero if w is None else w
-            )
+            res, jack, torque, power = self.backend.step_batch_full(
+                self.p, self.mode, self.dt, N_SUB, Y, q5, self._zero, T, self._zero if w is None else w,
+                self.om_set,
+            )  # fmt: skip
         if any_fallen:  # fallen bicycles are not stepped further
             Y[:, fallen] = old[0][:, fallen]  # type: ignore[index]
             q5[fallen] = old[1][fallen]  # type: ignore[index]
             res[fallen] = 0.0
+            jack[fallen] = 1.0
+            torque[fallen] = 0.0
+            power[fallen] = 0.0
+        jackknifed = ~(jack >= self.jackknife_limit)
+        if jackknifed.any():  # these steps met the jackknife: discarded, a fall
+            Y[:6, jackknifed] = x[:, jackknifed]
+            Y[6, jackknifed] = self.x_P[jackknifed]
+            Y[7, jackknifed] = self.omega[jackknifed]
+            q5[jackknifed] = self.q5[jackknifed]
+            res[jackknifed] = 0.0
+            torque[jackknifed] = 0.0
+            power[jackknifed] = 0.0
+            self.singular = self.singular | jackknifed
         if not res.max(initial=0.0) <= RESIDUAL_LIMIT:
             i = int(np.flatnonzero(~(res <= RESIDUAL_LIMIT))[0])
             _fail(f"TreadmillVectorEnv sub-env {i}", float(res[i]), float(Y[0, i]))
         self.x_P = Y[6].copy()
+        if self.freewheel:
+            self.omega = Y[7].copy()
         self.q5 = q5
+        self.torque, self.power = torque, power
         return Y[:6].copy()
 
     def front(self, x: NDArray) -> NDArray:
@@ -219,6 +332,7 @@ class NonlinearBatch(_Nonlinear):
         return self.backend.front_batch(self.p, x[0], x[1], x[4], x[5], self.q5)
 
     def roll_for_end(self, x: NDArray) -> NDArray:
-        """The roll the end condition sees: infinite where the steer is beyond :data:`MAX_STEER`."""
-        beyond = np.abs(x[1]) > MAX_STEER
+        """The roll the end condition sees: infinite where the steer is beyond :data:`MAX_STEER`
+        or a step met the jackknife."""
+        beyond = (np.abs(x[1]) > MAX_STEER) | self.singular
         return np.where(beyond, np.inf, x[0]) if beyond.any() else x[0]

@@ -86,8 +86,14 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     by classical RK4 at the physics rate with the inputs held, the rear wheel's rate held at
     ``v / rR`` (the rider pedals to keep pace with the belt); heading and lateral positions
     come from its kinematics. Observations, info, rewards, end conditions and the RunLog are
-    the same; a steer beyond 90 deg counts as a fall, ``max_roll`` must be at most 80 deg
-    (:mod:`bikegym.envs.physics`). ``env.unwrapped.physics_model`` names the model.
+    the same; a steer beyond 90 deg counts as a fall, and so does a jackknife (the front wheel
+    rolling nearly across the line between the contacts, where the model's contact constraint
+    cannot be solved), ``max_roll`` must be at most 80 deg (:mod:`bikegym.envs.physics`).
+    ``env.unwrapped.physics_model`` names the model. The rear wheel's hold is an ideal fixed
+    gear (``speed_hold="fixed"``), pushing or braking as it must; ``speed_hold="freewheel"``
+    lets it push only (the wheel may then run faster than the belt after a pulse). With the
+    linear model the forward speed is constant by construction and ``speed_hold="freewheel"``
+    is refused (``ValueError``).
 
     ## Action Space
 
@@ -171,6 +177,15 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (dict). After ``reset``: the state, ``v`` and ``t``. The log's metadata has
     ``left_linear_range`` too.
 
+    With ``model="nonlinear"`` a step's info also has ``T_rear`` (the drive torque on the rear
+    wheel that the speed hold applies [N m], mean over the step, positive pushing forward,
+    negative braking), ``P_rear`` (its mean power [W]: positive, the rider's work into the
+    bicycle; negative, braking through the drive), ``v_rear`` (the rear wheel's rolling speed
+    ``rR omega`` [m/s] after the step; ``v`` except with a freewheel) and
+    ``constraint_singular`` (a step met the jackknife: the episode ends as a fall,
+    ``fallen`` is True, and the state is the one before that step). The RunLog gets the columns
+    ``T_rear``, ``P_rear``, ``v_rear`` (:data:`bikegym.logs.OPTIONAL_COLUMNS`).
+
     ## Arguments
 
     ```python
@@ -195,6 +210,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         record=False,               # keep the 200 Hz RunLog of the episode: env.unwrapped.run_log()
         render_mode=None,           # "rgb_array" or "human"
         model="linear",             # or "nonlinear" (bicycle then BicycleParameters or a name)
+        speed_hold="fixed",         # model="nonlinear": or "freewheel" (the drive may push, not brake)
     )
     obs, info = env.reset(seed=0, options={"speed": 5.0, "pulses": [(1.0, 0.2, 250.0)]})
     ```
@@ -251,7 +267,11 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.render_mode = render_mode
         self.physics_model = cfg.model
         nonlinear = cfg.nonlinear
-        self._nl = None if nonlinear is None else NonlinearSingle(nonlinear, cfg.physics_dt, cfg.max_roll)
+        self._nl = (
+            None
+            if nonlinear is None
+            else NonlinearSingle(nonlinear, cfg.physics_dt, cfg.max_roll, speed_hold=cfg.speed_hold)
+        )
         self.bicycle = cfg.bicycle
         self.nonlinear = nonlinear
         self.dt = cfg.dt
@@ -311,6 +331,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self._nl is not None:
             self._nl.reset(self.v, self._x)
         self._yq_rows: list[float] = []
+        self._drive_rows: list[tuple[float, float, float]] = []  # T_rear, P_rear, v_rear (nonlinear)
         self._k = 0
         assert start.track is not None  # draw_episode makes the track by default
         self._track: PulseTrack = start.track
@@ -348,6 +369,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         rows = self._rows if self.record else None
         nl = self._nl
         w_sum = 0.0
+        torque_sum = power_sum = 0.0
         for _ in range(cfg.n_sub):
             if k >= self._pend:
                 self._track.advance(self.np_random)
@@ -364,7 +386,15 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 rows.append((k, *x, w, T))
                 if nl is not None:
                     self._yq_rows.append(nl.front(x))
-            x = transition(A, bT, bw, x, T, w) if nl is None else nl.step(x, T, w)
+                    v_rear = nl.v_rear
+            if nl is None:
+                x = transition(A, bT, bw, x, T, w)
+            else:
+                x = nl.step(x, T, w)
+                torque_sum = torque_sum + nl.torque
+                power_sum = power_sum + nl.power
+                if rows is not None:
+                    self._drive_rows.append((nl.torque, nl.power, v_rear))
             w_sum = w_sum + w
             k += 1
         self._x, self._k = x, k
@@ -390,6 +420,11 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info["beyond_linear"] = beyond
         info["left_linear_range"] = self._left_linear
         info["reward_terms"] = terms
+        if nl is not None:
+            info["T_rear"] = torque_sum / cfg.n_sub
+            info["P_rear"] = power_sum / cfg.n_sub
+            info["v_rear"] = nl.v_rear
+            info["constraint_singular"] = nl.singular
         if self.render_mode == "human" and k * self.physics_dt - self._last_frame_t >= 1.0 / HUMAN_FPS:
             self.render()
         return obs, reward, terminated, False, info
@@ -493,6 +528,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "w": data[:, 7],
             "T_delta": data[:, 8],
         }
+        if self._nl is not None:
+            drive = np.array(self._drive_rows, dtype=float).reshape(-1, 3)
+            columns.update(T_rear=drive[:, 0], P_rear=drive[:, 1], v_rear=drive[:, 2])
         return RunLog(columns, meta)
 
     # -- rendering --------------------------------------------------------------------------------

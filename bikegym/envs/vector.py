@@ -169,7 +169,11 @@ class TreadmillVectorEnv(VectorEnv):
         self.num_envs = n = int(num_envs)
         self.physics_model = cfg.model
         nonlinear = cfg.nonlinear
-        self._nl = None if nonlinear is None else NonlinearBatch(nonlinear, n, cfg.physics_dt, cfg.max_roll)
+        self._nl = (
+            None
+            if nonlinear is None
+            else NonlinearBatch(nonlinear, n, cfg.physics_dt, cfg.max_roll, speed_hold=cfg.speed_hold)
+        )
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.autoreset_mode = autoreset_mode
         self.metadata = {
@@ -463,9 +467,16 @@ class TreadmillVectorEnv(VectorEnv):
         x = self._x
         nl = self._nl
         w_sum = None
+        torque_sum: Any = 0.0
+        power_sum: Any = 0.0
         for _ in range(cfg.n_sub):
             w = self._force()
-            x = transition_batch(self._model, x, T, w) if nl is None else nl.step(x, T, w)
+            if nl is None:
+                x = transition_batch(self._model, x, T, w)
+            else:
+                x = nl.step(x, T, w)
+                torque_sum = torque_sum + nl.torque
+                power_sum = power_sum + nl.power
             if w is not None:
                 w_sum = w if w_sum is None else w_sum + w
             self._G += 1
@@ -514,6 +525,11 @@ class TreadmillVectorEnv(VectorEnv):
             "left_linear_range": left,
             "reward_terms": terms,
         }  # fresh arrays: _batch zeroes the reset sub-envs' entries in place
+        if nl is not None:
+            step_info["T_rear"] = torque_sum / cfg.n_sub
+            step_info["P_rear"] = power_sum / cfg.n_sub
+            step_info["v_rear"] = nl.v_rear
+            step_info["constraint_singular"] = nl.singular.copy()
         done = terminated | truncated
         self._left_linear = left  # a new array each step; a reset replaces it by a copy
         if mode == AutoresetMode.SAME_STEP and done.any():
