@@ -217,3 +217,20 @@ def test_bad_speed_hold(kwargs, message):
         TreadmillEnv(**kwargs)
     with pytest.raises(ValueError, match=message):
         TreadmillVectorEnv(2, **kwargs)
+
+
+def test_the_comparison_script_prints_its_table(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "eval" / "speed_hold.py"
+    spec = importlib.util.spec_from_file_location("speed_hold_script", path)
+    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    assert module.main(["--seeds", "1", "--episode", "2", "--runs", "252"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| 252")]
+    assert [line.split(" | ")[2] for line in lines] == ["fixed", "freewheel"]
+    for argv in (["--seeds", "0"], ["--episode", "-1"], ["--runs", "105"]):
+        with pytest.raises(SystemExit) as exc:
+            module.main(argv)
+        assert exc.value.code == 2

@@ -27,10 +27,11 @@ MODES = ("hold", "coast", "freewheel")
 #: Smallest jackknife margin (:meth:`NonlinearBicycle.jackknife`: the cosine of the angle between
 #: the front wheel's rolling direction and the line between the contacts; 1 running straight, 0
 #: where the front contact constraint cannot be solved for the yaw, pitch and front wheel rates)
-#: that is integrated. Far from any ride (a ride with the paper's riders stays above 0.75, a
-#: rider-less capsize reaches 0.3 when it passes 45 deg of roll) and reached 3-12 deg of steer
-#: before the singular steer (92.5 deg upright, 83.1 deg at 57 deg of roll, 67.5 deg at 69 deg,
-#: Table 6 bicycle), before a 5 ms RK4 step loses the energy (docs/nonlinear.md).
+#: that is integrated. Far from any ride (the paper's riders under the calibrated pulses stay
+#: above 0.86, 0.7 rad of steer upright is 0.77, a rider-less capsize passing 45 deg of roll 0.3),
+#: and reached 6 deg of steer before the singular steer upright, 10-11 deg at 57-69 deg of roll
+#: (Table 6 bicycle: 92.5, 83.1, 67.5 deg), where a 5 ms RK4 step up to 4.3 m/s still keeps the
+#: energy to a few per cent (docs/nonlinear.md, "Where the model stops being valid").
 JACKKNIFE_LIMIT = 0.1
 
 
