@@ -223,7 +223,7 @@ def test_the_comparison_script_prints_its_table(capsys):
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "eval" / "speed_hold.py"
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "speed_hold.py"
     spec = importlib.util.spec_from_file_location("speed_hold_script", path)
     module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
     spec.loader.exec_module(module)  # type: ignore[union-attr]

@@ -13,7 +13,7 @@ integral (how far the bicycle runs ahead on the belt), and how many episodes fel
 
 Usage::
 
-    python eval/speed_hold.py [--seeds 5] [--episode 60] [--runs 248 252]
+    python benchmarks/speed_hold.py [--seeds 5] [--episode 60] [--runs 248 252]
 """
 
 from __future__ import annotations
