@@ -2,7 +2,9 @@
 
 Built on Schwab, de Lange, Happee & Moore (2013), "Rider control identification in bicycling
 using lateral force perturbation tests". See ``docs/conventions.md`` for state order, units and
-signs.
+signs, and :mod:`bikegym.conventions` for the names and orders of every vector in code.
+``STATE_NAMES`` is an alias of :data:`bikegym.conventions.BICYCLE_STATE_NAMES` (the linear
+bicycle's state) and ``MODE_NAMES`` of :data:`bikegym.conventions.BICYCLE_MODE_NAMES`.
 """
 
 from gymnasium.envs.registration import register as _register

@@ -33,6 +33,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from bikegym.conventions import BICYCLE_INPUT_NAMES, BICYCLE_MODE_NAMES, BICYCLE_STATE_NAMES
+
 __all__ = [
     "BicycleParameters",
     "Bicycle",
@@ -45,12 +47,14 @@ __all__ = [
     "SEAT_POST_HEIGHT",
 ]
 
-#: Order of the bicycle state vector ``x``.
-STATE_NAMES = ("phi", "delta", "phi_dot", "delta_dot")
-#: Order of the bicycle input vector ``f``.
-INPUT_NAMES = ("T_phi", "T_delta")
-#: Mode of each column returned by :meth:`Bicycle.eigenvalues`.
-MODE_NAMES = ("weave", "weave", "capsize", "caster")
+#: Order of the bicycle state vector ``x``: an alias of
+#: :data:`bikegym.conventions.BICYCLE_STATE_NAMES` (``bikegym.STATE_NAMES``).
+STATE_NAMES = BICYCLE_STATE_NAMES
+#: Order of the bicycle input vector ``f``: an alias of :data:`bikegym.conventions.BICYCLE_INPUT_NAMES`.
+INPUT_NAMES = BICYCLE_INPUT_NAMES
+#: Mode of each column returned by :meth:`Bicycle.eigenvalues`: an alias of
+#: :data:`bikegym.conventions.BICYCLE_MODE_NAMES` (``bikegym.MODE_NAMES``).
+MODE_NAMES = BICYCLE_MODE_NAMES
 
 #: Height [m] of the paper's seat-post force above the ground: ``Hfw[0]`` of Table 7.
 SEAT_POST_HEIGHT = 0.91

@@ -20,14 +20,20 @@ Rules
   flags (:func:`flag`).
 * A bicycle argument is a :class:`~bikegym.bicycle.Bicycle`, a name (``"schwab2013"``,
   ``"benchmark"``) or ``None`` for the paper's bicycle (:func:`bikegym.bicycle.as_bicycle`).
+* A speed is a positive finite number [m/s] (:func:`check_speed`); where asked for, at most
+  a maximum, and outside :data:`bikegym.conventions.MODEL_SPEED_RANGE` (the speeds the model
+  and the riders are meant for) accepted with a :class:`SpeedRangeWarning`.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+import warnings
 
 import numpy as np
+
+from bikegym.conventions import MODEL_SPEED_RANGE, SCHEDULE_SPEED_RANGE
 
 __all__ = [
     "NotANumberError",
@@ -38,6 +44,8 @@ __all__ = [
     "integer",
     "flag",
     "check_speed",
+    "SpeedRangeWarning",
+    "warn_speed_range",
 ]
 
 
@@ -154,6 +162,52 @@ def flag(value: object, name: str) -> bool:
     raise TypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
 
 
-def check_speed(speed: object, name: str = "speed") -> float:
-    """A forward speed [m/s] as a positive finite float, else an error naming ``name``."""
-    return positive_number(speed, name, "m/s")
+class SpeedRangeWarning(UserWarning):
+    """A speed outside :data:`~bikegym.conventions.MODEL_SPEED_RANGE`, the range the model and the riders are meant for."""
+
+
+def warn_speed_range(subject: str, stacklevel: int = 2) -> None:
+    """Issue the :class:`SpeedRangeWarning` ``"<subject> outside 0.5-10 m/s, the range ..."``.
+
+    ``stacklevel`` as :func:`warnings.warn`'s, counted from the caller of this function.
+    """
+    lo, hi = MODEL_SPEED_RANGE
+    warnings.warn(
+        f"{subject} outside {lo:g}-{hi:g} m/s, the range the bicycle model and the riders are meant "
+        f"for (the paper's runs are {SCHEDULE_SPEED_RANGE[0]:g}-{SCHEDULE_SPEED_RANGE[1]:g} m/s)",
+        SpeedRangeWarning,
+        stacklevel=stacklevel + 1,
+    )
+
+
+def check_speed(
+    speed: object, name: str = "speed", maximum: float | None = None, warn: bool = False
+) -> float:
+    """A forward speed [m/s] as a positive finite float, else an error naming ``name``.
+
+    Parameters
+    ----------
+    speed : object
+        the value to check
+    name : str
+        the argument's name, for the messages
+    maximum : float, optional
+        largest speed accepted [m/s] (the envs: :data:`~bikegym.conventions.MAX_SPEED`)
+    warn : bool
+        issue a :class:`SpeedRangeWarning` (pointing at the caller's caller) if the speed is
+        outside :data:`~bikegym.conventions.MODEL_SPEED_RANGE`
+
+    Raises
+    ------
+    ValueError
+        if ``speed`` is not a positive finite number, or above ``maximum``
+    """
+    v = positive_number(speed, name, "m/s")
+    lo, hi = MODEL_SPEED_RANGE
+    if maximum is not None and v > maximum:
+        raise ValueError(
+            f"{name} must be at most {maximum:g} m/s (the linear model is meant for {lo:g}-{hi:g} m/s), got {speed!r}"
+        )
+    if warn and not lo <= v <= hi:
+        warn_speed_range(f"{name} = {v:g} m/s is", stacklevel=3)
+    return v

@@ -10,7 +10,8 @@
 [m] of the rear and front wheel contacts, all positive to the right. The extracted eq. 4 of the
 paper is garbled; the form above is the exact linear front-contact position.
 
-The augmented state is ``x = [phi, delta, phi_dot, delta_dot, psi, y_P]`` (:data:`AUGMENTED_STATE_NAMES`);
+The augmented state is ``x = [phi, delta, phi_dot, delta_dot, psi, y_P]``
+(:data:`bikegym.conventions.TREADMILL_STATE_NAMES`, here also :data:`AUGMENTED_STATE_NAMES`);
 the environment and the LQR rider both use :func:`augmented_state_space`.
 """
 
@@ -22,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.bicycle import Bicycle
+from bikegym.conventions import TREADMILL_STATE_NAMES
 
 __all__ = [
     "AUGMENTED_STATE_NAMES",
@@ -31,7 +33,8 @@ __all__ = [
     "front_contact_lateral",
 ]
 
-AUGMENTED_STATE_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P")
+#: Order of the augmented state: an alias of :data:`bikegym.conventions.TREADMILL_STATE_NAMES`.
+AUGMENTED_STATE_NAMES = TREADMILL_STATE_NAMES
 
 
 def heading_coefficient(bicycle: Bicycle) -> float:

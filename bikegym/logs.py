@@ -55,16 +55,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import LOG_COLUMNS, UNITS
 from bikegym.files import pop_json_entry, read_npz, write_bytes_atomic
 
 __all__ = ["RunLog", "COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
 
-#: Column names, in file order.
-COLUMNS = ("t", "v", "phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "w", "T_delta")
-#: Unit of each column.
-COLUMN_UNITS = dict(
-    zip(COLUMNS, ("s", "m/s", "rad", "rad", "rad/s", "rad/s", "rad", "m", "m", "N", "N m"), strict=True)
-)
+#: Column names, in file order: :data:`bikegym.conventions.LOG_COLUMNS`.
+COLUMNS = LOG_COLUMNS
+#: Unit of each column (:data:`bikegym.conventions.UNITS`).
+COLUMN_UNITS = {name: UNITS[name] for name in COLUMNS}
 #: Metadata keys always present (``None`` when unknown).
 METADATA_KEYS = ("bicycle", "speed", "seed", "rider")
 _MAGIC = "# bikegym-runlog 1 "

@@ -10,18 +10,17 @@ Modules: :mod:`~bikegym.envs.dynamics` (discretisation and transition),
 :mod:`~bikegym.envs.perturbations` (seat-post force pulses), :mod:`~bikegym.envs.rewards`
 (reward terms and episode end), :mod:`~bikegym.envs.config` (settings and reset draws),
 :mod:`~bikegym.envs.render` (frames). See ``docs/environment.md``.
+
+The names and units of the observation and of the state are :mod:`bikegym.conventions`'
+(``OBS_NAMES``, ``OBS_UNITS``, ``TREADMILL_STATE_NAMES``), re-exported here; ``STATE_NAMES`` is
+an alias of ``TREADMILL_STATE_NAMES`` and ``SPEED_RANGE`` of
+:data:`bikegym.conventions.MODEL_SPEED_RANGE`.
 """
 
-from bikegym.envs.config import (
-    ENV_DEFAULTS,
-    OBS_NAMES,
-    OBS_UNITS,
-    SPEED_RANGE,
-    SpeedRangeWarning,
-    TreadmillConfig,
-    max_episode_steps,
-)
-from bikegym.envs.dynamics import PHYSICS_DT, STATE_NAMES, discrete_model, transition
+from bikegym.checks import SpeedRangeWarning
+from bikegym.conventions import OBS_NAMES, OBS_UNITS, PHYSICS_DT, TREADMILL_STATE_NAMES
+from bikegym.envs.config import ENV_DEFAULTS, SPEED_RANGE, TreadmillConfig, max_episode_steps
+from bikegym.envs.dynamics import STATE_NAMES, discrete_model, transition
 from bikegym.envs.perturbations import Pulse, PulseDistribution, draw_schedule, pulse_force, sampled_force
 from bikegym.envs.rewards import DEFAULT_WEIGHTS, REWARD_TERMS
 from bikegym.envs.treadmill import TreadmillEnv
@@ -36,6 +35,7 @@ __all__ = [
     "SpeedRangeWarning",
     "OBS_NAMES",
     "OBS_UNITS",
+    "TREADMILL_STATE_NAMES",
     "STATE_NAMES",
     "PHYSICS_DT",
     "REWARD_TERMS",

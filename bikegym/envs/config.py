@@ -13,9 +13,10 @@ or a string is not a number, a flag is a bool). Beyond the obvious (positive wid
 periods; finite numbers):
 
 * ``speed`` [m/s]: positive and at most :data:`MAX_SPEED`; outside :data:`SPEED_RANGE`
-  (0.5-10 m/s, the range the linear model and the riders are meant for; the paper's runs are
-  2-7.5 m/s) a :class:`SpeedRangeWarning` is issued, at construction and at a reset with
-  ``options={"speed": ...}``.
+  (:data:`bikegym.conventions.MODEL_SPEED_RANGE`, 0.5-10 m/s, the range the linear model and
+  the riders are meant for; the paper's runs are 2-7.5 m/s) a :class:`SpeedRangeWarning` is
+  issued, at construction and at a reset with ``options={"speed": ...}``
+  (:func:`bikegym.checks.check_speed`).
 * ``dt`` [s]: a multiple of the physics step, at most :data:`MAX_DT` (1 s: one step of 200
   physics steps).
 * ``belt_width`` [m] at least :data:`MIN_BELT_WIDTH`, ``max_torque`` [N m] at least
@@ -26,7 +27,6 @@ periods; finite numbers):
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -37,13 +37,15 @@ from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import (
+    SpeedRangeWarning,
+    check_speed,
     flag,
     non_negative_number,
     number_in_range,
     positive_number,
     real_number,
 )
-from bikegym.envs.dynamics import PHYSICS_DT
+from bikegym.conventions import MAX_SPEED, MODEL_SPEED_RANGE, OBS_NAMES, OBS_UNITS, PHYSICS_DT, whole_periods
 from bikegym.envs.perturbations import PulseDistribution, PulseTrack, validate_pulses
 from bikegym.envs.physics import resolve_model
 from bikegym.envs.rewards import DEFAULT_WEIGHTS, REWARD_TERMS
@@ -62,7 +64,6 @@ __all__ = [
     "TreadmillConfig",
     "EpisodeStart",
     "draw_episode",
-    "check_speed",
     "check_seed",
     "check_options",
     "env_arguments",
@@ -72,10 +73,6 @@ __all__ = [
     "NOISE_CHUNK",
 ]
 
-#: Order of the observation vector.
-OBS_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v")
-#: Unit of each observation component.
-OBS_UNITS = ("rad", "rad", "rad/s", "rad/s", "rad", "m", "m", "m/s")
 #: Rows of standard normals drawn at a time for the sensor noise (both envs draw alike).
 NOISE_CHUNK = 128
 #: Keys accepted in ``reset(options=...)`` of the single env; the vector env also takes
@@ -113,9 +110,8 @@ ENV_DEFAULTS: Mapping[str, Any] = MappingProxyType(
 )
 
 #: Speeds [m/s] the linear model and the riders are meant for; outside, a SpeedRangeWarning.
-SPEED_RANGE = (0.5, 10.0)
-#: Largest speed [m/s] accepted (beyond, the v^2 terms of the model make it meaningless).
-MAX_SPEED = 1000.0
+#: The same tuple as :data:`bikegym.conventions.MODEL_SPEED_RANGE` (under the env's name).
+SPEED_RANGE = MODEL_SPEED_RANGE
 #: Longest control period [s].
 MAX_DT = 1.0
 #: Narrowest belt [m] (the lateral reward divides by belt_width^2).
@@ -124,10 +120,6 @@ MIN_BELT_WIDTH = 0.01
 MIN_MAX_TORQUE = 0.01
 #: Largest initial-state spread [rad, rad/s].
 MAX_INITIAL_NOISE = math.pi / 2
-
-
-class SpeedRangeWarning(UserWarning):
-    """A speed outside :data:`SPEED_RANGE`, the range the model and the riders are meant for."""
 
 
 def max_episode_steps(dt: float, duration: float = 60.0) -> int:
@@ -139,27 +131,6 @@ def max_episode_steps(dt: float, duration: float = 60.0) -> int:
     dt = positive_number(dt, "dt", "s")
     duration = positive_number(duration, "duration", "s")
     return int(round(duration / dt))
-
-
-def check_speed(speed: object, name: str = "speed", warn: bool = True) -> float:
-    """A forward speed [m/s]: positive, finite and at most :data:`MAX_SPEED`, else an error.
-
-    With ``warn``, a speed outside :data:`SPEED_RANGE` issues a :class:`SpeedRangeWarning`.
-    """
-    v = positive_number(speed, name, "m/s")
-    if v > MAX_SPEED:
-        raise ValueError(
-            f"{name} must be at most {MAX_SPEED:g} m/s (the linear model is meant for "
-            f"{SPEED_RANGE[0]:g}-{SPEED_RANGE[1]:g} m/s), got {speed!r}"
-        )
-    if warn and not SPEED_RANGE[0] <= v <= SPEED_RANGE[1]:
-        warnings.warn(
-            f"{name} = {v:g} m/s is outside {SPEED_RANGE[0]:g}-{SPEED_RANGE[1]:g} m/s, the range the "
-            "bicycle model and the riders are meant for (the paper's runs are 2-7.5 m/s)",
-            SpeedRangeWarning,
-            stacklevel=3,
-        )
-    return v
 
 
 def check_seed(seed: object, name: str = "seed") -> int | None:
@@ -175,11 +146,12 @@ def _speed_range(speed: object) -> tuple[float, float]:
     if isinstance(speed, Sequence | np.ndarray) and not isinstance(speed, str) and np.ndim(speed) > 0:
         if len(speed) != 2:
             raise ValueError(f"speed must be a number or a range (low, high) [m/s], got {speed!r}")
-        lo, hi = check_speed(speed[0], "speed low"), check_speed(speed[1], "speed high")
+        lo = check_speed(speed[0], "speed low", MAX_SPEED, warn=True)
+        hi = check_speed(speed[1], "speed high", MAX_SPEED, warn=True)
         if hi < lo:
             raise ValueError(f"speed range must have low <= high, got {speed!r}")
         return lo, hi
-    v = check_speed(speed)
+    v = check_speed(speed, "speed", MAX_SPEED, warn=True)
     return v, v
 
 
@@ -274,8 +246,8 @@ class TreadmillConfig:
         dt = positive_number(kw["dt"], "dt", "s")
         if dt > MAX_DT:
             raise ValueError(f"dt must be at most {MAX_DT:g} s (a control period), got {kw['dt']!r}")
-        n_sub = int(round(dt / PHYSICS_DT))
-        if n_sub < 1 or abs(n_sub * PHYSICS_DT - dt) > 1e-9 * dt:
+        n_sub = whole_periods(dt, PHYSICS_DT)
+        if n_sub is None or n_sub < 1:
             raise ValueError(
                 f"dt must be a positive integer multiple of the physics step {PHYSICS_DT} s, got {kw['dt']!r} s"
             )

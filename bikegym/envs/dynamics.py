@@ -34,11 +34,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.bicycle import Bicycle
-from bikegym.kinematics import AUGMENTED_STATE_NAMES, augmented_state_space, front_contact_row
+from bikegym.conventions import PHYSICS_DT, TREADMILL_STATE_NAMES
+from bikegym.kinematics import augmented_state_space, front_contact_row
 from bikegym.linear import zoh
 
 __all__ = [
     "PHYSICS_DT",
+    "TREADMILL_STATE_NAMES",
     "STATE_NAMES",
     "discrete_model",
     "ModelCache",
@@ -48,10 +50,9 @@ __all__ = [
     "front_contact",
 ]
 
-#: Physics sample period [s]: 200 Hz, the paper's sample rate.
-PHYSICS_DT = 0.005
-#: Order of the env's physical state (the augmented state of :mod:`bikegym.kinematics`).
-STATE_NAMES = AUGMENTED_STATE_NAMES
+#: Order of the env's physical state: an alias of
+#: :data:`bikegym.conventions.TREADMILL_STATE_NAMES` (``PHYSICS_DT`` is the convention's too).
+STATE_NAMES = TREADMILL_STATE_NAMES
 
 
 def discrete_model(

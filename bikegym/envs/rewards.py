@@ -19,7 +19,8 @@ rider that does it near the centre with little torque is paid most (at most 1 pe
 
 **Validity of the linear model** (:func:`beyond_linear`): the env integrates the linearised
 Whipple equations, which hold for small angles. A step's state is *beyond the linear range*
-when ``|phi|``, ``|delta|`` or ``|psi|`` exceeds :data:`LINEAR_RANGE` = 0.35 rad (20 deg), where
+when ``|phi|``, ``|delta|`` or ``|psi|`` exceeds :data:`LINEAR_RANGE` = 0.35 rad (20 deg,
+:data:`bikegym.conventions.LINEAR_RANGE`), where
 the small-angle terms of the exact kinematics and dynamics are 2-4 % off (``sin`` 2.0 %, ``tan``
 4.2 %, ``1 - cos`` against ``x**2 / 2`` 1.0 %); the heading enters through ``y_P' = v sin psi``
 (linearised ``v psi``). Being beyond it ends nothing: the envs report it in ``info``.
@@ -31,6 +32,8 @@ arrays of shape (N,) (batched env) and give identical bits for identical inputs.
 from __future__ import annotations
 
 from typing import Any
+
+from bikegym.conventions import LINEAR_RANGE
 
 __all__ = [
     "REWARD_TERMS",
@@ -46,8 +49,6 @@ __all__ = [
 REWARD_TERMS = ("alive_reward", "lateral_reward", "heading_reward", "effort_reward")
 #: Default weight of each term.
 DEFAULT_WEIGHTS = {"alive_reward": 1.0, "lateral_reward": 0.5, "heading_reward": 0.5, "effort_reward": 0.1}
-#: Largest |phi|, |delta|, |psi| [rad] within which the linear model is taken as valid.
-LINEAR_RANGE = 0.35
 
 
 def reward_terms(

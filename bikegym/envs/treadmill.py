@@ -12,15 +12,14 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from bikegym import __version__
-from bikegym.checks import flag
+from bikegym.checks import check_speed, flag
+from bikegym.conventions import MAX_SPEED, OBS_DIM
 from bikegym.envs.config import (
     ENV_DEFAULTS,
     NOISE_CHUNK,
-    OBS_NAMES,
     TreadmillConfig,
     check_options,
     check_seed,
-    check_speed,
     draw_episode,
     noise_chunk,
     reset_pulses,
@@ -104,7 +103,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     ## Observation Space
 
-    ``Box(-inf, inf, (8,), float32)`` (names in :data:`bikegym.envs.OBS_NAMES`):
+    ``Box(-inf, inf, (8,), float32)`` (names in :data:`bikegym.conventions.OBS_NAMES`):
 
     | Num | Observation                                  | Unit  |
     |-----|----------------------------------------------|-------|
@@ -166,7 +165,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     y_Q``), ``v`` [m/s], ``t`` [s since reset], ``w`` (the seat-post force [N], mean over the
     step), ``T_delta`` (the applied torque [N m]), ``action_clipped`` [N m], ``fallen``,
     ``off_belt``, ``beyond_linear`` (this step's ``|phi|``, ``|delta|`` or ``|psi|`` is above
-    0.35 rad, beyond the linear model's validity range, ``bikegym.envs.rewards.LINEAR_RANGE``),
+    0.35 rad, beyond the linear model's validity range, ``bikegym.conventions.LINEAR_RANGE``),
     ``left_linear_range`` (it was at some step of this episode) (bools) and ``reward_terms``
     (dict). After ``reset``: the state, ``v`` and ``t``. The log's metadata has
     ``left_linear_range`` too.
@@ -206,12 +205,13 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     The names and defaults above are :data:`bikegym.envs.config.ENV_DEFAULTS` (plus
     ``record`` and ``render_mode``). Limits (:mod:`bikegym.envs.config`): ``speed`` positive
-    and at most 1000 m/s, with a :class:`~bikegym.envs.config.SpeedRangeWarning` outside
-    0.5-10 m/s, the range the model and the riders are meant for (the paper's runs are
-    2-7.5 m/s); ``dt`` at most 1 s; ``belt_width`` at least 0.01 m and ``max_torque`` at least
-    0.01 N m (the rewards divide by their squares); ``initial_noise`` at most pi/2. A bool or a
-    string is not a number, and ``terminate_off_belt`` and ``record`` must be bools
-    (:mod:`bikegym.checks`).
+    and at most 1000 m/s (``bikegym.conventions.MAX_SPEED``), with a
+    :class:`~bikegym.checks.SpeedRangeWarning` outside 0.5-10 m/s
+    (``bikegym.conventions.MODEL_SPEED_RANGE``), the range the model and the riders are meant
+    for (the paper's runs are 2-7.5 m/s); ``dt`` at most 1 s; ``belt_width`` at least 0.01 m and
+    ``max_torque`` at least 0.01 N m (the rewards divide by their squares); ``initial_noise`` at
+    most pi/2. A bool or a string is not a number, and ``terminate_off_belt`` and ``record`` must
+    be bools (:mod:`bikegym.checks`).
 
     ## Attributes (of ``env.unwrapped``)
 
@@ -262,7 +262,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.physics_dt = cfg.physics_dt
         self.record = record
         self.action_space = spaces.Box(-cfg.max_torque, cfg.max_torque, shape=(1,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self._models = ModelCache(cfg.bicycle, cfg.physics_dt, max_size=256)
         self._k_delta, self._k_psi = front_contact(cfg.bicycle)
         self._noise_std = cfg.obs_noise if cfg.noisy else None
@@ -293,7 +293,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         as it was (the episode before the call goes on).
         """
         opts = check_options(options)
-        speed = check_speed(opts["speed"], "options['speed']") if "speed" in opts else None
+        speed = (
+            check_speed(opts["speed"], "options['speed']", MAX_SPEED, warn=True) if "speed" in opts else None
+        )
         pulses = reset_pulses(opts)
         seed = check_seed(seed)
         if speed is not None:
@@ -413,6 +415,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return (np.array(values) + self._noise_std * z).astype(np.float32)
 
     def _state_info(self, y_Q: float | None = None) -> dict[str, Any]:
+        # the keys of OBS_NAMES, then "t": written out, which is twice as fast as zipping the names
+        # (tests/test_conventions.py checks them against bikegym.conventions)
         phi, delta, phi_dot, delta_dot, psi, y_P = self._x  # type: ignore[misc]
         return {
             "phi": phi, "delta": delta, "phi_dot": phi_dot, "delta_dot": delta_dot, "psi": psi,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import inspect
 import math
-import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -15,17 +14,21 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from bikegym.checks import flag
+from bikegym.checks import check_speed, flag, warn_speed_range
+from bikegym.conventions import (
+    MAX_SPEED,
+    MODEL_SPEED_RANGE,
+    OBS_DIM,
+    OBS_INDEX,
+    SPEED_INDEX,
+    TREADMILL_STATE_NAMES,
+)
 from bikegym.envs.config import (
     ENV_DEFAULTS,
     NOISE_CHUNK,
-    OBS_NAMES,
-    SPEED_RANGE,
-    SpeedRangeWarning,
     TreadmillConfig,
     check_options,
     check_seed,
-    check_speed,
     draw_episode,
     noise_chunk,
 )
@@ -113,7 +116,7 @@ class TreadmillVectorEnv(VectorEnv):
     **Reset options**: ``speed`` (a number, or N of them), ``pulses`` (one schedule for all, or a
     list of N schedules), ``reset_mask`` (bool array (N,): reset only those). The seed and the
     options are checked before anything changes (a refused reset leaves every sub-env as it
-    was); speeds outside 0.5-10 m/s give one :class:`~bikegym.envs.config.SpeedRangeWarning`
+    was); speeds outside 0.5-10 m/s give one :class:`~bikegym.checks.SpeedRangeWarning`
     for the batch. The keyword arguments are :data:`bikegym.envs.config.ENV_DEFAULTS`, with the
     single env's rules.
 
@@ -183,7 +186,7 @@ class TreadmillVectorEnv(VectorEnv):
         self.dt = cfg.dt
         self.physics_dt = cfg.physics_dt
         self.single_action_space = spaces.Box(-cfg.max_torque, cfg.max_torque, shape=(1,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBS_NAMES),), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._models = ModelCache(cfg.bicycle, cfg.physics_dt)
@@ -218,11 +221,11 @@ class TreadmillVectorEnv(VectorEnv):
         duration = getattr(cfg.pulses, "duration", None)  # a distribution's (low, high) [s]
         width = 2 + (math.ceil(duration[1] / cfg.physics_dt) if duration is not None else 1)
         self._pbuf = np.zeros((n, width))
-        self._noise = np.zeros((n, NOISE_CHUNK, len(OBS_NAMES))) if self._noise_std is not None else None
+        self._noise = np.zeros((n, NOISE_CHUNK, OBS_DIM)) if self._noise_std is not None else None
         self._noise_i = np.zeros(n, dtype=np.int64)
         self._w_last = np.zeros(n)
         self._T_last = np.zeros(n)
-        self._obs = np.zeros((n, len(OBS_NAMES)), dtype=np.float32)
+        self._obs = np.zeros((n, OBS_DIM), dtype=np.float32)
         self._done = np.zeros(n, dtype=bool)
         self._left_linear = np.zeros(n, dtype=bool)  # left the linear range this episode
         self._all = np.arange(n)
@@ -292,18 +295,16 @@ class TreadmillVectorEnv(VectorEnv):
             return None
         value = opts["speed"]
         if np.ndim(value) == 0:
-            return np.full(self.num_envs, check_speed(value, "options['speed']"))
+            return np.full(self.num_envs, check_speed(value, "options['speed']", MAX_SPEED, warn=True))
         arr = np.asarray(value, dtype=object).ravel()
         if arr.shape != (self.num_envs,):
             raise ValueError(f"options['speed'] must be a number or {self.num_envs} of them, got {value!r}")
-        speeds = np.array([check_speed(s, f"options['speed'][{i}]", warn=False) for i, s in enumerate(arr)])
-        outside = np.flatnonzero((speeds < SPEED_RANGE[0]) | (speeds > SPEED_RANGE[1]))
+        speeds = np.array([check_speed(s, f"options['speed'][{i}]", MAX_SPEED) for i, s in enumerate(arr)])
+        outside = np.flatnonzero((speeds < MODEL_SPEED_RANGE[0]) | (speeds > MODEL_SPEED_RANGE[1]))
         if len(outside):  # one warning for the batch
-            warnings.warn(
+            warn_speed_range(
                 f"options['speed'] of sub-envs {outside.tolist()[:10]}{' ...' if len(outside) > 10 else ''} "
-                f"({speeds[outside[0]]:g} m/s, ...) outside {SPEED_RANGE[0]:g}-{SPEED_RANGE[1]:g} m/s, "
-                "the range the bicycle model and the riders are meant for (the paper's runs are 2-7.5 m/s)",
-                SpeedRangeWarning,
+                f"({speeds[outside[0]]:g} m/s, ...)",
                 stacklevel=3,
             )
         return speeds
@@ -580,10 +581,10 @@ class TreadmillVectorEnv(VectorEnv):
         """Observations of sub-envs ``idx`` (all if None), drawing their sensor noise."""
         y_Q = self._front() if y_Q is None else y_Q
         if self._noise_std is None:
-            obs = np.empty((self.num_envs, len(OBS_NAMES)), dtype=np.float32)
-            obs[:, :6] = self._x.T  # rounds to float32 as astype does
-            obs[:, 6] = y_Q
-            obs[:, 7] = self._v
+            obs = np.empty((self.num_envs, OBS_DIM), dtype=np.float32)
+            obs[:, : len(TREADMILL_STATE_NAMES)] = self._x.T  # rounds to float32 as astype does
+            obs[:, OBS_INDEX["y_Q"]] = y_Q
+            obs[:, SPEED_INDEX] = self._v
             return obs if idx is None else obs[idx]
         values = np.stack([*self._x, y_Q, self._v], axis=1)
         rows = self._all if idx is None else idx
@@ -598,11 +599,12 @@ class TreadmillVectorEnv(VectorEnv):
         return (values + self._noise_std * z).astype(np.float32)
 
     def _state_info(self, y_Q: NDArray | None = None) -> dict[str, NDArray]:
-        x = self._x
         return {
-            "phi": x[0], "delta": x[1], "phi_dot": x[2], "delta_dot": x[3], "psi": x[4], "y_P": x[5],
-            "y_Q": self._front() if y_Q is None else y_Q, "v": self._v, "t": self.t,
-        }  # fmt: skip
+            **dict(zip(TREADMILL_STATE_NAMES, self._x, strict=True)),
+            "y_Q": self._front() if y_Q is None else y_Q,
+            "v": self._v,
+            "t": self.t,
+        }
 
     def _batch(
         self,

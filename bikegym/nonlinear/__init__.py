@@ -7,9 +7,11 @@
 * :mod:`~bikegym.nonlinear.derive`: the SymPy (Kane's method) derivation that writes
   :mod:`~bikegym.nonlinear._generated` (SymPy is needed only to run it).
 
-See ``docs/nonlinear.md``.
+The integration state's names are :data:`bikegym.conventions.NONLINEAR_STATE_NAMES`,
+re-exported here; ``STATE_NAMES`` is an alias of it. See ``docs/nonlinear.md``.
 """
 
+from bikegym.conventions import NONLINEAR_STATE_NAMES
 from bikegym.nonlinear.kernels import NEWTON_ITERATIONS, STATE_NAMES, kernels, numba_available
 from bikegym.nonlinear.model import MAX_ROLL, MODES, ConstraintError, NonlinearBicycle, moore_parameters
 
@@ -21,6 +23,7 @@ __all__ = [
     "numba_available",
     "MODES",
     "MAX_ROLL",
+    "NONLINEAR_STATE_NAMES",
     "STATE_NAMES",
     "NEWTON_ITERATIONS",
 ]

@@ -8,7 +8,7 @@ value per bicycle), so the same source serves three ways:
   (:func:`kernels`), with a loop over the batch; one bicycle costs a few microseconds;
 * NumPy on complex numbers: the complex-step derivatives of :meth:`NonlinearBicycle.linearize`.
 
-Integration state (``STATE_NAMES``)::
+Integration state (:data:`bikegym.conventions.NONLINEAR_STATE_NAMES`, here also ``STATE_NAMES``)::
 
     y = [phi, delta, phi_dot, delta_dot, psi, y_P, x_P, omega]
 
@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from bikegym.conventions import NONLINEAR_STATE_NAMES
 from bikegym.nonlinear import _generated as _g
 from bikegym.nonlinear._generated import (
     accelerations_coast,
@@ -41,7 +42,8 @@ from bikegym.nonlinear._generated import (
 
 __all__ = ["STATE_NAMES", "NEWTON_ITERATIONS", "kernels", "numba_available"]
 
-STATE_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "x_P", "omega")
+#: Order of the integration state: an alias of :data:`bikegym.conventions.NONLINEAR_STATE_NAMES`.
+STATE_NAMES = NONLINEAR_STATE_NAMES
 #: Newton iterations for the pitch at each evaluation (quadratic convergence from a warm start:
 #: within one physics step the pitch changes by less than 1e-3 rad, solved to round-off in two;
 #: the third covers violent motion).

@@ -9,8 +9,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.bicycle import SEAT_POST_HEIGHT, SEAT_POST_X, BicycleParameters
+from bikegym.conventions import NONLINEAR_STATE_NAMES
 from bikegym.nonlinear import _generated as g
-from bikegym.nonlinear.kernels import STATE_NAMES, kernels
+from bikegym.nonlinear.kernels import kernels
 
 __all__ = ["NonlinearBicycle", "moore_parameters", "ConstraintError", "MODES", "MAX_ROLL"]
 
@@ -71,7 +72,7 @@ class NonlinearBicycle:
     """The nonlinear Whipple-Carvallo bicycle of :mod:`bikegym.nonlinear.derive`.
 
     Build one with :meth:`from_parameters`, :meth:`benchmark` or :meth:`schwab2013`. The
-    state is ``[phi, delta, phi_dot, delta_dot, psi, y_P, x_P, omega]`` (:data:`STATE_NAMES`):
+    state is ``[phi, delta, phi_dot, delta_dot, psi, y_P, x_P, omega]`` (:data:`bikegym.conventions.NONLINEAR_STATE_NAMES`):
     roll, steer [rad], their rates [rad/s], heading [rad], rear contact lateral and forward
     position [m], rear wheel rate relative to the rear frame [rad/s]. Signs as
     :mod:`bikegym.bicycle` (x forward, y right, z down). Inputs: roll torque ``T_phi`` [N m]
@@ -168,8 +169,9 @@ class NonlinearBicycle:
 
     def _prepare(self, x: ArrayLike, q5: float | None) -> tuple[NDArray, float]:
         x = np.asarray(x, dtype=float)
-        if x.shape != (8,):
-            raise ValueError(f"state must have shape (8,) {STATE_NAMES}, got {x.shape}")
+        n = len(NONLINEAR_STATE_NAMES)
+        if x.shape != (n,):
+            raise ValueError(f"state must have shape ({n},) {NONLINEAR_STATE_NAMES}, got {x.shape}")
         return x, self.pitch(x[0], x[1], q5)
 
     def dependent_speeds(self, x: ArrayLike) -> tuple[float, float, float, float]:
@@ -306,7 +308,7 @@ class NonlinearBicycle:
         k = kernels(backend)
         x, q5 = self._prepare(x0, None)
         u = np.asarray(inputs, dtype=float).reshape(-1, 3)
-        states = np.empty((len(u) + 1, 8))
+        states = np.empty((len(u) + 1, len(NONLINEAR_STATE_NAMES)))
         pitches = np.empty(len(u) + 1)
         residuals = np.empty(len(u))
         states[0], pitches[0] = x, q5
