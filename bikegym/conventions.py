@@ -41,7 +41,8 @@ Time
 The physics runs at :data:`PHYSICS_DT` (200 Hz, the paper's sample rate). A time is a whole
 number of periods when it is one to :data:`PERIOD_RTOL` (:func:`whole_periods`); the same rule
 decides a rider's delay line (:func:`delay_steps`), whether a rider rides a control period
-(:func:`same_period`) and whether an env's ``dt`` is a multiple of the physics step.
+(:func:`same_period`, :func:`retimed`) and whether an env's ``dt`` is a multiple of the
+physics step.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from types import MappingProxyType
+from typing import Any
 
 __all__ = [
     "UNITS",
@@ -80,6 +82,7 @@ __all__ = [
     "whole_periods",
     "same_period",
     "delay_steps",
+    "retimed",
 ]
 
 # ---------------------------------------------------------------------------------------------
@@ -239,3 +242,27 @@ def delay_steps(delay: float, dt: float) -> int:
             f"use a multiple of dt, e.g. {round(delay / dt) * dt:g} s, or a period that divides it"
         )
     return n
+
+
+def retimed(rider: Any, dt: float, asked_by: str = "the env's control period") -> Any:
+    """``rider`` for control period ``dt`` [s]: the rider itself if it rides that period.
+
+    A rider (anything with SB3's ``predict``) rides ``dt`` if its ``dt`` is absent or ``None``
+    (any period) or the same period (:func:`same_period`); otherwise a rider that can re-time
+    itself (a ``with_dt`` method, like ``riders.PPORider``) gives a copy for ``dt``.
+
+    Raises
+    ------
+    ValueError
+        for a rider of another period that cannot re-time itself (``asked_by`` says who asked
+        for ``dt``)
+    """
+    rdt = getattr(rider, "dt", None)
+    if rdt is None or same_period(rdt, dt):
+        return rider
+    if hasattr(rider, "with_dt"):
+        return rider.with_dt(dt)
+    raise ValueError(
+        f"the rider was built for dt = {rdt!r} s but {asked_by} is dt = {dt!r} s; "
+        "build the rider with that control period"
+    )

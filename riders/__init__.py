@@ -12,9 +12,10 @@ The packages, each one layer, importing only the layers below it (``docs/archite
 models (the modules of this package) -> :mod:`riders.experiments` (the case runner) -> :mod:`bikegym`.
 """
 
+from bikegym.conventions import GAIN_NAMES
 from riders import identification, paper
 from riders.base import LinearRider, Rider, rollout
-from riders.controller import GAIN_NAMES, neuromuscular_state_space, rider_state_space
+from riders.controller import neuromuscular_state_space, rider_state_space
 from riders.evaluation import EvalResult, evaluate_episodes, evaluate_rider
 from riders.identified import IdentifiedRider
 from riders.loop import closed_loop, closed_loop_eigenvalues

@@ -6,7 +6,7 @@ Every rider answers SB3's ``PolicyPredictor`` protocol::
 
     action, state = rider.predict(observation, state=None, episode_start=None, deterministic=True)
 
-for one observation of shape (8,) (``bikegym.envs.OBS_NAMES``) or a batch of shape (n, 8), and
+for one observation of shape (8,) (``bikegym.conventions.OBS_NAMES``) or a batch of shape (n, 8), and
 returns the steer torque ``T_delta`` [N m] as float32 of shape (1,) or (n, 1). A rider with
 internal dynamics (integrators, neuromuscular lag, delay line) keeps that state per batch row
 and per episode: row ``i`` is reset to zero where ``episode_start[i]`` is true (and on the very
@@ -30,15 +30,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.checks import integer, positive_number
+from bikegym.conventions import OBS_DIM, OBS_INDEX, OBS_NAMES, retimed
 
+# OBS_DIM and OBS_INDEX (the observation's length and the index of each component by name) are
+# bikegym.conventions', re-exported here
 __all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
-
-#: Length of the treadmill observation ``[phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]``.
-OBS_DIM = 8
-#: Index of each observation component (docs/conventions.md).
-OBS_INDEX = {
-    name: i for i, name in enumerate(("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v"))
-}
 
 
 def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:
@@ -49,7 +45,7 @@ def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:
         return obs, False
     raise ValueError(
         f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}) "
-        f"([phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]), got shape {obs.shape}"
+        f"([{', '.join(OBS_NAMES)}]), got shape {obs.shape}"
     )
 
 
@@ -318,19 +314,6 @@ class StackedRider(LinearRider):
         return self._stack
 
 
-def _rider_for(rider: Rider, dt: float) -> Rider:
-    """``rider`` itself if it rides control period ``dt`` [s]; a copy from ``rider.with_dt(dt)``
-    where it can re-time itself (the PPO rider); otherwise ``ValueError``."""
-    if rider.dt is None or abs(rider.dt - dt) <= 1e-12 * dt:
-        return rider
-    if hasattr(rider, "with_dt"):
-        return rider.with_dt(dt)
-    raise ValueError(
-        f"the rider was discretised for dt = {rider.dt!r} s but the env's control period is {dt!r} s; "
-        "build the rider with dt=env.unwrapped.dt"
-    )
-
-
 def rollout(
     env: Any,
     rider: Rider,
@@ -347,7 +330,8 @@ def rollout(
         a ``bikegym/Treadmill-v0`` env (``gym.make(...)``, wrappers allowed). Recording is
         switched on for the rollout (and restored afterwards) so that the log can be returned.
     rider : Rider
-        its ``dt`` must equal the env's control period ``env.unwrapped.dt`` (a rider with ``with_dt``, like the PPO rider, is re-timed to it)
+        its ``dt`` must equal the env's control period ``env.unwrapped.dt`` (a rider with
+        ``with_dt``, like the PPO rider, is re-timed to it: :func:`bikegym.conventions.retimed`)
     seed : int, optional
         seed of ``env.reset`` (fixes the perturbations and any noise)
     duration : float, optional
@@ -368,7 +352,7 @@ def rollout(
     """
     base = env.unwrapped
     dt = float(base.dt)
-    rider = _rider_for(rider, dt)
+    rider = retimed(rider, dt)
     if duration is not None:
         duration = positive_number(duration, "duration", "s")
     options: dict[str, Any] = {}

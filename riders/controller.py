@@ -39,8 +39,9 @@ Discrete rider (how every sampled-data user steps it)
 3. updates ``z_{k+1} = Ad z_k + Bd y_k``,
 
 and the torque applied over ``[t_k, t_k + dt)`` is ``T_{k - n_d}`` (zero for ``k < n_d``), where
-``n_d = delay / dt`` is the length of the optional delay line (:func:`delay_steps`; a delay must
-be a whole number of control periods, so the delay is exact). ``z_0 = 0`` at the start of every
+``n_d = delay / dt`` is the length of the optional delay line (:func:`delay_steps`, the
+convention's :func:`bikegym.conventions.delay_steps`; a delay must be a whole number of control
+periods, so the delay is exact). ``z_0 = 0`` at the start of every
 episode. :func:`simulate_rider` runs exactly these steps on a given input sequence; the identified
 rider (:mod:`riders.identified`) and the gray box (:mod:`riders.identification`) follow it.
 """
@@ -48,20 +49,26 @@ rider (:mod:`riders.identified`) and the gray box (:mod:`riders.identification`)
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import GAIN_NAMES, GAIN_UNITS, OUTER_GAIN_NAMES, delay_steps
 from bikegym.linear import zoh
 from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT, ZETA_PRINTED, check_lag, neuromuscular_state_space
 
+# GAIN_NAMES (the eight gains in the paper's column order), GAIN_UNITS, OUTER_GAIN_NAMES (the
+# gains of the lateral-position/heading outer loop, an extension beyond the paper: T_delta +=
+# G_nm(s) (kpsi_p psi + ky_p y_P)) and delay_steps are bikegym.conventions', re-exported here
 __all__ = [
     "GAIN_NAMES",
     "GAIN_UNITS",
     "OUTER_GAIN_NAMES",
     "as_outer_gains",
+    "outer_loop_argument",
     "WC_DEFAULT",
     "ZETA_DEFAULT",
     "ZETA_PRINTED",
@@ -77,35 +84,7 @@ __all__ = [
     "simulate_rider",
 ]
 
-#: The eight rider gains, in the paper's column order (Table 2).
-GAIN_NAMES = (
-    "kphi_p",
-    "kphi_i",
-    "kphi_d",
-    "kphi_dd",
-    "kdelta_p",
-    "kdelta_i",
-    "kdelta_d",
-    "kdelta_dd",
-)
-#: SI unit of each gain.
-GAIN_UNITS = {
-    "kphi_p": "N m/rad",
-    "kphi_i": "N m/(rad s)",
-    "kphi_d": "N m s/rad",
-    "kphi_dd": "N m s^2/rad",
-    "kdelta_p": "N m/rad",
-    "kdelta_i": "N m/(rad s)",
-    "kdelta_d": "N m s/rad",
-    "kdelta_dd": "N m s^2/rad",
-}
 _CHANNELS = ("phi", "delta")
-
-#: Gains of the optional lateral-position/heading outer loop (an extension beyond the paper, see
-#: docs/riders.md): ``kpsi_p`` [N m/rad] on the heading ``psi`` and ``ky_p`` [N m/m] on the rear
-#: contact's lateral position ``y_P``, both entering the torque through ``G_nm`` like the paper's
-#: gains: ``T_delta += G_nm(s) (kpsi_p psi + ky_p y_P)``.
-OUTER_GAIN_NAMES = ("kpsi_p", "ky_p")
 
 
 def as_gains(gains: Mapping[str, Any] | None = None, **more: Any) -> dict[str, float]:
@@ -158,23 +137,25 @@ def as_gains(gains: Mapping[str, Any] | None = None, **more: Any) -> dict[str, f
     return out
 
 
-def as_outer_gains(outer: Mapping[str, Any] | None) -> dict[str, float] | None:
+def as_outer_gains(outer_loop: Mapping[str, Any] | None) -> dict[str, float] | None:
     """Validate outer-loop gains (:data:`OUTER_GAIN_NAMES`, missing ones are 0); ``None`` stays ``None``.
 
     Raises ``ValueError`` on an unknown name or a non-finite value, ``TypeError`` on a non-mapping.
     """
-    if outer is None:
+    if outer_loop is None:
         return None
-    if not isinstance(outer, Mapping):
-        raise TypeError(f"outer-loop gains must be a mapping of name to value, got {type(outer).__name__}")
-    unknown = [k for k in outer if k not in OUTER_GAIN_NAMES]
+    if not isinstance(outer_loop, Mapping):
+        raise TypeError(
+            f"outer-loop gains must be a mapping of name to value, got {type(outer_loop).__name__}"
+        )
+    unknown = [k for k in outer_loop if k not in OUTER_GAIN_NAMES]
     if unknown:
         raise ValueError(
             f"unknown outer-loop gain name(s) {unknown}: expected names from {list(OUTER_GAIN_NAMES)}"
         )
     out = {}
     for name in OUTER_GAIN_NAMES:
-        value = outer.get(name, 0.0)
+        value = outer_loop.get(name, 0.0)
         try:
             value = float(value)
         except (TypeError, ValueError):
@@ -183,6 +164,30 @@ def as_outer_gains(outer: Mapping[str, Any] | None) -> dict[str, float] | None:
             raise ValueError(f"outer-loop gain {name} must be finite, got {value!r}")
         out[name] = value
     return out
+
+
+def outer_loop_argument(outer_loop: Any, outer: Any, stacklevel: int = 2) -> Any:
+    """The ``outer_loop`` argument, or the value given under its deprecated name ``outer``.
+
+    ``outer`` (the keyword's name before it was ``outer_loop``, like ``ScheduledRider``'s and
+    ``IdentifiedRider.from_paper``'s) still works, with a ``DeprecationWarning``;
+    ``stacklevel`` as :func:`warnings.warn`'s, counted from the caller of this function.
+
+    Raises
+    ------
+    TypeError
+        if both are given
+    """
+    if outer is None:
+        return outer_loop
+    warnings.warn(
+        "the keyword 'outer' is deprecated: it is now 'outer_loop' (the same values)",
+        DeprecationWarning,
+        stacklevel=stacklevel + 1,
+    )
+    if outer_loop is not None and outer_loop is not False:
+        raise TypeError("give outer_loop, or the deprecated outer, not both")
+    return outer
 
 
 def gains_vector(gains: Mapping[str, Any]) -> NDArray[np.float64]:
@@ -218,6 +223,8 @@ def rider_state_space(
     zeta: float = ZETA_DEFAULT,
     neuromuscular: bool = True,
     keep_integrator: bool = False,
+    outer_loop: Mapping[str, Any] | None = None,
+    *,
     outer: Mapping[str, Any] | None = None,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """The rider ``T_delta = G_nm(s) [K_phi(s), K_delta(s)] [phi, delta]`` as a proper LTI system.
@@ -236,16 +243,18 @@ def rider_state_space(
         keep the integrator state ``int_u`` even if both integral gains are 0 (a fixed state
         layout, e.g. for a gray-box fit); by default it is then left out, so the realisation is
         minimal.
-    outer : mapping, optional
+    outer_loop : mapping, optional
         gains of the lateral-position/heading outer loop (:data:`OUTER_GAIN_NAMES`, an extension
         beyond the paper). When given, the rider has two more inputs ``[psi, y_P]`` [rad, m],
         entering through the same ``G_nm`` states with numerator ``wc^2 k`` (no new states).
+    outer : mapping, optional
+        deprecated name of ``outer_loop`` (:func:`outer_loop_argument`)
 
     Returns
     -------
     A : ndarray, shape (n, n)
-    B : ndarray, shape (n, 2) or (n, 4) with ``outer``
-        inputs ``[phi, delta]`` [rad] (then ``[psi, y_P]`` [rad, m] with ``outer``)
+    B : ndarray, shape (n, 2) or (n, 4) with ``outer_loop``
+        inputs ``[phi, delta]`` [rad] (then ``[psi, y_P]`` [rad, m] with ``outer_loop``)
     C : ndarray, shape (1, n)
     D : ndarray, shape (1, 2) or (1, 4)
         output ``T_delta`` [N m]; states as :func:`rider_state_names` and the module docstring.
@@ -263,7 +272,7 @@ def rider_state_space(
     ((3, 3), (3, 2), (1, 3), (1, 2))
     """
     g = as_gains(gains)
-    o = as_outer_gains(outer)
+    o = as_outer_gains(outer_loop_argument(outer_loop, outer))
     ni = 1 if _has_integrator(g, keep_integrator) else 0
     n_in = 2 if o is None else 4
     ki = np.array([g["kphi_i"], g["kdelta_i"]])
@@ -388,29 +397,6 @@ def discretize_rider(
         return A.copy(), B.copy(), C.copy(), D.copy()
     Ad, Bd = zoh(A, B, dt)
     return Ad, Bd, C.copy(), D.copy()
-
-
-def delay_steps(delay: float, dt: float, rtol: float = 1e-6) -> int:
-    """Number of control periods in the rider's time delay ``delay`` [s].
-
-    Raises
-    ------
-    ValueError
-        if ``delay`` is negative or non-finite, or not a whole number of periods ``dt`` (to
-        ``rtol`` of a period): the delay line is exact only for whole periods.
-    """
-    delay, dt = float(delay), float(dt)
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a positive finite time step [s], got {dt!r}")
-    if not (math.isfinite(delay) and delay >= 0):
-        raise ValueError(f"delay must be a non-negative finite time [s], got {delay!r}")
-    n = round(delay / dt)
-    if abs(delay / dt - n) > rtol:
-        raise ValueError(
-            f"delay {delay!r} s is not a whole number of control periods dt = {dt!r} s; "
-            f"use a multiple of dt, e.g. {n * dt!r} s"
-        )
-    return int(n)
 
 
 def simulate_rider(

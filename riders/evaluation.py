@@ -13,9 +13,10 @@ Statistics per episode, over its control steps until it ended (``steps``):
 
 * ``fallen``, ``off_belt`` (and the first times ``t_fall``, ``t_off_belt`` [s], ``inf`` where
   not), ``beyond_linear`` (the env's ``info["beyond_linear"]``: ``|phi|``, ``|delta|`` or ``|psi|``
-  above 0.35 rad, beyond the linear model's validity range, at some step; ``t_beyond_linear``
-  the first time), ``terminated`` (the env ended it), ``survived`` (rode ``duration`` without falling and,
-  where the env terminates off the belt, without leaving it);
+  above 0.35 rad, :data:`bikegym.conventions.LINEAR_RANGE`, beyond the linear model's validity
+  range, at some step; ``t_beyond_linear`` the first time), ``terminated`` (the env ended it),
+  ``survived`` (rode ``duration`` without falling and, where the env terminates off the belt,
+  without leaving it);
 * RMS roll ``phi`` [rad], steer ``delta`` [rad], rear-contact offset ``y_P`` [m] and applied
   torque [N m]; the largest ``|phi|``, ``|y_P|``, ``|y_Q|`` and ``|T_delta|``;
 * with ``Q`` given, the mean quadratic cost ``x' Q x + R u^2`` per control step on the LQR state
@@ -47,6 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.checks import integer, positive_number
+from bikegym.conventions import LINEAR_RANGE, retimed
 from bikegym.envs.vector import TreadmillVectorEnv
 
 __all__ = [
@@ -107,7 +109,7 @@ class EvalResult:
         the env's ``info["fallen"]`` / ``info["off_belt"]`` at some step ridden
     beyond_linear : ndarray of bool
         the env's ``info["beyond_linear"]`` at some step ridden: the state left the linear
-        model's validity range (``bikegym.envs.rewards.LINEAR_RANGE``)
+        model's validity range (``bikegym.conventions.LINEAR_RANGE``)
     terminated : ndarray of bool
         the env ended the episode (a fall, or a wheel off the belt with ``terminate_off_belt``)
     time : ndarray
@@ -270,21 +272,14 @@ class EvalResult:
 
 
 def _rider_dt(rider: Any, dt: float | None) -> tuple[Any, float]:
-    """The rider for control period ``dt`` (re-timed with ``with_dt`` where it can) and ``dt``."""
-    rdt = getattr(rider, "dt", None)
+    """The rider for control period ``dt`` (:func:`bikegym.conventions.retimed`) and ``dt``."""
     if dt is None:
+        rdt = getattr(rider, "dt", None)
         if rdt is None:
             raise ValueError("the rider has no control period (rider.dt is None): pass dt")
         return rider, float(rdt)
     dt = positive_number(dt, "dt", "s")
-    if rdt is not None and not math.isclose(rdt, dt, rel_tol=1e-9):
-        if hasattr(rider, "with_dt"):
-            return rider.with_dt(dt), dt
-        raise ValueError(
-            f"the rider was built for dt = {rdt!r} s but the evaluation asks for dt = {dt!r} s; "
-            "build the rider with that control period"
-        )
-    return rider, dt
+    return retimed(rider, dt, "the evaluation"), dt
 
 
 def _weights(Q: ArrayLike | None, n: int) -> NDArray | None:
@@ -532,6 +527,7 @@ def format_summary(result: EvalResult) -> str:
         )
     lines.append(
         f"all: {100 * result.survival():.1f} % of {len(result.speed)} episodes survived {result.duration:g} s; "
-        f"nonlin: {int(result.beyond_linear.sum())} left the linear range (|phi|, |delta| or |psi| > 0.35 rad)"
+        f"nonlin: {int(result.beyond_linear.sum())} left the linear range "
+        f"(|phi|, |delta| or |psi| > {LINEAR_RANGE:g} rad)"
     )
     return "\n".join(lines)

@@ -11,7 +11,8 @@ Outer loop (an extension beyond the paper)
 The paper's reduced riders feed back ``int delta``, which is the heading up to the trail term
 (``psi = (cos(lam) / w) (v int delta + c delta)`` when both start at 0), but nothing feeds back
 the lateral position ``y_P``: on a 1 m belt they drift with every perturbation. With
-``outer_loop=True`` (or explicit ``outer`` gains) the rider adds::
+``outer_loop=True`` (or explicit outer-loop gains ``outer_loop={"kpsi_p": ..., "ky_p": ...}``) the
+rider adds::
 
     T_delta += G_nm(s) (kpsi_p psi + ky_p y_P)
 
@@ -37,6 +38,7 @@ from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import real_number
+from bikegym.conventions import SPEED_INDEX, delay_steps
 from riders import paper
 from riders.base import LinearRider
 from riders.controller import (
@@ -44,8 +46,8 @@ from riders.controller import (
     ZETA_DEFAULT,
     as_gains,
     as_outer_gains,
-    delay_steps,
     discretize_rider,
+    outer_loop_argument,
     rider_state_space,
 )
 from riders.loop import closed_loop
@@ -115,7 +117,7 @@ class IdentifiedRider(LinearRider):
     delay : float
         time delay [s] after the neuromuscular lag, a whole number of control periods (exact
         delay line)
-    outer : bool or mapping, optional
+    outer_loop : bool or mapping, optional
         lateral-position/heading outer loop (module docstring): ``None``/``False`` off, ``True``
         the default gains of :func:`outer_loop_gains` (needs ``speed``), or explicit gains
         ``{"kpsi_p": ..., "ky_p": ...}``
@@ -125,6 +127,14 @@ class IdentifiedRider(LinearRider):
         keep the integrator state even if both integral gains are 0
     name : str
         label for logs and reports
+    outer : bool or mapping, optional
+        deprecated name of ``outer_loop`` (:func:`riders.controller.outer_loop_argument`)
+
+    Attributes
+    ----------
+    outer_loop : dict or None
+        the outer-loop gains by name (:data:`bikegym.conventions.OUTER_GAIN_NAMES`), ``None``
+        without the outer loop
 
     Examples
     --------
@@ -145,27 +155,32 @@ class IdentifiedRider(LinearRider):
         wc: float = WC_DEFAULT,
         zeta: float = ZETA_DEFAULT,
         delay: float = 0.0,
-        outer: bool | Mapping[str, Any] | None = None,
+        outer_loop: bool | Mapping[str, Any] | None = None,
         bicycle: Bicycle | str | None = None,
         keep_integrator: bool = False,
         name: str = "identified rider",
+        *,
+        outer: bool | Mapping[str, Any] | None = None,
     ) -> None:
         g = as_gains(gains)
         v = None if speed is None else real_number(speed, "speed", "m/s")
         bike = as_bicycle(bicycle)
-        if outer is True:
+        loop = outer_loop_argument(outer_loop, outer)
+        if loop is True:
             if v is None:
-                raise ValueError("outer=True needs the rider's speed to design the outer loop; pass speed=")
+                raise ValueError(
+                    "outer_loop=True needs the rider's speed to design the outer loop; pass speed="
+                )
             o = outer_loop_gains(g, v, bike)
-        elif outer is None or outer is False:
+        elif loop is None or loop is False:
             o = None
         else:
-            o = as_outer_gains(outer)
-        A, B, C, D = rider_state_space(g, wc, zeta, True, keep_integrator, outer=o)
+            o = as_outer_gains(loop)
+        A, B, C, D = rider_state_space(g, wc, zeta, True, keep_integrator, outer_loop=o)
         inputs = ("phi", "delta") if o is None else ("phi", "delta", "psi", "y_P")
         super().__init__(*discretize_rider(A, B, C, D, dt), inputs, dt, delay_steps(delay, dt), name)
         self.gains = g
-        self.outer = o
+        self.outer_loop = o
         self.speed = v
         self.wc, self.zeta, self.delay = float(wc), float(zeta), float(delay)
         self.bicycle = bike
@@ -213,7 +228,17 @@ class IdentifiedRider(LinearRider):
             gains = paper.paper_gains(rid, model)
             label = f"{model} rider, run {rid}"
         kwargs.setdefault("name", label + (" + outer loop" if outer_loop is not False else ""))
-        return cls(gains, speed=paper.RUN_SPEEDS[rid], outer=outer_loop or None, **kwargs)
+        return cls(gains, speed=paper.RUN_SPEEDS[rid], outer_loop=outer_loop or None, **kwargs)
+
+    @property
+    def outer(self) -> dict[str, float] | None:
+        """Deprecated name of :attr:`outer_loop` (the outer-loop gains, or ``None``)."""
+        warnings.warn(
+            "IdentifiedRider.outer is deprecated: it is now IdentifiedRider.outer_loop",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.outer_loop
 
     # -- analysis -----------------------------------------------------------------------------
     def continuous(self) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -228,13 +253,13 @@ class IdentifiedRider(LinearRider):
         extra = {} if pade_order is None else {"pade_order": pade_order}
         return closed_loop(
             self.bicycle, self.gains, v, True, self.delay, self.wc, self.zeta,
-            keep_integrator=self.keep_integrator, outer=self.outer, **extra,
+            keep_integrator=self.keep_integrator, outer_loop=self.outer_loop, **extra,
         )  # fmt: skip
 
     def _on_episode_start(self, obs: NDArray, mask: NDArray[np.bool_]) -> None:
         if self.speed is None or self._warned:
             return
-        v_obs = obs[mask, 7]
+        v_obs = obs[mask, SPEED_INDEX]
         if np.any(np.abs(v_obs - self.speed) > SPEED_TOLERANCE):
             self._warned = True
             warnings.warn(

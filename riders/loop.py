@@ -38,12 +38,14 @@ from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import flag, integer, non_negative_number, real_number
+from bikegym.conventions import BICYCLE_STATE_NAMES, TREADMILL_STATE_NAMES
 from bikegym.kinematics import augmented_state_space
 from riders.controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
     as_gains,
     as_outer_gains,
+    outer_loop_argument,
     rider_state_names,
     rider_state_space,
 )
@@ -96,6 +98,8 @@ def closed_loop_matrices(
     zeta: float = ZETA_DEFAULT,
     pade_order: int = PADE_ORDER,
     keep_integrator: bool = False,
+    outer_loop: Mapping[str, Any] | None = None,
+    *,
     outer: Mapping[str, Any] | None = None,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """The closed loop of bicycle and rider as plain arrays (fast, for fits).
@@ -121,16 +125,18 @@ def closed_loop_matrices(
         order of the Pade approximant (default :data:`PADE_ORDER`)
     keep_integrator : bool
         keep the integrator state even if both integral gains are 0 (see :func:`~riders.controller.rider_state_space`)
-    outer : mapping, optional
-        outer-loop gains :data:`riders.controller.OUTER_GAIN_NAMES` (an extension beyond the
+    outer_loop : mapping, optional
+        outer-loop gains :data:`bikegym.conventions.OUTER_GAIN_NAMES` (an extension beyond the
         paper); closes the loop on ``[psi, y_P]`` through the augmented bicycle.
+    outer : mapping, optional
+        deprecated name of ``outer_loop`` (:func:`riders.controller.outer_loop_argument`)
 
     Returns
     -------
     A : ndarray, shape (n, n)
     B : ndarray, shape (n, 2)
         inputs ``[w, T_remnant]`` [N, N m]
-    C : ndarray, shape (3, n) or (5, n) with ``outer``
+    C : ndarray, shape (3, n) or (5, n) with ``outer_loop``
     D : ndarray, shape (3, 2) or (5, 2)
         outputs ``[phi, delta, T_delta]`` (``+ [psi, y_P]``); states in the order of the
         module docstring
@@ -140,7 +146,7 @@ def closed_loop_matrices(
     neuromuscular = flag(neuromuscular, "neuromuscular")
     keep_integrator = flag(keep_integrator, "keep_integrator")
     g = as_gains(gains)
-    o = as_outer_gains(outer)
+    o = as_outer_gains(outer_loop_argument(outer_loop, outer))
     if o is None:
         A, Bf = bike.state_space(v)
         sense = [0, 1]  # rider inputs [phi, delta]
@@ -153,13 +159,13 @@ def closed_loop_matrices(
     Cy = np.eye(nx)[sense]
 
     if neuromuscular:
-        Ar, Br, Cr, Dr = rider_state_space(g, wc, zeta, True, keep_integrator, outer=o)
+        Ar, Br, Cr, Dr = rider_state_space(g, wc, zeta, True, keep_integrator, outer_loop=o)
         Fx = (Dr @ Cy)[0]
         h, gw = 0.0, 0.0
     else:
         stripped = {k: val for k, val in g.items() if not k.endswith("_d") and not k.endswith("_dd")}
         Ar, Br, Cr, Dr = rider_state_space(
-            stripped, neuromuscular=False, keep_integrator=keep_integrator, outer=o
+            stripped, neuromuscular=False, keep_integrator=keep_integrator, outer_loop=o
         )
         kd = np.array([g["kphi_d"], g["kdelta_d"]])
         kdd = np.array([g["kphi_dd"], g["kdelta_dd"]])
@@ -208,6 +214,16 @@ def closed_loop_matrices(
     return Acl, Bcl, C, D
 
 
+def _renamed(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` of a wrapper of :func:`closed_loop_matrices` with a deprecated ``outer`` renamed
+    ``outer_loop`` (warning at the wrapper's caller)."""
+    if kwargs.get("outer") is None:
+        return kwargs
+    kwargs = dict(kwargs)
+    kwargs["outer_loop"] = outer_loop_argument(kwargs.get("outer_loop"), kwargs.pop("outer"), stacklevel=3)
+    return kwargs
+
+
 def _arguments(args: tuple, kwargs: dict) -> inspect.BoundArguments:
     """The arguments of a call of :func:`closed_loop_matrices` by name, defaults filled in."""
     bound = _SIGNATURE.bind(*args, **kwargs)
@@ -219,7 +235,7 @@ def closed_loop(*args: Any, **kwargs: Any):
     """The closed loop of bicycle and rider as a :class:`control.StateSpace`.
 
     Arguments as :func:`closed_loop_matrices` (``bicycle, gains, speed, neuromuscular=True,
-    delay=0.0, wc, zeta, pade_order, keep_integrator=False, outer=None``).
+    delay=0.0, wc, zeta, pade_order, keep_integrator=False, outer_loop=None``).
 
     Returns
     -------
@@ -236,10 +252,11 @@ def closed_loop(*args: Any, **kwargs: Any):
     """
     import control
 
+    kwargs = _renamed(kwargs)
     A, B, C, D = closed_loop_matrices(*args, **kwargs)
     a = _arguments(args, kwargs).arguments
-    o = as_outer_gains(a["outer"])
-    bike_states = ["phi", "delta", "phi_dot", "delta_dot"] + (["psi", "y_P"] if o is not None else [])
+    o = as_outer_gains(a["outer_loop"])
+    bike_states = list(BICYCLE_STATE_NAMES if o is None else TREADMILL_STATE_NAMES)
     g = as_gains(a["gains"])
     if not a["neuromuscular"]:
         g = {k: val for k, val in g.items() if not k.endswith("_d") and not k.endswith("_dd")}
@@ -260,7 +277,7 @@ def closed_loop_eigenvalues(*args: Any, **kwargs: Any) -> NDArray[np.complex128]
     -------
     ndarray, shape (n,), complex
     """
-    A, _, _, _ = closed_loop_matrices(*args, **kwargs)
+    A, _, _, _ = closed_loop_matrices(*args, **_renamed(kwargs))
     lam = np.linalg.eigvals(A)
     return lam[np.lexsort((-lam.imag, -lam.real))]
 

@@ -49,10 +49,10 @@ from scipy.optimize import least_squares
 
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import positive_number, real_number
+from bikegym.conventions import BICYCLE_STATE_NAMES, LQR_GAIN_ORDER, LQR_STATE_NAMES, delay_steps
 from riders import paper
 from riders.base import LinearRider
 from riders.controller import WC_DEFAULT, ZETA_DEFAULT, as_gains, discretize_rider, rider_state_space
-from riders.controller import delay_steps as _delay_steps
 
 __all__ = [
     "LQR_STATE_NAMES",
@@ -72,10 +72,9 @@ __all__ = [
     "LQRRider",
 ]
 
-#: Order of the LQR state (Table 4's columns).
-LQR_STATE_NAMES = ("phi_dot", "delta_dot", "phi", "delta", "int_delta")
-#: Rider gain belonging to each LQR state: ``-K`` in this order.
-LQR_GAIN_ORDER = ("kphi_d", "kdelta_d", "kphi_p", "kdelta_p", "kdelta_i")
+# LQR_STATE_NAMES (the order of the LQR state, Table 4's columns) and LQR_GAIN_ORDER (the rider
+# gain belonging to each LQR state: -K in this order) are bikegym.conventions', re-exported here
+
 #: Accepted values of ``heading``.
 HEADING_CONVENTIONS = ("physical", "paper")
 
@@ -142,7 +141,7 @@ def _check_xhat(xhat: ArrayLike) -> NDArray:
     x = np.asarray(xhat, dtype=float)
     if x.shape != (5,):
         raise ValueError(
-            f"xhat must have shape (5,): maximum allowable {list(LQR_STATE_NAMES[:4]) + ['psi']}, got shape {x.shape}"
+            f"xhat must have shape (5,): maximum allowable {list(paper.TABLE4_COLUMNS)}, got shape {x.shape}"
         )
     if not np.all(np.isfinite(x)) or np.any(x <= 0):
         raise ValueError(f"xhat must be positive and finite, got {x.tolist()}")
@@ -492,7 +491,7 @@ class LQRRider(LinearRider):
                 f"an LQR (full-state) rider has no acceleration gains, got kphi_dd = {g['kphi_dd']!r}, "
                 f"kdelta_dd = {g['kdelta_dd']!r}"
             )
-        n_delay = _delay_steps(delay, dt)
+        n_delay = delay_steps(delay, dt)
         position = {k: g[k] for k in ("kphi_p", "kphi_i", "kdelta_p", "kdelta_i")}
         rates = np.array([g["kphi_d"], g["kdelta_d"]])
         if neuromuscular:
@@ -507,9 +506,7 @@ class LQRRider(LinearRider):
             B = np.zeros((1, 4))
             B[0, :2] = B2[0]
             D = np.concatenate([D2[0], rates])[None, :]
-        super().__init__(
-            *discretize_rider(A, B, C, D, dt), ("phi", "delta", "phi_dot", "delta_dot"), dt, n_delay, name
-        )
+        super().__init__(*discretize_rider(A, B, C, D, dt), BICYCLE_STATE_NAMES, dt, n_delay, name)
         self.gains = g
         self.neuromuscular = bool(neuromuscular)
         self.speed = None if speed is None else real_number(speed, "speed", "m/s")

@@ -15,7 +15,7 @@ the paper's original code and results files:
   ``log10 psi_hat`` in the code's convention ``psi_hat = xhat_intdelta w / v``), normalised to
   ``tauhat = 1``.
 
-Gains are in SI units by the names of :data:`riders.controller.GAIN_NAMES` (Table 5's ``kdelta_p``
+Gains are in SI units by the names of :data:`bikegym.conventions.GAIN_NAMES` (Table 5's ``kdelta_p``
 is the LQR's steer-angle gain; the identified reduced riders have none). Eigenvalues [1/s] are
 listed with both members of each conjugate pair.
 """
@@ -25,6 +25,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
+
+from bikegym.conventions import GAIN_NAMES, LQR_STATE_NAMES
 
 __all__ = [
     "RUN_IDS",
@@ -98,15 +100,12 @@ class Table2Row:
         return RUN_SPEEDS[self.run_id]
 
 
-_G = ("kphi_p", "kphi_i", "kphi_d", "kphi_dd", "kdelta_p", "kdelta_i", "kdelta_d", "kdelta_dd")
-
-
 def _t2(run_id: int, rows: list[tuple[dict[str, float], float]]) -> tuple[Table2Row, ...]:
     return tuple(Table2Row(run_id, i, _freeze(g), vaf) for i, (g, vaf) in enumerate(rows))
 
 
 def _full(*values: float) -> dict[str, float]:
-    return dict(zip(_G, values, strict=True))
+    return dict(zip(GAIN_NAMES, values, strict=True))
 
 
 #: Table 2 by run id: eight rows from the full model (step 0) to ``kphi_d`` alone (step 7).
@@ -193,8 +192,9 @@ TABLE3: Mapping[int, Table3Row] = MappingProxyType({r.run_id: r for r in (
 # ---------------------------------------------------------------------------------------------
 # Table 4: inverse-LQR weights; Table 5: the LQR gains they give
 # ---------------------------------------------------------------------------------------------
-#: Order of Table 4's columns: log10 of the maximum allowable value of each LQR state.
-TABLE4_COLUMNS = ("phi_dot", "delta_dot", "phi", "delta", "psi")
+#: Order of Table 4's columns: log10 of the maximum allowable value of each LQR state
+#: (:data:`bikegym.conventions.LQR_STATE_NAMES`, the last as the heading ``psi``).
+TABLE4_COLUMNS = (*LQR_STATE_NAMES[:4], "psi")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,8 @@ every speed of its range ``[2.0, 7.5]`` m/s (tested on a grid); it is least damp
 
 Outside the range
 -----------------
-The schedule is fitted on 2.15-7.36 m/s and valid on :data:`SPEED_RANGE`. A speed outside raises
+The schedule is fitted on 2.15-7.36 m/s and valid on :data:`SPEED_RANGE`
+(:data:`bikegym.conventions.SCHEDULE_SPEED_RANGE`). A speed outside raises
 ``ValueError`` unless ``extrapolate=True``, which evaluates the polynomials anyway and warns.
 """
 
@@ -33,15 +34,14 @@ from numpy.polynomial import polynomial as P
 from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle, as_bicycle
-from bikegym.checks import real_number
+from bikegym.checks import check_speed
+from bikegym.conventions import GAIN_NAMES, SCHEDULE_SPEED_RANGE, SPEED_INDEX, delay_steps
 from riders import paper
 from riders.base import LinearRider
 from riders.controller import (
-    GAIN_NAMES,
     WC_DEFAULT,
     ZETA_DEFAULT,
     as_gains,
-    delay_steps,
     discretize_rider,
     rider_state_space,
 )
@@ -50,8 +50,9 @@ from riders.loop import closed_loop
 
 __all__ = ["SPEED_RANGE", "DEFAULT_DEGREES", "GainSchedule", "ScheduledRider"]
 
-#: Speeds [m/s] on which the schedule is valid.
-SPEED_RANGE = (2.0, 7.5)
+#: Speeds [m/s] on which the schedule is valid: the paper's runs, rounded outwards
+#: (:data:`bikegym.conventions.SCHEDULE_SPEED_RANGE`, under the schedule's name).
+SPEED_RANGE = SCHEDULE_SPEED_RANGE
 #: Polynomial degree in speed of each scheduled gain.
 DEFAULT_DEGREES: Mapping[str, int] = MappingProxyType(
     {"kphi_p": 1, "kphi_d": 1, "kdelta_i": 2, "kdelta_d": 1}
@@ -124,8 +125,11 @@ class GainSchedule:
         )
 
     def check_speed(self, speed: float, extrapolate: bool = False) -> float:
-        """``speed`` [m/s] if inside :attr:`speed_range`; outside, ``ValueError`` or (``extrapolate``) a warning."""
-        v = real_number(speed, "speed", "m/s")
+        """``speed`` [m/s] if inside :attr:`speed_range`; outside, ``ValueError`` or (``extrapolate``) a warning.
+
+        A speed is first a positive finite number (:func:`bikegym.checks.check_speed`).
+        """
+        v = check_speed(speed)
         lo, hi = self.speed_range
         if not lo <= v <= hi:
             if not extrapolate:
@@ -260,7 +264,7 @@ class ScheduledRider(LinearRider):
         if key not in self._cache:
             g = self.gains_at(key)
             A, B, C, D = rider_state_space(
-                g, self.wc, self.zeta, True, keep_integrator=True, outer=self.outer_at(key)
+                g, self.wc, self.zeta, True, keep_integrator=True, outer_loop=self.outer_at(key)
             )
             self._cache[key] = discretize_rider(A, B, C, D, self._dt_design)
         return self._cache[key]
@@ -273,7 +277,7 @@ class ScheduledRider(LinearRider):
             self._rows = tuple(np.array(m) for m in self._system(n))  # type: ignore[assignment]
         Ad, Bd, Cd, Dd = self._rows  # type: ignore[misc]
         for i in np.flatnonzero(mask):
-            a, b, c, d = self._discrete(float(obs[i, 7]))
+            a, b, c, d = self._discrete(float(obs[i, SPEED_INDEX]))
             Ad[i], Bd[i], Cd[i], Dd[i] = a, b, c[0], d[0]
 
     def closed_loop(self, speed: float | None = None):
@@ -284,7 +288,7 @@ class ScheduledRider(LinearRider):
         v = self.schedule.check_speed(v, self.extrapolate)
         return closed_loop(
             self.bicycle, self.gains_at(v), v, True, self.delay, self.wc, self.zeta,
-            keep_integrator=True, outer=self.outer_at(v),
+            keep_integrator=True, outer_loop=self.outer_at(v),
         )  # fmt: skip
 
     def __repr__(self) -> str:

@@ -141,11 +141,11 @@ def test_pade_state_space():
 
 
 def test_outer_loop_adds_heading_and_position():
-    sys = closed_loop(BIKE, paper.table3_gains(252), 4.25, outer={"ky_p": 1.0})
+    sys = closed_loop(BIKE, paper.table3_gains(252), 4.25, outer_loop={"ky_p": 1.0})
     assert sys.output_labels == ["phi", "delta", "T_delta", "psi", "y_P"]
     assert sys.state_labels[:6] == ["phi", "delta", "phi_dot", "delta_dot", "psi", "y_P"]
     # without the outer loop, y_P has an eigenvalue at 0 in the augmented loop (no position feedback)
-    eig = closed_loop_eigenvalues(BIKE, paper.table3_gains(252), 4.25, outer={"ky_p": 0.0})
+    eig = closed_loop_eigenvalues(BIKE, paper.table3_gains(252), 4.25, outer_loop={"ky_p": 0.0})
     assert abs(eig[0]) < 1e-9
 
 
@@ -167,7 +167,7 @@ def test_one_signature_for_the_loop_its_arrays_and_its_eigenvalues():
     assert list(inspect.signature(closed_loop).parameters) == list(sig.parameters)
     assert list(inspect.signature(closed_loop_eigenvalues).parameters) == list(sig.parameters)
     args = (BIKE, paper.table3_gains(252), 4.25, True, 0.02)
-    kwargs = {"zeta": 0.5, "pade_order": 3, "outer": {"ky_p": 0.1}}
+    kwargs = {"zeta": 0.5, "pade_order": 3, "outer_loop": {"ky_p": 0.1}}
     A, B, C, D = closed_loop_matrices(*args, **kwargs)
     sys = closed_loop(*args, **kwargs)
     assert_allclose(sys.A, A) and assert_allclose(sys.D, D)

@@ -127,7 +127,7 @@ def test_rider_state_space_is_minimal_and_layout():
     A, B, C, D = rider_state_space(reduced)
     assert rider_state_names(reduced) == ("int_u", "nm1", "nm2")
     assert_allclose(B[0], [0.0, 177.45])  # int_u' = kphi_i phi + kdelta_i delta
-    Ao, Bo, Co, Do = rider_state_space(reduced, outer={"ky_p": 0.5, "kpsi_p": 2.0})
+    Ao, Bo, Co, Do = rider_state_space(reduced, outer_loop={"ky_p": 0.5, "kpsi_p": 2.0})
     assert Bo.shape == (3, 4) and Do.shape == (1, 4)
     assert_allclose(Ao, A)
     assert_allclose(Bo[:, :2], B)

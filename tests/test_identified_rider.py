@@ -109,7 +109,7 @@ def test_from_paper_and_bad_input():
         rider = IdentifiedRider.from_paper(run_id)
         assert rider.speed == paper.RUN_SPEEDS[run_id]
         assert rider.gains["kdelta_i"] == paper.TABLE3[run_id].gains["kdelta_i"]
-        assert rider.outer is None and rider.inputs == ("phi", "delta")
+        assert rider.outer_loop is None and rider.inputs == ("phi", "delta")
     for run_id in (249, 252, 256):
         full = IdentifiedRider.from_paper(run_id, model="full")
         assert all(full.gains[n] != 0 for n in full.gains)
@@ -129,23 +129,39 @@ def test_from_paper_and_bad_input():
     with pytest.raises(ValueError, match="whole number"):
         IdentifiedRider.from_paper(252, delay=0.012)
     with pytest.raises(ValueError, match="speed"):
-        IdentifiedRider(paper.table3_gains(252), outer=True)
+        IdentifiedRider(paper.table3_gains(252), outer_loop=True)
 
 
 def test_outer_loop_option():
     plain = IdentifiedRider.from_paper(252)
     outer = IdentifiedRider.from_paper(252, outer_loop=True)
     assert outer.inputs == ("phi", "delta", "psi", "y_P")
-    assert outer.outer == outer_loop_gains(paper.table3_gains(252), 4.25)
-    assert outer.outer["ky_p"] > 0
+    assert outer.outer_loop == outer_loop_gains(paper.table3_gains(252), 4.25)
+    assert outer.outer_loop["ky_p"] > 0
     # the outer loop is slow: the balance modes of the paper's rider barely move
     e_plain = closed_loop_eigenvalues(None, plain.gains, 4.25)
-    e_outer = closed_loop_eigenvalues(None, outer.gains, 4.25, outer=outer.outer)
+    e_outer = closed_loop_eigenvalues(None, outer.gains, 4.25, outer_loop=outer.outer_loop)
     e_outer = e_outer[np.abs(e_outer) > 1e-8]  # psi - (cos lam / w)(v int delta + c delta) is invariant
     assert e_outer[0].real < 0
     assert abs(e_outer[0].real) < 0.5 * abs(e_plain[0].real)  # the new slowest mode is the y_P mode
     with pytest.raises(ValueError, match="outer-loop gain"):
-        IdentifiedRider(paper.table3_gains(252), outer={"ky": 1.0})
+        IdentifiedRider(paper.table3_gains(252), outer_loop={"ky": 1.0})
+
+
+def test_the_old_outer_keyword_still_works_with_a_deprecation_warning():
+    gains = paper.table3_gains(252)
+    new = IdentifiedRider(gains, speed=4.25, outer_loop=True)
+    with pytest.warns(DeprecationWarning, match="'outer' is deprecated"):
+        old = IdentifiedRider(gains, speed=4.25, outer=True)
+    assert old.outer_loop == new.outer_loop and old.inputs == new.inputs
+    with pytest.warns(DeprecationWarning, match="outer_loop"):
+        assert old.outer == new.outer_loop
+    with pytest.warns(DeprecationWarning), pytest.raises(TypeError, match="not both"):
+        IdentifiedRider(gains, speed=4.25, outer_loop=True, outer=True)
+    loop = new.outer_loop
+    with pytest.warns(DeprecationWarning):
+        old_eig = closed_loop_eigenvalues(None, gains, 4.25, outer=loop)
+    np.testing.assert_array_equal(old_eig, closed_loop_eigenvalues(None, gains, 4.25, outer_loop=loop))
 
 
 def test_speed_mismatch_warns():

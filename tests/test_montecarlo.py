@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from bikegym import Bicycle
+from bikegym.conventions import TABLE3_GAIN_NAMES as REDUCED
 from riders.identification.graybox import SampledLoop
 from riders.loop import closed_loop_eigenvalues
 from riders.schedule import SPEED_RANGE, default_schedule
 from riders.studies.montecarlo import (
     GAIN_SPREAD,
     MIN_DECAY,
-    REDUCED,
     VAF_RANGE,
     by_speed,
     by_speed_table,

@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from bikegym.conventions import LINEAR_RANGE
 from riders.cli import positive_int
 from riders.studies.belt import figure, linear_range_table, measure, table
 
@@ -32,7 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     results = measure(args.seeds, progress=not args.no_progress)
     print(f"rear / both contacts on the belt, per run ({args.seeds} episodes each):")
     print(table(results, args.seeds))
-    print("episodes beyond the linear range (|phi|, |delta| or |psi| > 0.35 rad), per run:")
+    print(f"episodes beyond the linear range (|phi|, |delta| or |psi| > {LINEAR_RANGE:g} rad), per run:")
     print(linear_range_table(results, args.seeds))
     for kind, r in results.items():
         print(

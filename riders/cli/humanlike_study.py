@@ -9,9 +9,9 @@ import sys
 import time
 from pathlib import Path
 
+from bikegym.conventions import PHYSICS_DT, TABLE3_GAIN_NAMES, delay_steps
 from riders.cli import positive_int
 from riders.studies.humanlike import (
-    HUMAN,
     LIGHT,
     figure,
     format_ratio,
@@ -87,9 +87,6 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.human_fit_delay is not None:
-        from bikegym.envs import PHYSICS_DT
-        from riders.identified import delay_steps
-
         try:
             delay_steps(args.human_fit_delay, PHYSICS_DT)
         except ValueError as exc:
@@ -100,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         (out / f"{name}.json").write_text(json.dumps(res, indent=2))
         for e in res["identified"]:
             what = "falls, not identified" if not e["reduced"] else ", ".join(e["reduced"])
-            ratio = ", ".join(format_ratio(e["ratio_to_fit"][k]) or "-" for k in HUMAN)
+            ratio = ", ".join(format_ratio(e["ratio_to_fit"][k]) or "-" for k in TABLE3_GAIN_NAMES)
             loop = "" if "outer" not in e else f" (ky_p {e['outer']['ky_p']:.3g} N m/m)"
             print(
                 f"run {e['run']} ({e['speed']:.2f} m/s){loop}: {what}; ratio to the fit {ratio}; "

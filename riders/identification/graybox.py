@@ -48,10 +48,10 @@ from scipy.optimize import least_squares
 
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import check_speed, positive_number
+from bikegym.conventions import GAIN_NAMES
 from bikegym.envs.dynamics import PHYSICS_DT, discrete_model
 from bikegym.linear import zoh
 from riders.controller import (
-    GAIN_NAMES,
     WC_DEFAULT,
     ZETA_DEFAULT,
     as_gains,

@@ -30,7 +30,8 @@ from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import integer, non_negative_number, number_in_range
-from riders.controller import GAIN_NAMES, WC_DEFAULT, ZETA_DEFAULT, delay_steps
+from bikegym.conventions import GAIN_NAMES, IDENTIFICATION_SPEED_RANGE, delay_steps
+from riders.controller import WC_DEFAULT, ZETA_DEFAULT
 from riders.identification.delay import DelayProfile, delay_grid, profile_delay
 from riders.identification.filtering import PAPER_CUTOFF, PAPER_ORDER, lowpass_zero_phase
 from riders.identification.fir import (
@@ -344,9 +345,10 @@ class IdentificationResult:
         return "\n".join(lines)
 
 
-#: Forward speeds [m/s] a run can be identified at: a bicycle's (the linear Whipple model and the
-#: rider model are meant for riding speeds; the paper's runs are at 1.3-7.4 m/s).
-SPEED_RANGE = (0.0, 30.0)
+#: Forward speeds [m/s] a run can be identified at, ``low < v <= high``: a bicycle's (the linear
+#: Whipple model and the rider model are meant for riding speeds; the paper's runs are at
+#: 1.3-7.4 m/s): :data:`bikegym.conventions.IDENTIFICATION_SPEED_RANGE`.
+SPEED_RANGE = IDENTIFICATION_SPEED_RANGE
 #: Longest rider delay [s] (``delay`` and ``max_delay``): human riders' are 0.1-0.3 s; each
 #: sample of delay adds a state to every simulation of the gray-box fit.
 MAX_DELAY = 0.5

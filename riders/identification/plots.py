@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from bikegym.conventions import TABLE3_GAIN_NAMES
 from riders.identification.filtering import lowpass_zero_phase
 
 __all__ = [
@@ -232,7 +233,7 @@ def _square(j: int):
 
 def validation_figure(
     records: Sequence[Mapping[str, Any]] | Any,
-    gains: Sequence[str] = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d"),
+    gains: Sequence[str] = TABLE3_GAIN_NAMES,
 ):
     """Identified (reduced model) against true gains, one panel per gain, over validation records.
 

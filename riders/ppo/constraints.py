@@ -54,6 +54,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import OBS_NAMES, SPEED_INDEX, delay_steps
+
+# OBS_NAMES (the env's observation names, in order) and delay_steps (a delay in whole control
+# periods) are bikegym.conventions', re-exported here
 __all__ = [
     "OBS_NAMES",
     "HUMAN_SENSED",
@@ -64,11 +68,9 @@ __all__ = [
     "delay_steps",
 ]
 
-#: The env's observation names (:data:`bikegym.envs.OBS_NAMES`), in order.
-OBS_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v")
 #: What a person senses: roll and steer angles and rates, heading, lateral position, speed
 #: (the front contact's position ``y_Q`` is left out).
-HUMAN_SENSED = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "v")
+HUMAN_SENSED = tuple(name for name in OBS_NAMES if name != "y_Q")
 
 
 def _plain(x: Any) -> Any:
@@ -130,8 +132,8 @@ LATER_CONSTRAINTS: dict[str, Any] = {"torque_rate_cost": 0.0, "gain_schedule": N
 #: Highest polynomial degree of ``options.gain_schedule`` (checked in configs and rider files).
 MAX_GAIN_SCHEDULE = 4
 
-#: Index of the speed in the observation (and in the normalised policy inputs).
-SPEED_INDEX = OBS_NAMES.index("v")
+# SPEED_INDEX (bikegym.conventions') is the speed's index in the observation, and so in the
+# normalised policy inputs
 
 
 def schedule_features(h: ArrayLike, degree: int) -> NDArray[np.float64]:
@@ -209,19 +211,6 @@ def sense(obs: ArrayLike, mask: NDArray[np.bool_], quantum: NDArray[np.float64])
         o = o.copy()
         o[..., coarse] = quantum[coarse] * np.round(o[..., coarse] / quantum[coarse])
     return np.where(mask, o, 0.0)
-
-
-def delay_steps(delay: float, dt: float) -> int:
-    """``delay / dt`` as a whole number of control periods, or a ``ValueError`` naming both."""
-    if not (math.isfinite(delay) and delay >= 0):
-        raise ValueError(f"delay must be a non-negative time [s], got {delay!r}")
-    n = round(delay / dt)
-    if abs(n * dt - delay) > 1e-9 * max(dt, delay):
-        raise ValueError(
-            f"the delay {delay:g} s is not a whole number of control periods of {dt:g} s "
-            f"(choose a period that divides it)"
-        )
-    return int(n)
 
 
 def is_identity(

@@ -59,13 +59,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import OBS_DIM, delay_steps, whole_periods
 from bikegym.files import atomic_path, pop_json_entry, read_npz
-from riders.base import OBS_DIM, Rider, needs_fresh_rows
+from riders.base import Rider, needs_fresh_rows
 from riders.neuromuscular import NeuromuscularLag
 from riders.ppo.constraints import (
     MAX_GAIN_SCHEDULE,
     check_constraints,
-    delay_steps,
     is_identity,
     schedule_features,
     sense,
@@ -287,14 +287,14 @@ def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, 
 def _hold_steps(train_dt: float, dt: float) -> int:
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive control period [s], got {dt!r}")
-    n = round(train_dt / dt)
-    if n < 1 or abs(n * dt - train_dt) > 1e-9 * train_dt:
+    n = whole_periods(train_dt, dt)  # control periods of dt in one of training
+    if n is None or n < 1:
         choices = ", ".join(f"{train_dt / k:g}" for k in (1, 2, 4))
         raise ValueError(
             f"this PPO rider was trained at a control period of {train_dt:g} s and can ride an env whose "
             f"period divides it (e.g. {choices} s); got dt = {dt!r} s"
         )
-    return int(n)
+    return n
 
 
 def _config_dict(config: Any) -> tuple[dict[str, Any], str]:

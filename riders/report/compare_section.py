@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from bikegym.conventions import LINEAR_RANGE, TABLE3_GAIN_NAMES
 from riders import paper
 from riders.report.core import Context, Section, markdown_table
 from riders.studies.comparison import (
@@ -116,7 +117,7 @@ and rider, the env's default random seat-post pulses, control at {1 / settings.d
 env does not end an episode when a wheel leaves the belt here, so that riders without position
 feedback (the paper's) are measured too: *upright* counts episodes without a fall, *on belt*
 those in which both wheel contacts also stayed on the 1 m belt throughout, *beyond linear*
-those whose `|phi|`, `|delta|` or `|psi|` exceeded 0.35 rad at some step, beyond the linear
+those whose `|phi|`, `|delta|` or `|psi|` exceeded {LINEAR_RANGE:g} rad at some step, beyond the linear
 model's validity range (the env's `info["beyond_linear"]`). The cost is
 `x'Qx + u'Ru` per second with the run's own Table 4 weights (what the human rider at that speed
 appears to minimise). The PPO rider is the shipped one (`riders.PPORider.pretrained()`); it was
@@ -169,7 +170,7 @@ def humanlike_gains_text(ctx: Context) -> tuple[str, str | None]:
     out = ctx.figure_dir / "compare" / "humanlike_gains.png"
     fig = figure({"PPO human-like": data}, out)
     rel = f"{ctx.figure_dir.name}/compare/{out.name}" if fig is not None else None
-    names = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
+    names = TABLE3_GAIN_NAMES
     rows = []
     for e in data["identified"]:
         red = e["reduced"]
@@ -187,7 +188,7 @@ def humanlike_gains_text(ctx: Context) -> tuple[str, str | None]:
 learned under human constraints, `docs/ppo.md`) identified by the paper's pipeline on 90 s, 200 Hz
 runs with a paper-like remnant (`{data.get("command", "eval/humanlike_study.py")}`), its reduced
 model beside the speed-scheduled fit of the human riders (Table 3); *human-like*: it keeps exactly
-`kphi_p, kphi_d, kdelta_i, kdelta_d`, each within a factor 1.5 of the fit, with VAF >= 90 %:
+`{", ".join(TABLE3_GAIN_NAMES)}`, each within a factor 1.5 of the fit, with VAF >= 90 %:
 
 {markdown_table(head, rows)}
 """

@@ -7,12 +7,10 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.polynomial import polynomial as P
 
-from riders.paper import RUN_IDS, RUN_SPEEDS, TABLE3, TABLE5
+from bikegym.conventions import GAIN_UNITS, TABLE3_GAIN_NAMES, UNITS
+from riders.paper import RUN_IDS, RUN_SPEEDS, TABLE3, TABLE4_COLUMNS, TABLE5
 from riders.report.core import markdown_table
 from riders.schedule import default_schedule
-
-_REDUCED = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
-_UNITS = {"kphi_p": "N m/rad", "kphi_d": "N m s/rad", "kdelta_i": "N m/(rad s)", "kdelta_d": "N m s/rad"}
 
 
 def format_polynomial(coefficients, variable: str = "v", digits: int = 4) -> str:
@@ -46,10 +44,10 @@ def schedule_table() -> tuple[str, list[str]]:
     """Markdown of the speed schedule's fit (polynomial, RMS residual, R^2) and summary lines."""
     s = default_schedule()
     rows = []
-    for name in _REDUCED:
+    for name in TABLE3_GAIN_NAMES:
         c = s.coefficients[name]
         poly = format_polynomial(c)
-        rows.append((name, _UNITS[name], poly, s.residual_rms[name], s.r_squared[name]))
+        rows.append((name, GAIN_UNITS[name], poly, s.residual_rms[name], s.r_squared[name]))
     text = (
         "Least-squares polynomial fit of each reduced gain of the 15 runs against the exact run "
         f"speed, valid on {s.speed_range[0]}-{s.speed_range[1]} m/s (`riders.ScheduledRider`):\n\n"
@@ -69,7 +67,7 @@ def gain_schedule_figure(lqr_gains: Mapping[int, Mapping[str, float]] | None = N
     v = np.array([RUN_SPEEDS[r] for r in RUN_IDS])
     grid = np.linspace(*s.speed_range, 200)
     fig, axes = _figure((9, 6.8), 2, 2, sharex=True)
-    for ax, name in zip(axes.ravel(), _REDUCED):
+    for ax, name in zip(axes.ravel(), TABLE3_GAIN_NAMES):
         ax.plot(v, [TABLE3[r].gains[name] for r in RUN_IDS], "o", color="C0", label="Table 3 (identified)")
         ax.plot(grid, P.polyval(grid, s.coefficients[name]), "-", color="C0", label="speed schedule")
         ax.plot(
@@ -80,7 +78,7 @@ def gain_schedule_figure(lqr_gains: Mapping[int, Mapping[str, float]] | None = N
             ms=9,
             label="LQR",
         )
-        ax.set_title(f"{name} [{_UNITS[name]}]")
+        ax.set_title(f"{name} [{GAIN_UNITS[name]}]")
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("forward speed v [m/s]")
@@ -97,14 +95,13 @@ def lqr_weights_figure(weights: Mapping[int, np.ndarray], paper: Mapping[int, tu
     """
     from matplotlib.lines import Line2D
 
-    names = ("phi_dot", "delta_dot", "phi", "delta", "psi")
+    names = TABLE4_COLUMNS
     fig, axes = _figure((9, 5.4))
     ax = axes[0, 0]
     v = np.array([RUN_SPEEDS[r] for r in weights])
     w = np.array([weights[r] for r in weights])
-    units = {"phi_dot": "rad/s", "delta_dot": "rad/s", "phi": "rad", "delta": "rad", "psi": "rad"}
     for j, name in enumerate(names):
-        ax.plot(v, w[:, j], "o", color=f"C{j}", label=f"log10 {name}-hat [{units[name]}]")
+        ax.plot(v, w[:, j], "o", color=f"C{j}", label=f"log10 {name}-hat [{UNITS[name]}]")
         if paper is not None:
             ax.plot(v, [paper[r][j] for r in weights], "s", mfc="none", color=f"C{j}", ms=8)
     ax.axhline(0.0, color="k", lw=0.8)

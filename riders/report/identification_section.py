@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from riders.controller import GAIN_NAMES
+from bikegym.conventions import GAIN_NAMES, TABLE3_GAIN_NAMES
 from riders.experiments import apply
 from riders.identification.fir import estimate_fir, fir_simulate
 from riders.identification.graybox import SampledLoop
@@ -34,7 +34,6 @@ from riders.studies.validation import (
 
 #: The run of the paper's Figs. 7, 8, 10, 11, 12.
 FIGURE_RUN = 252
-_REDUCED = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 
 
 def _cases(quick: bool) -> list[ValidationCase]:
@@ -271,8 +270,10 @@ def identification_section(ctx: Context) -> Section:
     rows = []
     for r in t3:
         kept = set(r["reduced"]["kept"])
-        cells = [_gain_cell(r["true_gains"][g], r["reduced"]["gains"][g], g in kept) for g in _REDUCED]
-        extra = sorted(kept - set(_REDUCED))
+        cells = [
+            _gain_cell(r["true_gains"][g], r["reduced"]["gains"][g], g in kept) for g in TABLE3_GAIN_NAMES
+        ]
+        extra = sorted(kept - set(TABLE3_GAIN_NAMES))
         rows.append((r["case"].split("-")[1], r["seed"], r["speed"], r["fir_vaf"]["delta"], *cells,
                      ", ".join(extra) or "none", r["reduced"]["vaf"], "yes" if r["structure_correct"] and r["within_tolerance"] else "NO"))  # fmt: skip
 
@@ -282,7 +283,9 @@ def identification_section(ctx: Context) -> Section:
     n_ok = sum(passed(r) for r in t3)
     # gain errors only where the structure is right: a removed gain is a structure error, not a -100 % one
     right = [r for r in t3 if r["structure_correct"]]
-    worst = {g: max((abs(r["relative_errors"][g]) for r in right), default=float("nan")) for g in _REDUCED}
+    worst = {
+        g: max((abs(r["relative_errors"][g]) for r in right), default=float("nan")) for g in TABLE3_GAIN_NAMES
+    }
     wrong = [r for r in t3 if not r["structure_correct"]]
     structure_text = "; ".join(
         f"{r['case'].split('-')[1]} (seed {r['seed']}): {_diagnose(r)[1]}" for r in wrong
@@ -370,7 +373,7 @@ Identified reduced gains with their error relative to the true gain; "extra" lis
 reduction kept that the true rider does not have. Pass: the reduced model keeps exactly the
 true rider's gains, each within 10 % (`kdelta_d` 20 %), with VAF >= 90 %.
 
-{markdown_table(["run", "seed", "v [m/s]", "FIR VAF steer [%]", *_REDUCED, "extra", "VAF [%]", "pass"], rows)}
+{markdown_table(["run", "seed", "v [m/s]", "FIR VAF steer [%]", *TABLE3_GAIN_NAMES, "extra", "VAF [%]", "pass"], rows)}
 
 **{n_ok} of {len(t3)} runs pass.** Steer FIR VAF {fir_range[0]:.0f}-{fir_range[1]:.0f} %.
 Structure: {len(right)} of {len(t3)} reduced models keep exactly the true gains{f"; wrong in {structure_text}" if wrong else ""}.

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from bikegym.conventions import TABLE3_GAIN_NAMES
 from riders.report.core import Context, Section, markdown_table
 
 #: One Table 3 run per speed group (2.2, 3.2, 4.3, 6.0, 7.3 m/s): each case costs two 90 s
@@ -13,7 +14,6 @@ from riders.report.core import Context, Section, markdown_table
 #: all 15, from ``bikegym-nonlinear --bias``); the --quick report one.
 RUNS = (249, 185, 252, 190, 256)
 QUICK_RUNS = (252,)
-GAINS = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 
 
 def _job(item: tuple[int, int, float]) -> dict[str, Any]:
@@ -38,21 +38,25 @@ def nonlinear_section(ctx: Context) -> Section:
         return f"{errors[k]:+.1%}" if k in errors else "-"
 
     rows: list[tuple[str, ...]] = []
-    bias: dict[str, list[float]] = {k: [] for k in GAINS}
+    bias: dict[str, list[float]] = {k: [] for k in TABLE3_GAIN_NAMES}
     for r in results:
         lin, non = r["linear"], r["nonlinear"]
         rows.append(
-            (str(r["run"]), f"{r['speed']:.2f}", *(f"{cell(lin, k)} / {cell(non, k)}" for k in GAINS))
+            (
+                str(r["run"]),
+                f"{r['speed']:.2f}",
+                *(f"{cell(lin, k)} / {cell(non, k)}" for k in TABLE3_GAIN_NAMES),
+            )
         )
         if lin is not None and non is not None:
-            for k in GAINS:
+            for k in TABLE3_GAIN_NAMES:
                 if k in lin:
                     bias[k].append(non[k] - lin[k])
-    table = markdown_table(["run", "v [m/s]", *(f"{k}: linear / nonlinear" for k in GAINS)], rows)
+    table = markdown_table(["run", "v [m/s]", *(f"{k}: linear / nonlinear" for k in TABLE3_GAIN_NAMES)], rows)
     paired = sum(1 for r in results if r["linear"] is not None and r["nonlinear"] is not None)
     mean = {k: float(np.mean(v)) if v else float("nan") for k, v in bias.items()}
     worst = {k: float(np.max(np.abs(v))) if v else float("nan") for k, v in bias.items()}
-    bias_text = ", ".join(f"{k} {mean[k]:+.1%} (largest {worst[k]:.1%})" for k in GAINS)
+    bias_text = ", ".join(f"{k} {mean[k]:+.1%} (largest {worst[k]:.1%})" for k in TABLE3_GAIN_NAMES)
     body = f"""\
 The identification assumes the linear Whipple bicycle. Here Table 3 riders (one per speed) ride the
 validation experiment ({duration:.0f} s, the env's default calibrated pulses, the rider plus a
@@ -68,5 +72,8 @@ The nonlinear log's error minus the linear log's is the bias the model mismatch 
 each gain; over the {paired} runs with both logs: {bias_text}. The linear log's error is the
 scatter the remnant leaves on one run (`bikegym-nonlinear --bias SEEDS` prints the same table
 for more seeds; docs/nonlinear.md discusses it)."""
-    summary = [f"nonlinear-model bias over {paired} runs: " + ", ".join(f"{k} {mean[k]:+.1%}" for k in GAINS)]
+    summary = [
+        f"nonlinear-model bias over {paired} runs: "
+        + ", ".join(f"{k} {mean[k]:+.1%}" for k in TABLE3_GAIN_NAMES)
+    ]
     return Section("Identification on logs of the nonlinear bicycle", body, [], summary)

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from bikegym.conventions import TABLE3_GAIN_NAMES
 from riders.paper import TABLE3
 from riders.report.core import Context, Section, markdown_table
 
 #: Table 3's runs of the same rider at the same speed (3.11-3.19 m/s).
 NEIGHBOURS = (184, 185, 186)
-GAINS = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 
 
 def identify_run105(progress: bool = False) -> dict[str, Any]:
@@ -65,22 +65,22 @@ def run105_section(ctx: Context) -> Section:
     """Run 105 (measured, CC-BY 3.0) identified with the default settings, beside runs 184-186."""
     r = _cached_identification(ctx)
     rows = [
-        ("105 (measured, this run)", f"{r['speed']:.2f}", *(f"{r['gains'].get(k, 0.0):.2f}" for k in GAINS),
+        ("105 (measured, this run)", f"{r['speed']:.2f}", *(f"{r['gains'].get(k, 0.0):.2f}" for k in TABLE3_GAIN_NAMES),
          f"{r['vaf']:.1f}", _eig_text(r["eigenvalues"]))
     ]  # fmt: skip
     for rid in NEIGHBOURS:
         row = TABLE3[rid]
         rows.append(
-            (f"{rid} (Table 3)", f"{row.speed:.2f}", *(f"{row.gains[k]:.2f}" for k in GAINS), f"{row.vaf:.1f}",
+            (f"{rid} (Table 3)", f"{row.speed:.2f}", *(f"{row.gains[k]:.2f}" for k in TABLE3_GAIN_NAMES), f"{row.vaf:.1f}",
              _eig_text(row.eigenvalues))
         )  # fmt: skip
     table = markdown_table(
-        ["run", "v [m/s]", *GAINS, "VAF [%]", "eigenvalues [1/s] (5-state loop, no G_nm)"], rows
+        ["run", "v [m/s]", *TABLE3_GAIN_NAMES, "VAF [%]", "eigenvalues [1/s] (5-state loop, no G_nm)"], rows
     )
-    lo = {k: min(TABLE3[rid].gains[k] for rid in NEIGHBOURS) for k in GAINS}
-    hi = {k: max(TABLE3[rid].gains[k] for rid in NEIGHBOURS) for k in GAINS}
-    inside = [k for k in GAINS if k in r["gains"] and lo[k] <= r["gains"][k] <= hi[k]]
-    same = r["kept"] == list(GAINS)
+    lo = {k: min(TABLE3[rid].gains[k] for rid in NEIGHBOURS) for k in TABLE3_GAIN_NAMES}
+    hi = {k: max(TABLE3[rid].gains[k] for rid in NEIGHBOURS) for k in TABLE3_GAIN_NAMES}
+    inside = [k for k in TABLE3_GAIN_NAMES if k in r["gains"] and lo[k] <= r["gains"][k] <= hi[k]]
+    same = r["kept"] == list(TABLE3_GAIN_NAMES)
     structure = "the structure of every Table 3 rider" if same else "not the Table 3 structure"
     kept = ", ".join(r["kept"])
     body = f"""\
@@ -96,9 +96,9 @@ it the same rider's Table 3 runs at nearly the same speed:
 {table}
 
 Gains of run 105 inside the range of runs 184-186: {", ".join(inside) or "none"}
-(of {", ".join(GAINS)}); its reduced-model VAF is below theirs (95.1-97.1 %)."""
+(of {", ".join(TABLE3_GAIN_NAMES)}); its reduced-model VAF is below theirs (95.1-97.1 %)."""
     summary = [
         f"run 105 (measured): kept {', '.join(r['kept'])}, VAF {r['vaf']:.1f} %; "
-        f"within runs 184-186: {len(inside)}/{len(GAINS)} gains"
+        f"within runs 184-186: {len(inside)}/{len(TABLE3_GAIN_NAMES)} gains"
     ]
     return Section("Worked example: the measured run 105", body, [], summary)

@@ -37,10 +37,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from bikegym.conventions import OBS_DIM, OBS_NAMES
 from bikegym.files import write_text_atomic
-from riders.base import OBS_DIM
 from riders.evaluation import HELDOUT_SPEEDS
-from riders.ppo.constraints import MAX_GAIN_SCHEDULE, OBS_NAMES, delay_steps
+from riders.ppo.constraints import MAX_GAIN_SCHEDULE, delay_steps
 
 __all__ = [
     "ACTIVATIONS",
@@ -200,10 +200,10 @@ class OptionsSection:
         )
         noise = self.sensor_noise if isinstance(self.sensor_noise, list) else [self.sensor_noise]
         _require(
-            len(noise) in (1, 8) and all(math.isfinite(float(s)) and float(s) >= 0 for s in noise),
+            len(noise) in (1, OBS_DIM) and all(math.isfinite(float(s)) and float(s) >= 0 for s in noise),
             "options.sensor_noise",
             self.sensor_noise,
-            "a non-negative standard deviation or 8 of them (one per observation)",
+            f"a non-negative standard deviation or {OBS_DIM} of them (one per observation)",
         )
         _require(
             math.isfinite(self.delay) and 0 <= self.delay <= 1.0,
@@ -273,10 +273,10 @@ class NormalizeSection:
         )
         if self.obs_scale is not None:
             _require(
-                len(self.obs_scale) == 8 and all(s > 0 for s in self.obs_scale),
+                len(self.obs_scale) == OBS_DIM and all(s > 0 for s in self.obs_scale),
                 "normalize.obs_scale",
                 self.obs_scale,
-                "8 positive scales",
+                f"{OBS_DIM} positive scales",
             )
         if self.lag_scale is not None:
             _require(
@@ -292,7 +292,9 @@ class NormalizeSection:
                 self.obs_offset,
                 "null unless normalize.obs_scale is given",
             )
-            _require(len(self.obs_offset) == 8, "normalize.obs_offset", self.obs_offset, "8 offsets")
+            _require(
+                len(self.obs_offset) == OBS_DIM, "normalize.obs_offset", self.obs_offset, f"{OBS_DIM} offsets"
+            )
 
 
 @dataclass(frozen=True)
@@ -658,7 +660,7 @@ def fixed_obs_scales(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
     each step); with the unit scales it had not learned to ride after 1.8 M steps.
     """
     nrm, opt = config.normalize, config.options
-    offset = list(nrm.obs_offset or [0.0] * 8)
+    offset = list(nrm.obs_offset or [0.0] * OBS_DIM)
     assert nrm.obs_scale is not None  # fixed scales: called only without running statistics
     scale = list(nrm.obs_scale)
     if opt.neuromuscular and opt.observe_lag:

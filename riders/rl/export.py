@@ -23,6 +23,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
+from bikegym.conventions import OBS_NAMES
 from riders.ppo import RIDER_FILE, save_rider_file
 from riders.ppo.constraints import constraints_of
 from riders.rl.config import TrainConfig, config_to_dict, fixed_obs_scales, policy_input_dim
@@ -93,7 +94,7 @@ def rider_meta(
         "neuromuscular": {"wc": opt.wc, "zeta": opt.zeta} if opt.neuromuscular else None,
         "observe_lag": bool(opt.neuromuscular and opt.observe_lag),
         "num_timesteps": int(num_timesteps),
-        "obs_names": ["phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v"],
+        "obs_names": list(OBS_NAMES),
         "config": config_to_dict(config),
     }
     meta["constraints"] = constraints_of(meta["config"])

@@ -50,10 +50,10 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from bikegym.conventions import OBS_DIM
 from bikegym.envs.vector import TreadmillVectorEnv
 from bikegym.files import atomic_path, write_text_atomic
 from bikegym.progress import progress_bar
-from riders.base import OBS_DIM
 from riders.evaluation import evaluate_rider
 from riders.ppo import FORMAT, FORMAT_VERSION, RIDER_FILE, PPORider
 from riders.ppo.constraints import delay_steps, is_identity, sensing_arrays

@@ -40,6 +40,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import LQR_STATE_NAMES
 from riders.lqr import TABLE4_GROUPS, table4_run_weights, table4_speed_weights  # noqa: F401 (re-exported)
 from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT, NeuromuscularLag
 from riders.ppo.constraints import schedule_features, sense, sensing_arrays
@@ -66,8 +67,9 @@ __all__ = [
     "FixedObsNormalizationEnv",
 ]
 
-#: Info keys of the LQR state ``[phi_dot, delta_dot, phi, delta]`` (``int delta`` is integrated here).
-LQR_STATE_KEYS = ("phi_dot", "delta_dot", "phi", "delta")
+#: Info keys of the LQR state ``[phi_dot, delta_dot, phi, delta]`` (``int delta`` is integrated here):
+#: the first four of :data:`bikegym.conventions.LQR_STATE_NAMES`.
+LQR_STATE_KEYS = LQR_STATE_NAMES[:4]
 
 
 def require_same_step(env: VectorEnv, who: str) -> None:
@@ -270,7 +272,7 @@ class SensedObservation(_ObservationMap):
     ----------
     env : VectorEnv
     sensed : sequence of str, optional
-        observation names (:data:`riders.ppo.constraints.OBS_NAMES`); None: all
+        observation names (:data:`bikegym.conventions.OBS_NAMES`); None: all
     coarse : mapping, optional
         name -> resolution [obs units]
     """

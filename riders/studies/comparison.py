@@ -21,7 +21,7 @@ the belt (``terminate_off_belt=False``), so a rider that drifts off, as the pape
 a lateral-position loop do, is still measured; the table reports both the *upright* rate (no
 fall) and the *on-belt* rate (no fall and both contacts within the belt throughout), and beside
 them the *nonlin* rate: episodes whose state left the linear model's validity range
-(``|phi|``, ``|delta|`` or ``|psi|`` above 0.35 rad at some step, the env's
+(``|phi|``, ``|delta|`` or ``|psi|`` above 0.35 rad, :data:`bikegym.conventions.LINEAR_RANGE`, at some step, the env's
 ``info["beyond_linear"]``), where the linear env's numbers stop being trustworthy.
 
 Statistics per run (true state, over the time ridden): RMS roll, steer and lateral offset
@@ -51,9 +51,9 @@ from typing import Any
 
 import numpy as np
 
+from bikegym.conventions import GAIN_NAMES, GAIN_UNITS, OBS_DIM, OBS_INDEX, OBS_NAMES, SPEED_INDEX
 from bikegym.files import write_bytes_atomic
 from riders import paper
-from riders.controller import GAIN_NAMES, GAIN_UNITS
 from riders.evaluation import evaluate_rider
 from riders.lqr import table4_run_weights
 
@@ -249,8 +249,8 @@ def make_rider(
     raise ValueError(f"unknown rider kind {kind!r}: expected one of {list(RIDER_KINDS)}")
 
 
-#: Observation components of the linearised policy (the speed is held at the run's).
-LINEARISED_INPUTS = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q")
+#: Observation components of the linearised policy: all but the speed (held at the run's).
+LINEARISED_INPUTS = tuple(name for name in OBS_NAMES if name != "v")
 
 
 def linearised_policy(rider: Any, speed: float, step: float = 1e-4) -> dict[str, float]:
@@ -261,14 +261,15 @@ def linearised_policy(rider: Any, speed: float, step: float = 1e-4) -> dict[str,
     first (an unsensed or coarse component then has a gain of 0: the policy does not see a small change).
     A small ``step`` relative to the observation scales keeps it the local (linear) feedback.
     """
-    base = np.zeros(8)
-    base[7] = speed
+    base = np.zeros(OBS_DIM)
+    base[SPEED_INDEX] = speed
     # the rider's own state at rest (lag state, pending commands): zeros after the observation
-    width = int(np.shape(getattr(rider, "_mean", np.zeros(8)))[0])
-    extra = np.zeros(width - 8)
+    width = int(np.shape(getattr(rider, "_mean", np.zeros(OBS_DIM)))[0])
+    extra = np.zeros(width - OBS_DIM)
     sensed = getattr(rider, "sensed", lambda o: o)  # a rider with limited observation senses first
     out = {}
-    for j, name in enumerate(LINEARISED_INPUTS):
+    for name in LINEARISED_INPUTS:
+        j = OBS_INDEX[name]
         plus, minus = base.copy(), base.copy()
         plus[j] += step
         minus[j] -= step

@@ -40,7 +40,8 @@ from typing import Any
 
 import numpy as np
 
-HUMAN = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
+from bikegym.conventions import GAIN_UNITS, SCHEDULE_SPEED_RANGE, TABLE3_GAIN_NAMES, retimed
+
 FACTOR = 1.5
 
 
@@ -63,14 +64,14 @@ def identify_rider(
     import bikegym  # noqa: F401
     from bikegym.envs import PHYSICS_DT, max_episode_steps
     from riders import paper
-    from riders.base import _rider_for, rollout
+    from riders.base import rollout
     from riders.identification.pipeline import identify
     from riders.remnant import RemnantRider, remnant_torque
     from riders.schedule import GainSchedule
     from riders.studies.validation import calibrate_remnant
 
     v = paper.RUN_SPEEDS[run]
-    rider = _rider_for(rider, PHYSICS_DT)  # a PPO rider is re-timed to 200 Hz
+    rider = retimed(rider, PHYSICS_DT)  # a PPO rider is re-timed to 200 Hz
     env = gym.make(
         "bikegym/Treadmill-v0",
         speed=v,
@@ -109,9 +110,9 @@ def identify_rider(
             "reduced_vaf": math.nan,
             "full": {},
             "full_vaf": math.nan,
-            "human_fit": {k: float(fit[k]) for k in HUMAN},
+            "human_fit": {k: float(fit[k]) for k in TABLE3_GAIN_NAMES},
             "human_table3": dict(paper.table3_gains(run)),
-            "ratio_to_fit": {k: math.nan for k in HUMAN},
+            "ratio_to_fit": {k: math.nan for k in TABLE3_GAIN_NAMES},
             "human_structure": False,
             "within_factor": False,
             "pass": False,
@@ -120,8 +121,8 @@ def identify_rider(
     res = identify(log, speed=v, **dict(settings or {}))
     red = res.reduced
     gains = {k: float(red.gains[k]) for k in red.free}
-    ratio = {k: (gains[k] / fit[k] if k in gains and fit[k] else math.nan) for k in HUMAN}
-    structure = set(red.free) == set(HUMAN)
+    ratio = {k: (gains[k] / fit[k] if k in gains and fit[k] else math.nan) for k in TABLE3_GAIN_NAMES}
+    structure = set(red.free) == set(TABLE3_GAIN_NAMES)
     within = all(math.isfinite(r) and 1 / FACTOR <= r <= FACTOR for r in ratio.values())
     return {
         "run": run,
@@ -133,7 +134,7 @@ def identify_rider(
         "reduced_vaf": float(red.vaf),
         "full": {k: float(res.full.gains[k]) for k in res.full.free},
         "full_vaf": float(res.full.vaf),
-        "human_fit": {k: float(fit[k]) for k in HUMAN},
+        "human_fit": {k: float(fit[k]) for k in TABLE3_GAIN_NAMES},
         "human_table3": dict(paper.table3_gains(run)),
         "ratio_to_fit": ratio,
         "human_structure": structure,
@@ -193,7 +194,7 @@ def human_fit_with_delay(
         v = paper.RUN_SPEEDS[r]
         gains = {k: float(g) for k, g in fit(v).items()}
         outer = None if tau_y is None else outer_loop_gains(gains, v, tau_y=tau_y)
-        rider = IdentifiedRider(gains, speed=v, delay=delay, outer=outer)
+        rider = IdentifiedRider(gains, speed=v, delay=delay, outer_loop=outer)
         entry = identify_rider(rider, r, 5_000_000 + paper.RUN_IDS.index(r), settings=settings)
         if outer is not None:
             entry["outer"] = outer
@@ -227,15 +228,15 @@ def table(results: dict[str, dict[str, Any]]) -> str:
                 summ.values(), key=lambda x: abs(x["speed"] - e["speed"])
             )
             g = e["reduced"]
-            extra = sorted(set(g) - set(HUMAN))
+            extra = sorted(set(g) - set(TABLE3_GAIN_NAMES))
             struct = "human" if e["human_structure"] else "+".join(k for k in g) or "-"
-            ratios = ", ".join(format_ratio(e["ratio_to_fit"][k]) or "-" for k in HUMAN)
+            ratios = ", ".join(format_ratio(e["ratio_to_fit"][k]) or "-" for k in TABLE3_GAIN_NAMES)
             tr = r.get("training", {})
             lines.append(
                 f"| {name} | {100 * r['heldout']['survival']:.1f} | {e['speed']:.2f} | {struct}"
                 + (f" (+{','.join(extra)})" if extra and e["human_structure"] else "")
                 + " | "
-                + " | ".join(format_ratio(g.get(k, math.nan)) for k in HUMAN)
+                + " | ".join(format_ratio(g.get(k, math.nan)) for k in TABLE3_GAIN_NAMES)
                 + f" | {ratios} | {e['reduced_vaf']:.1f} | {'yes' if e['pass'] else 'no'} | "
                 + " | ".join(f"{lin[k]:.0f}" for k in ("phi", "phi_dot", "delta", "delta_dot", "psi", "y_P"))
                 + f" | {s['rms_torque']:.2f} | {tr.get('num_timesteps', '')} | {tr.get('wall_s', '')} |"
@@ -308,11 +309,10 @@ def figure(
     from riders.schedule import GainSchedule
 
     fit = GainSchedule.fit()
-    v = np.linspace(2.0, 7.5, 100)
+    v = np.linspace(*SCHEDULE_SPEED_RANGE, 100)
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
     markers = ["^", "v", "D", "o", "P", "X", "*", "<", ">"]
-    units = {"kphi_p": "N m/rad", "kphi_d": "N m s/rad", "kdelta_i": "N m/(rad s)", "kdelta_d": "N m s/rad"}
-    for ax, gain in zip(axes.flat, HUMAN, strict=True):
+    for ax, gain in zip(axes.flat, TABLE3_GAIN_NAMES, strict=True):
         runs = paper.RUN_IDS
         ax.plot(
             [paper.RUN_SPEEDS[r] for r in runs],
@@ -341,7 +341,7 @@ def figure(
                 if not k:
                     ax.plot([x], [y], m, ms=7, mfc="white", color=line.get_color())
         ax.set_xlabel("speed [m/s]")
-        ax.set_ylabel(f"{gain} [{units[gain]}]")
+        ax.set_ylabel(f"{gain} [{GAIN_UNITS[gain]}]")
         ax.set_yscale("symlog", linthresh=1.0 if gain == "kdelta_d" else 10.0)
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=7)

@@ -58,9 +58,9 @@ def bias_case(
     import gymnasium as gym
 
     from bikegym import Bicycle, BicycleParameters
+    from bikegym.conventions import GAIN_NAMES
     from riders import paper
     from riders.base import rollout
-    from riders.controller import GAIN_NAMES
     from riders.studies import validation as val
 
     case = val.ValidationCase(f"table3-{run_id}", "table3", paper.RUN_SPEEDS[run_id], run_id)

@@ -9,7 +9,7 @@ result cache of :mod:`riders.experiments`.
 The draw of case ``i`` (reproducible, independent of ``n``: the first 100 cases of a run with
 ``n = 1000`` are the cases of a run with ``n = 100``, and are read back from the cache):
 
-* speed ``v`` uniform on 2-7.5 m/s (the schedule's range, :data:`riders.schedule.SPEED_RANGE`);
+* speed ``v`` uniform on 2-7.5 m/s (the schedule's range, :data:`bikegym.conventions.SCHEDULE_SPEED_RANGE`);
 * gains: the scheduled rider's four reduced gains at ``v`` (``kphi_p``, ``kphi_d``, ``kdelta_i``,
   ``kdelta_d``), each multiplied by ``exp(GAIN_SPREAD * z)`` with ``z`` standard normal
   (log-normal, about +-20 % for one standard deviation); a draw whose closed loop (with
@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from riders.controller import GAIN_NAMES
+from bikegym.conventions import GAIN_NAMES, SCHEDULE_SPEED_RANGE, TABLE3_GAIN_NAMES
 from riders.studies.validation import (
     ValidationCase,
     ValidationReport,
@@ -74,8 +74,6 @@ MIN_DECAY = 0.05
 SPEED_EDGES = (2.0, 3.0, 4.0, 5.0, 6.0, 7.5)
 #: Steer FIR VAF groups [%] of :func:`by_speed` (the paper's data is the middle one).
 VAF_GROUPS = ((0.0, 70.0), (70.0, 80.0), (80.0, 101.0))
-#: The reduced gains the drawn riders have.
-REDUCED = ("kphi_p", "kphi_d", "kdelta_i", "kdelta_d")
 
 
 class MonteCarloCase(tuple):
@@ -115,7 +113,7 @@ def _stable(gains: Mapping[str, float], speed: float) -> bool:
 
 def monte_carlo_cases(n: int, seed: int = 0, spread: float = GAIN_SPREAD) -> list[MonteCarloCase]:
     """The first ``n`` draws of the Monte Carlo (module docstring) for base ``seed``."""
-    from riders.schedule import SPEED_RANGE, default_schedule
+    from riders.schedule import default_schedule
 
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise ValueError(f"the number of Monte Carlo cases must be a positive integer, got {n!r}")
@@ -124,10 +122,10 @@ def monte_carlo_cases(n: int, seed: int = 0, spread: float = GAIN_SPREAD) -> lis
     for i in range(int(n)):
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 13, i]))
         while True:
-            v = float(rng.uniform(*SPEED_RANGE))
+            v = float(rng.uniform(*SCHEDULE_SPEED_RANGE))
             base = schedule(v)
             gains = {k: float(base.get(k, 0.0)) for k in GAIN_NAMES}
-            for k in REDUCED:
+            for k in TABLE3_GAIN_NAMES:
                 gains[k] = float(base[k] * math.exp(spread * rng.standard_normal()))
             if _stable(gains, v):
                 break
@@ -180,7 +178,7 @@ def run_monte_carlo(
 
 
 def _max_error(rec: Mapping[str, Any]) -> float:
-    return max(abs(rec["relative_errors"][k]) for k in REDUCED)
+    return max(abs(rec["relative_errors"][k]) for k in TABLE3_GAIN_NAMES)
 
 
 def _ok(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
@@ -216,7 +214,7 @@ def operating_curve(
         row: dict[str, Any] = {"fir_vaf": [float(lo), float(hi)], "n": len(sel)}
         if sel:
             row.update(_rates(sel))
-            for k in REDUCED:
+            for k in TABLE3_GAIN_NAMES:
                 e = np.abs([r["relative_errors"][k] for r in sel]) * 100
                 row[f"{k}_median"] = float(np.median(e))
                 row[f"{k}_p90"] = float(np.percentile(e, 90))
@@ -287,7 +285,10 @@ def structure_errors(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any
         if r["structure_correct"]:
             continue
         kept = set(r["reduced"]["kept"])
-        key = (tuple(k for k in REDUCED if k not in kept), tuple(sorted(kept - set(REDUCED))))
+        key = (
+            tuple(k for k in TABLE3_GAIN_NAMES if k not in kept),
+            tuple(sorted(kept - set(TABLE3_GAIN_NAMES))),
+        )
         groups.setdefault(key, []).append(r)
     out = [
         {"removed": list(rm), "added": list(add), "n": len(rs),
@@ -321,14 +322,14 @@ def _wilson(k: int, n: int, z: float = 1.96) -> list[float]:
 def operating_curve_table(curve: Sequence[Mapping[str, Any]]) -> str:
     """The operating curve as a Markdown table."""
     head = ["FIR VAF steer [%]", "runs", "structure correct [%]", "95 % interval", "within tolerance [%]"]
-    head += [f"{k} median / p90 [%]" for k in REDUCED] + ["largest error median / p90 [%]"]
+    head += [f"{k} median / p90 [%]" for k in TABLE3_GAIN_NAMES] + ["largest error median / p90 [%]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in curve:
         lo, hi = r["fir_vaf"]
         cells = [f"{lo:.0f}-{hi:.0f}", str(r["n"]), f"{r['structure_correct']:.1f}",
                  f"{r['structure_correct_ci'][0]:.0f}-{r['structure_correct_ci'][1]:.0f}",
                  f"{r['within_tolerance']:.1f}"]  # fmt: skip
-        cells += [f"{r[f'{k}_median']:.1f} / {r[f'{k}_p90']:.1f}" for k in REDUCED]
+        cells += [f"{r[f'{k}_median']:.1f} / {r[f'{k}_p90']:.1f}" for k in TABLE3_GAIN_NAMES]
         cells.append(f"{r['max_error_median']:.1f} / {r['max_error_p90']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

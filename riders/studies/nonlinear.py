@@ -209,7 +209,7 @@ def divergence(seeds: int, episode: float) -> str:
 
 def identification_bias(seeds: int, duration: float = 90.0, target_fir_vaf: float = 0.70) -> str:
     """Markdown table of the relative gain errors, linear vs nonlinear simulation (see the module docstring)."""
-    from riders.controller import GAIN_NAMES
+    from bikegym.conventions import GAIN_NAMES
     from riders.studies.mismatch import MODELS as BIAS_MODELS
     from riders.studies.mismatch import bias_case
 

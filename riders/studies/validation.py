@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from riders.controller import GAIN_NAMES, as_gains
+from bikegym.conventions import GAIN_NAMES
+from riders.controller import as_gains
 from riders.identification.metrics import vaf
 from riders.identification.pipeline import IdentificationSettings, identify
 from riders.ppo import PRETRAINED_DIR, RIDER_FILE
