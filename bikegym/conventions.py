@@ -21,7 +21,8 @@ constant                           size   what
 :data:`GAIN_NAMES`                 8      the rider gains of the paper (:data:`GAIN_UNITS`)
 :data:`TABLE3_GAIN_NAMES`          4      the reduced rider of the paper's Table 3
 :data:`OUTER_GAIN_NAMES`           2      the gains of the lateral-position outer loop
-:data:`LQR_STATE_NAMES`            5      the LQR state of the paper's Table 4
+:data:`LQR_STATE_NAMES`            5      the LQR state of the paper's Table 4 (the gains of
+                                          each state: :data:`LQR_GAIN_ORDER`)
 =================================  =====  =======================================================
 
 Speeds [m/s]
@@ -35,6 +36,9 @@ Four different things, each with its own name:
   where the speed-scheduled rider's gains are valid;
 * :data:`IDENTIFICATION_SPEED_RANGE` (0-30, low end excluded): the speeds a run can be
   identified at.
+
+A state is *beyond the linear range* when ``|phi|``, ``|delta|`` or ``|psi|`` exceeds
+:data:`LINEAR_RANGE` (0.35 rad).
 
 Time
 ----
