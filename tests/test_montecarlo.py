@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bikegym import Bicycle
-from bikegym.conventions import TABLE3_GAIN_NAMES as REDUCED
+from bikegym.conventions import TABLE3_GAIN_NAMES
 from riders.identification.graybox import SampledLoop
 from riders.loop import closed_loop_eigenvalues
 from riders.schedule import SPEED_RANGE, default_schedule
@@ -40,9 +40,9 @@ def test_draws_are_reproducible_stable_and_independent_of_n():
         sampled = SampledLoop(Bicycle.schwab2013(), case.speed, 0.005).spectral_radius(case.gains)
         assert sampled < math.exp(-MIN_DECAY * 0.005)
         base = schedule(case.speed)
-        for k in REDUCED:  # a log-normal factor about the schedule, within 4 standard deviations
+        for k in TABLE3_GAIN_NAMES:  # a log-normal factor about the schedule, within 4 standard deviations
             assert abs(math.log(case.gains[k] / base[k])) < 4 * GAIN_SPREAD
-        assert all(case.gains[k] == 0.0 for k in case.gains if k not in REDUCED)
+        assert all(case.gains[k] == 0.0 for k in case.gains if k not in TABLE3_GAIN_NAMES)
     assert len({d.case.name for d in more}) == 9
     with pytest.raises(ValueError, match="positive integer"):
         monte_carlo_cases(0)
@@ -51,7 +51,7 @@ def test_draws_are_reproducible_stable_and_independent_of_n():
 def _record(fir, ok, err):
     return {"case": "x", "kind": "gains", "seed": 0, "fir_vaf": {"phi": 90.0, "delta": fir},
             "structure_correct": ok, "within_tolerance": ok and abs(err) <= 0.1,
-            "relative_errors": {k: err for k in REDUCED}}  # fmt: skip
+            "relative_errors": {k: err for k in TABLE3_GAIN_NAMES}}  # fmt: skip
 
 
 def test_operating_curve_bins_by_fir_vaf():
@@ -86,10 +86,10 @@ def test_structure_rate_by_speed_and_fir_vaf_group():
 
 def test_structure_errors_name_the_removed_and_the_extra_gains():
     def rec(kept, speed, fir):
-        ok = set(kept) == set(REDUCED)
+        ok = set(kept) == set(TABLE3_GAIN_NAMES)
         return {**_record(fir, ok, 0.0), "speed": speed, "reduced": {"kept": list(kept)}}
 
-    recs = [rec(REDUCED, 5.0, 80), rec(("kphi_d", "kdelta_d"), 2.2, 60),
+    recs = [rec(TABLE3_GAIN_NAMES, 5.0, 80), rec(("kphi_d", "kdelta_d"), 2.2, 60),
             rec(("kphi_d", "kdelta_d"), 2.6, 70), rec(("kphi_p", "kphi_d", "kdelta_i", "kdelta_d", "kphi_dd"), 4.0, 50)]  # fmt: skip
     errors = structure_errors(recs)
     assert errors == [

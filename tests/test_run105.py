@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from bikegym.conventions import TABLE3_GAIN_NAMES
 from bikegym.data import RUN105_COLUMNS, run105, run105_path
 from riders.paper import TABLE3
-from riders.report.run105_section import GAINS, NEIGHBOURS, identify_run105, run105_section
+from riders.report.run105_section import NEIGHBOURS, identify_run105, run105_section
 
 
 def test_run105_is_shipped_with_its_attribution():
@@ -34,13 +35,13 @@ def test_run105_identifies_as_the_same_riders_table3_runs(identified):
     r = identified
     assert_allclose(r["speed"], 3.1718, atol=1e-4)  # mean of the measured v
     # the Table 3 structure, at the documented gains (rtol 1 %) and VAF (0.1 percentage point)
-    assert r["kept"] == list(GAINS)
-    assert_allclose([r["gains"][k] for k in GAINS], [31.42, 27.28, 75.42, -2.869], rtol=0.01)
+    assert r["kept"] == list(TABLE3_GAIN_NAMES)
+    assert_allclose([r["gains"][k] for k in TABLE3_GAIN_NAMES], [31.42, 27.28, 75.42, -2.869], rtol=0.01)
     assert_allclose([r["vaf"], r["full_vaf"]], [92.28, 97.35], atol=0.1)
     assert_allclose([r["fir_vaf"]["phi"], r["fir_vaf"]["delta"]], [78.4, 65.7], atol=0.1)
     # beside runs 184-186 (same rider, 3.11-3.19 m/s): kphi_p, kphi_d, kdelta_i within their range,
     # kdelta_d 3 % short of it; a stable loop like theirs
-    for k in GAINS:
+    for k in TABLE3_GAIN_NAMES:
         values = [TABLE3[rid].gains[k] for rid in NEIGHBOURS]
         lo, hi = min(values), max(values)
         slack = 0.03 * abs(hi) if k == "kdelta_d" else 0.0
