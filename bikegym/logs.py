@@ -71,22 +71,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import LOG_COLUMNS, UNITS
 from bikegym.files import pop_json_entry, read_npz, write_bytes_atomic
 
 __all__ = ["RunLog", "COLUMNS", "OPTIONAL_COLUMNS", "COLUMN_UNITS", "METADATA_KEYS"]
 
-#: Column names, in file order (every log has them).
-COLUMNS = ("t", "v", "phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "w", "T_delta")
+#: Column names, in file order: :data:`bikegym.conventions.LOG_COLUMNS` (every log has them).
+COLUMNS = LOG_COLUMNS
 #: Columns a log may have after :data:`COLUMNS`, in file order (the nonlinear model's drive).
 OPTIONAL_COLUMNS = ("T_rear", "P_rear", "v_rear")
-#: Unit of each column.
-COLUMN_UNITS = dict(
-    zip(
-        COLUMNS + OPTIONAL_COLUMNS,
-        ("s", "m/s", "rad", "rad", "rad/s", "rad/s", "rad", "m", "m", "N", "N m", "N m", "W", "m/s"),
-        strict=True,
-    )
-)
+#: Unit of each column (:data:`bikegym.conventions.UNITS`).
+COLUMN_UNITS = {name: UNITS[name] for name in COLUMNS + OPTIONAL_COLUMNS}
 #: Metadata keys always present (``None`` when unknown).
 METADATA_KEYS = ("bicycle", "speed", "seed", "rider")
 _MAGIC = "# bikegym-runlog 1 "

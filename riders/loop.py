@@ -38,12 +38,14 @@ from numpy.typing import NDArray
 
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import flag, integer, non_negative_number, real_number
+from bikegym.conventions import BICYCLE_STATE_NAMES, TREADMILL_STATE_NAMES
 from bikegym.kinematics import augmented_state_space
 from riders.controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
     as_gains,
     as_outer_gains,
+    outer_loop_argument,
     rider_state_names,
     rider_state_space,
 )
@@ -111,6 +113,8 @@ def closed_loop_matrices(
     zeta: float = ZETA_DEFAULT,
     pade_order: int = PADE_ORDER,
     keep_integrator: bool = False,
+    outer_loop: Mapping[str, Any] | None = None,
+    *,
     outer: Mapping[str, Any] | None = None,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """The closed loop of bicycle and rider as plain arrays (fast, for fits).
@@ -139,16 +143,18 @@ def closed_loop_matrices(
         order of the Pade approximant (default :data:`PADE_ORDER`)
     keep_integrator : bool
         keep the integrator state even if both integral gains are 0 (see :func:`~riders.controller.rider_state_space`)
-    outer : mapping, optional
-        outer-loop gains :data:`riders.controller.OUTER_GAIN_NAMES` (an extension beyond the
+    outer_loop : mapping, optional
+        outer-loop gains :data:`bikegym.conventions.OUTER_GAIN_NAMES` (an extension beyond the
         paper); closes the loop on ``[psi, y_P]`` through the augmented bicycle.
+    outer : mapping, optional
+        deprecated name of ``outer_loop`` (:func:`riders.controller.outer_loop_argument`)
 
     Returns
     -------
     A : ndarray, shape (n, n)
     B : ndarray, shape (n, 2)
         inputs ``[w, T_remnant]`` [N, N m]
-    C : ndarray, shape (3, n) or (5, n) with ``outer``
+    C : ndarray, shape (3, n) or (5, n) with ``outer_loop``
     D : ndarray, shape (3, 2) or (5, 2)
         outputs ``[phi, delta, T_delta]`` (``+ [psi, y_P]``); states in the order of the
         module docstring
@@ -159,7 +165,7 @@ def closed_loop_matrices(
     neuromuscular = flag(neuromuscular, "neuromuscular")
     keep_integrator = flag(keep_integrator, "keep_integrator")
     g = as_gains(gains)
-    o = as_outer_gains(outer)
+    o = as_outer_gains(outer_loop_argument(outer_loop, outer))
     if o is None:
         A, Bf = bike.state_space(v)
         sense = [0, 1]  # rider inputs [phi, delta]
@@ -172,13 +178,13 @@ def closed_loop_matrices(
     Cy = np.eye(nx)[sense]
 
     if neuromuscular:
-        Ar, Br, Cr, Dr = rider_state_space(g, wc, zeta, True, keep_integrator, outer=o)
+        Ar, Br, Cr, Dr = rider_state_space(g, wc, zeta, True, keep_integrator, outer_loop=o)
         Fx = (Dr @ Cy)[0]
         h, gw = 0.0, 0.0
     else:
         stripped = {k: val for k, val in g.items() if not k.endswith("_d") and not k.endswith("_dd")}
         Ar, Br, Cr, Dr = rider_state_space(
-            stripped, neuromuscular=False, keep_integrator=keep_integrator, outer=o
+            stripped, neuromuscular=False, keep_integrator=keep_integrator, outer_loop=o
         )
         kd = np.array([g["kphi_d"], g["kdelta_d"]])
         kdd = np.array([g["kphi_dd"], g["kdelta_dd"]])
@@ -237,12 +243,14 @@ def closed_loop(
     zeta: float = ZETA_DEFAULT,
     pade_order: int = PADE_ORDER,
     keep_integrator: bool = False,
+    outer_loop: Mapping[str, Any] | None = None,
+    *,
     outer: Mapping[str, Any] | None = None,
 ):
     """The closed loop of bicycle and rider as a :class:`control.StateSpace`.
 
     Parameters as :func:`closed_loop_matrices` (``bicycle, speed, gains, neuromuscular=True,
-    delay=0.0, wc, zeta, pade_order, keep_integrator=False, outer=None``).
+    delay=0.0, wc, zeta, pade_order, keep_integrator=False, outer_loop=None``).
 
     Returns
     -------
@@ -260,11 +268,12 @@ def closed_loop(
     import control
 
     speed, gains = _speed_gains(speed, gains, "closed_loop")
+    outer_loop = outer_loop_argument(outer_loop, outer)
     A, B, C, D = closed_loop_matrices(
-        bicycle, speed, gains, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
+        bicycle, speed, gains, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer_loop
     )
-    o = as_outer_gains(outer)
-    bike_states = ["phi", "delta", "phi_dot", "delta_dot"] + (["psi", "y_P"] if o is not None else [])
+    o = as_outer_gains(outer_loop)
+    bike_states = list(BICYCLE_STATE_NAMES if o is None else TREADMILL_STATE_NAMES)
     g = as_gains(gains)
     if not neuromuscular:
         g = {k: val for k, val in g.items() if not k.endswith("_d") and not k.endswith("_dd")}
@@ -285,6 +294,8 @@ def closed_loop_eigenvalues(
     zeta: float = ZETA_DEFAULT,
     pade_order: int = PADE_ORDER,
     keep_integrator: bool = False,
+    outer_loop: Mapping[str, Any] | None = None,
+    *,
     outer: Mapping[str, Any] | None = None,
 ) -> NDArray[np.complex128]:
     """Eigenvalues [1/s] of the closed loop, sorted by descending real part.
@@ -303,8 +314,9 @@ def closed_loop_eigenvalues(
     True
     """
     speed, gains = _speed_gains(speed, gains, "closed_loop_eigenvalues")
+    outer_loop = outer_loop_argument(outer_loop, outer)
     A, _, _, _ = closed_loop_matrices(
-        bicycle, speed, gains, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer
+        bicycle, speed, gains, neuromuscular, delay, wc, zeta, pade_order, keep_integrator, outer_loop
     )
     lam = np.linalg.eigvals(A)
     return lam[np.lexsort((-lam.imag, -lam.real))]

@@ -61,10 +61,13 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import OBS_NAMES, SPEED_INDEX, delay_steps
 from bikegym.envs import ENV_DEFAULTS
 from bikegym.envs.treadmill import ENV_ID
 from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT
 
+# OBS_NAMES (the env's observation names, in order) and delay_steps (a delay in whole control
+# periods) are bikegym.conventions', re-exported here
 __all__ = [
     "OBS_NAMES",
     "HUMAN_SENSED",
@@ -83,11 +86,9 @@ __all__ = [
     "is_identity",
 ]
 
-#: The env's observation names (:data:`bikegym.envs.OBS_NAMES`), in order.
-OBS_NAMES = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "y_Q", "v")
 #: What a person senses: roll and steer angles and rates, heading, lateral position, speed
 #: (the front contact's position ``y_Q`` is left out).
-HUMAN_SENSED = ("phi", "delta", "phi_dot", "delta_dot", "psi", "y_P", "v")
+HUMAN_SENSED = tuple(name for name in OBS_NAMES if name != "y_Q")
 
 #: The default of each key of a training config's ``options``: the constraint (or the setting
 #: that a constraint is made of) that a config which does not set it has. The one source of
@@ -264,8 +265,8 @@ LATER_CONSTRAINTS: Mapping[str, Any] = MappingProxyType(
 #: Highest polynomial degree of ``options.gain_schedule`` (checked in configs and rider files).
 MAX_GAIN_SCHEDULE = 4
 
-#: Index of the speed in the observation (and in the normalised policy inputs).
-SPEED_INDEX = OBS_NAMES.index("v")
+# SPEED_INDEX (bikegym.conventions') is the speed's index in the observation, and so in the
+# normalised policy inputs
 
 
 def schedule_features(h: ArrayLike, degree: int) -> NDArray[np.float64]:
@@ -343,19 +344,6 @@ def sense(obs: ArrayLike, mask: NDArray[np.bool_], quantum: NDArray[np.float64])
         o = o.copy()
         o[..., coarse] = quantum[coarse] * np.round(o[..., coarse] / quantum[coarse])
     return np.where(mask, o, 0.0)
-
-
-def delay_steps(delay: float, dt: float) -> int:
-    """``delay / dt`` as a whole number of control periods, or a ``ValueError`` naming both."""
-    if not (math.isfinite(delay) and delay >= 0):
-        raise ValueError(f"delay must be a non-negative time [s], got {delay!r}")
-    n = round(delay / dt)
-    if abs(n * dt - delay) > 1e-9 * max(dt, delay):
-        raise ValueError(
-            f"the delay {delay:g} s is not a whole number of control periods of {dt:g} s "
-            f"(choose a period that divides it)"
-        )
-    return int(n)
 
 
 def is_identity(

@@ -47,11 +47,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.conventions import delay_steps, whole_periods
 from riders.base import Rider, needs_fresh_rows
 from riders.neuromuscular import NeuromuscularLag
 from riders.ppo.constraints import (
     check_constraints,
-    delay_steps,
     is_identity,
     read_config_section,
     schedule_features,
@@ -82,14 +82,14 @@ PRETRAINED_VARIANTS = ("humanlike",)
 def _hold_steps(train_dt: float, dt: float) -> int:
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive control period [s], got {dt!r}")
-    n = round(train_dt / dt)
-    if n < 1 or abs(n * dt - train_dt) > 1e-9 * train_dt:
+    n = whole_periods(train_dt, dt)  # control periods of dt in one of training
+    if n is None or n < 1:
         choices = ", ".join(f"{train_dt / k:g}" for k in (1, 2, 4))
         raise ValueError(
             f"this PPO rider was trained at a control period of {train_dt:g} s and can ride an env whose "
             f"period divides it (e.g. {choices} s); got dt = {dt!r} s"
         )
-    return int(n)
+    return n
 
 
 def _config_dict(config: Any) -> tuple[dict[str, Any], str]:

@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from riders.controller import GAIN_NAMES, as_gains
+from bikegym.conventions import GAIN_NAMES
+from riders.controller import as_gains
 from riders.experiments import task_label
 from riders.experiments.cache import file_digest
 from riders.identification.metrics import vaf
