@@ -133,4 +133,7 @@ def test_no_private_name_is_imported_across_modules():
         for p in (ROOT / top).rglob("*.py")
     ]
     found = [hit for path in sorted(files) for hit in _private_imports(path)]
+    # the one allowance: tests check the generated code itself (the SymPy output against the
+    # model's physics), white-box
+    found = [h for h in found if not (h.startswith("tests/") and "_generated" in h.split(":", 2)[2])]
     assert not found, "\n".join(found)

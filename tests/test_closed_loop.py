@@ -187,7 +187,7 @@ def test_one_signature_for_the_loop_its_arrays_and_its_eigenvalues():
 def test_old_argument_order_warns_and_gives_the_same_loop(func):
     """(bicycle, gains, speed) still works for one release: the same numbers, a DeprecationWarning
     naming the new order; the new order (bicycle, speed, gains) warns nothing."""
-    gains, kwargs = paper.table3_gains(252), {"delay": 0.02, "outer": {"ky_p": 0.1}}
+    gains, kwargs = paper.table3_gains(252), {"delay": 0.02, "outer_loop": {"ky_p": 0.1}}
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         new = func(BIKE, 4.25, gains, True, **kwargs)

@@ -144,7 +144,7 @@ def test_each_vector_has_its_own_name_and_the_documented_order():
     assert C.LOG_COLUMNS == ("t", "v", *C.TREADMILL_STATE_NAMES, "y_Q", "w", "T_delta")
     assert set(C.TABLE3_GAIN_NAMES) < set(C.GAIN_NAMES) and set(C.GAIN_UNITS) == set(C.GAIN_NAMES)
     assert C.TABLE3_GAIN_NAMES == tuple(g for g in C.GAIN_NAMES if g in C.TABLE3_GAIN_NAMES)
-    assert {n: C.UNITS[n] for n in C.LOG_COLUMNS} == bikegym.logs.COLUMN_UNITS
+    assert {n: C.UNITS[n] for n in C.LOG_COLUMNS + bikegym.logs.OPTIONAL_COLUMNS} == bikegym.logs.COLUMN_UNITS
     assert len({C.BICYCLE_STATE_NAMES, C.TREADMILL_STATE_NAMES, C.NONLINEAR_STATE_NAMES}) == 3
 
 
