@@ -26,12 +26,14 @@ removed, so a run whose own entries exceed the limit leaves the folder above it.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
 import os
 import re
 import shutil
+import stat
 import warnings
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
@@ -40,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from bikegym.files import write_text_atomic
+from bikegym.files import write_bytes_atomic, write_text_atomic
 from riders.experiments.closure import closure_digest
 
 __all__ = [
@@ -59,10 +61,25 @@ __all__ = [
     "cache_entries",
     "is_cache_folder",
     "prune_folder",
+    "clear_folder",
+    "read_regular_file",
+    "json_depth",
+    "loads_bounded",
+    "entry_digest",
+    "UnreadableFile",
     "DEFAULT_MAX_BYTES",
+    "MAX_ENTRY_BYTES",
+    "MAX_DEPTH",
 ]
 
-FORMAT = 1
+#: The format of the text a key is hashed from (a change would orphan every entry).
+KEY_FORMAT = 1
+#: The format of an entry file: 2 carries the digest of its content (:func:`entry_digest`).
+ENTRY_FORMAT = 2
+#: Largest entry file that is read [bytes] (the report's largest case is about 1 MB).
+MAX_ENTRY_BYTES = 256 << 20
+#: Deepest nesting of arrays and objects in an entry file that is read (results nest < 15).
+MAX_DEPTH = 100
 
 #: Default limit of a cache folder's entries [bytes]: 1 GiB (about 100 000 validation runs).
 DEFAULT_MAX_BYTES = 1 << 30
@@ -141,19 +158,33 @@ _KEY = re.compile(r"[0-9a-f]{64}\.json")
 _SHARD = re.compile(r"[0-9a-f]{2}")
 
 
+def _scan(path: str) -> list[os.DirEntry]:
+    """The entries of a folder, none if it is gone (removed by another process's prune) or no
+    folder (a file put in its place)."""
+    try:
+        with os.scandir(path) as it:
+            return list(it)
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+
+
 def cache_entries(root: str | os.PathLike) -> list[tuple[int, int, Path]]:
-    """``(mtime_ns, bytes, path)`` of every entry under ``root`` (any namespace), oldest first."""
+    """``(mtime_ns, bytes, path)`` of every entry under ``root`` (any namespace), oldest first.
+
+    Only regular files named like an entry count (no symbolic link, folder or other kind of
+    file is ever listed, so none is pruned); folders and files that vanish while the folder is
+    scanned (another process pruning it) are skipped."""
     out: list[tuple[int, int, Path]] = []
     root = Path(root)
     if not root.is_dir():
         return out
-    for ns in os.scandir(root):
+    for ns in _scan(str(root)):
         if not ns.is_dir(follow_symlinks=False):
             continue
-        for shard in os.scandir(ns.path):
+        for shard in _scan(ns.path):
             if not (shard.is_dir(follow_symlinks=False) and _SHARD.fullmatch(shard.name)):
                 continue
-            for f in os.scandir(shard.path):
+            for f in _scan(shard.path):
                 if _KEY.fullmatch(f.name) and f.is_file(follow_symlinks=False):
                     try:
                         st = f.stat(follow_symlinks=False)
@@ -207,8 +238,9 @@ def prune_folder(
             continue
         try:
             path.unlink()
-        except FileNotFoundError:
-            pass
+        except FileNotFoundError:  # removed meanwhile by another process's prune
+            total -= size
+            continue
         except OSError:
             continue
         total -= size
@@ -230,9 +262,9 @@ def clear_folder(root: str | os.PathLike) -> tuple[int, int]:
             (Path(root) / name).unlink()
         except FileNotFoundError:
             pass
-    for ns in Path(root).iterdir() if Path(root).is_dir() else ():
-        if ns.is_dir() and not any(ns.iterdir()):
-            shutil.rmtree(ns, ignore_errors=True)
+    for ns in _scan(str(root)):
+        if ns.is_dir(follow_symlinks=False) and not _scan(ns.path):
+            shutil.rmtree(ns.path, ignore_errors=True)
     return removed, freed
 
 
@@ -286,25 +318,64 @@ def encode(obj: Any) -> Any:
     raise TypeError(f"cannot cache a {type(obj).__name__} (results must be JSON-like or NumPy arrays)")
 
 
+_NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
+
+
+def _number(x: Any) -> float | int:
+    if isinstance(x, dict):
+        x = decode(x)
+    if not isinstance(x, int | float):  # bool is an int: the data of a bool array
+        raise ValueError(f"expected a number, got {type(x).__name__}")
+    return x
+
+
 def decode(obj: Any) -> Any:
-    """The inverse of :func:`encode` (tuples come back as lists)."""
+    """The inverse of :func:`encode` (tuples come back as lists).
+
+    Strict: a tag that :func:`encode` could not have written (``{"__float__": "1.5"}``, an array
+    of dtype object, a shape that does not match its data, a complex number that is not a pair)
+    is a ValueError naming it, not a value."""
     if isinstance(obj, list):
         return [decode(v) for v in obj]
     if not isinstance(obj, dict):
         return obj
     if "__float__" in obj and len(obj) == 1:
-        return float(obj["__float__"])
+        text = obj["__float__"]
+        if not isinstance(text, str) or text not in _NONFINITE:
+            raise ValueError(f"__float__ tag {text!r}: only 'nan', 'inf' and '-inf' are written")
+        return _NONFINITE[text]
     if "__complex__" in obj and len(obj) == 1:
-        re, im = obj["__complex__"]
-        return complex(decode(re), decode(im))
+        pair = obj["__complex__"]
+        if not (isinstance(pair, list) and len(pair) == 2):
+            raise ValueError(f"__complex__ tag: expected [re, im], got {pair!r:.80}")
+        return complex(_number(pair[0]), _number(pair[1]))
     if "__ndarray__" in obj:
-        dtype = np.dtype(obj["__ndarray__"])
-        data = obj["data"]
+        if set(obj) != {"__ndarray__", "shape", "data"}:
+            raise ValueError(f"__ndarray__ tag with the fields {sorted(obj)}")
+        try:
+            dtype = np.dtype(obj["__ndarray__"])
+        except TypeError as exc:
+            raise ValueError(f"__ndarray__ dtype {obj['__ndarray__']!r:.80}: {exc}") from None
+        if dtype.kind not in "biufc":
+            raise ValueError(f"__ndarray__ dtype {dtype} is not written by the cache")
+        shape, data = obj["shape"], obj["data"]
+        if not (
+            isinstance(shape, list)
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)
+            and isinstance(data, list)
+            and len(data) == math.prod(shape)
+        ):
+            raise ValueError(f"__ndarray__ of shape {shape!r:.80} does not match its data")
         if dtype.kind == "c":
-            data = [complex(decode(re), decode(im)) for re, im in data]
+            if not all(isinstance(z, list) and len(z) == 2 for z in data):
+                raise ValueError("complex __ndarray__ data must be [re, im] pairs")
+            values: list[Any] = [complex(_number(re), _number(im)) for re, im in data]
         else:
-            data = [decode(x) for x in data]
-        return np.array(data, dtype=dtype).reshape(obj["shape"])
+            values = [_number(x) for x in data]
+        try:
+            return np.array(values, dtype=dtype).reshape(shape)
+        except (OverflowError, TypeError) as exc:  # e.g. 300 in an int8 array
+            raise ValueError(f"__ndarray__ of dtype {dtype}: {exc}") from None
     return {k: decode(v) for k, v in obj.items()}
 
 
@@ -316,6 +387,140 @@ def canonical_json(obj: Any) -> str:
 def roundtrip(obj: Any) -> Any:
     """``decode(encode(obj))`` through JSON text: what a cached copy of ``obj`` reads back as."""
     return decode(json.loads(json.dumps(encode(obj), allow_nan=False)))
+
+
+# ------------------------------------------------------------------------------------- reading
+class UnreadableFile(ValueError):
+    """A file that is not read: not a regular file, too large, or not bounded, valid JSON."""
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISLNK(mode):
+        return "a symbolic link"
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+_OPEN_FLAGS = (
+    os.O_RDONLY
+    | getattr(os, "O_NOFOLLOW", 0)  # a symbolic link swapped in after the check: refused
+    | getattr(os, "O_NONBLOCK", 0)  # a FIFO swapped in: no wait for a writer
+    | getattr(os, "O_CLOEXEC", 0)
+    | getattr(os, "O_BINARY", 0)
+)
+
+
+def read_regular_file(path: str | os.PathLike, max_bytes: int) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``max_bytes``.
+
+    The file type is checked with ``lstat`` before the file is opened, and again on the open file
+    (opened with ``O_NOFOLLOW | O_NONBLOCK``), so a symbolic link, folder, FIFO, socket or device
+    is refused without following it, reading it or waiting on it.
+
+    Raises
+    ------
+    FileNotFoundError
+        if there is no such file (a miss, not an error).
+    UnreadableFile
+        saying why it is not read (its kind, its size, or the system's error).
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise UnreadableFile(f"cannot be examined ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise UnreadableFile(f"is {_kind(st.st_mode)}, not a regular file")
+    if st.st_size > max_bytes:
+        raise UnreadableFile(f"holds {st.st_size} bytes, more than the {max_bytes} it may")
+    try:
+        fd = os.open(path, _OPEN_FLAGS)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:  # ELOOP: replaced by a symbolic link meanwhile
+        raise UnreadableFile(f"cannot be opened ({exc.strerror or exc})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise UnreadableFile(f"is {_kind(st.st_mode)}, not a regular file")
+        chunks = []
+        size = 0
+        while True:
+            chunk = os.read(fd, 1 << 20)
+            if not chunk:
+                break
+            size += len(chunk)
+            if size > max_bytes:  # grew since the check
+                raise UnreadableFile(f"holds more than the {max_bytes} bytes it may")
+            chunks.append(chunk)
+    except OSError as exc:
+        raise UnreadableFile(f"cannot be read ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+    return b"".join(chunks)
+
+
+def json_depth(data: bytes, chunk: int = 1 << 22) -> int:
+    """How deep the arrays and objects of the JSON text ``data`` nest (brackets inside strings
+    not counted), without parsing it: a linear scan of the bytes, in chunks of ``chunk``.
+
+    For text that is not valid JSON the count is exact up to the first invalid character, where a
+    parser stops, so a parser never nests deeper than this says."""
+    inside = 0  # 1 if the chunk starts inside a string
+    run = 0  # backslashes just before the chunk
+    depth = best = 0
+    for start in range(0, len(data), chunk):
+        b = np.frombuffer(data, dtype=np.uint8, count=min(chunk, len(data) - start), offset=start)
+        idx = np.arange(b.size, dtype=np.int64)
+        last = np.maximum.accumulate(np.where(b == 0x5C, -1 - run, idx))  # last non-backslash <= i
+        before = np.empty(b.size, dtype=np.int64)  # backslashes just before each byte
+        before[0] = run
+        before[1:] = idx[:-1] - last[:-1]
+        quotes = np.cumsum((b == 0x22) & (before % 2 == 0)) + inside  # unescaped quotes so far
+        outside = quotes % 2 == 0
+        opens = ((b == 0x5B) | (b == 0x7B)) & outside
+        closes = ((b == 0x5D) | (b == 0x7D)) & outside
+        level = np.cumsum(opens.astype(np.int64) - closes.astype(np.int64)) + depth
+        best = max(best, int(level.max()))
+        depth = int(level[-1])
+        inside = int(quotes[-1] % 2)
+        run = int(b.size - 1 - last[-1])
+    return best
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"holds {name}, which strict JSON (and the cache) never writes")
+
+
+def loads_bounded(data: bytes, max_depth: int) -> Any:
+    """``json.loads`` of UTF-8 bytes nesting at most ``max_depth`` levels, refusing ``NaN`` and
+    ``Infinity``; ValueError saying what is wrong otherwise (never a RecursionError)."""
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    depth = json_depth(data)
+    if depth > max_depth:
+        raise ValueError(f"nested {depth} levels deep, more than the {max_depth} a cache file may")
+    return json.loads(text, parse_constant=_no_constant)
+
+
+def entry_digest(entry: Mapping[str, Any]) -> str:
+    """SHA-256 of an entry's canonical content, without its ``"digest"``: compact, strict JSON
+    with the keys in their order (a result's dicts come back in the order they were written, so
+    the order is part of what is checked). What :meth:`ResultCache.put` stores with an entry and
+    :meth:`ResultCache.get` checks."""
+    body = {k: v for k, v in entry.items() if k != "digest"}
+    text = json.dumps(body, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 # --------------------------------------------------------------------------------- fingerprints
@@ -353,11 +558,28 @@ def code_fingerprint(modules: Iterable[str] = (), roots: Iterable[str] = ()) -> 
 
 
 # ------------------------------------------------------------------------------------------ cache
+#: errors of a put that no other entry of the run would escape: storing stops for the run
+_DISK_ERRORS = frozenset(
+    getattr(errno, name)
+    for name in ("ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "EFBIG")
+    if hasattr(errno, name)
+)
+
+
 class ResultCache:
     """Cached results under ``root/namespace``; :meth:`key` names an entry, :meth:`get` / :meth:`put`.
 
     The folder is created, and checked writable, at once (:class:`CacheError` naming it
-    otherwise). ``hits`` / ``misses`` / ``corrupt`` count the lookups of this object.
+    otherwise). ``hits`` / ``misses`` / ``corrupt`` / ``stale`` count the lookups of this object.
+
+    Every entry carries the SHA-256 of its canonical content (:func:`entry_digest`), checked
+    when it is read: an entry that is not a regular file, too large (:data:`MAX_ENTRY_BYTES`),
+    not UTF-8, not strict JSON, nested deeper than :data:`MAX_DEPTH`, not matching its digest,
+    of another key, or holding a tag :func:`decode` refuses is a miss, computed again with a
+    :class:`CacheWarning` naming it; an entry of an older format (no digest) is a miss too
+    (one warning per cache object). A put that fails (a full disk, a folder made read-only) is
+    a warning, never an error: with a full or read-only disk the rest of the run computes its
+    cases without storing them.
 
     ``max_bytes``: the size limit of the folder's entries (default: :func:`default_max_bytes`,
     1 GiB or ``$BIKEGYM_CACHE_MAX_BYTES``; None or 0: no limit), kept by :meth:`prune`, which
@@ -397,9 +619,13 @@ class ResultCache:
             ) from None
         self.hits = 0
         self.misses = 0
-        self.corrupt = 0
+        self.corrupt = 0  # entries refused (recomputed)
+        self.stale = 0  # entries of an older format (recomputed)
         self.pruned = 0  # entries removed by prune
         self.written = 0  # entries written since the last prune
+        self.writable = True  # False once a put found the disk full or read-only
+        self.unstored = 0  # results not stored (a failed put, or storing stopped)
+        self._warned: set[Path] = set()
 
     @staticmethod
     def key(inputs: Any, modules: Iterable[str] = (), roots: Iterable[str] = ()) -> str:
@@ -409,7 +635,7 @@ class ResultCache:
     @staticmethod
     def key_of_code(inputs: Any, code: str) -> str:
         """The content hash of ``inputs`` and a :func:`code_fingerprint` computed before."""
-        text = canonical_json({"format": FORMAT, "inputs": inputs, "code": code})
+        text = canonical_json({"format": KEY_FORMAT, "inputs": inputs, "code": code})
         return hashlib.sha256(text.encode()).hexdigest()
 
     def path(self, key: str) -> Path:
@@ -417,22 +643,29 @@ class ResultCache:
         return self.dir / key[:2] / f"{key}.json"
 
     def get(self, key: str) -> tuple[bool, Any]:
-        """``(True, result)`` if ``key`` is cached and readable, else ``(False, None)``."""
+        """``(True, result)`` if ``key`` is cached and its entry checks out, else ``(False, None)``
+        (with a :class:`CacheWarning` naming an entry that is there but refused)."""
         path = self.path(key)
         try:
-            text = path.read_text(encoding="utf-8")
+            data = read_regular_file(path, MAX_ENTRY_BYTES)
         except FileNotFoundError:
             self.misses += 1
             return False, None
-        except OSError as exc:
-            return self._bad(path, f"cannot be read ({exc})")
+        except UnreadableFile as exc:
+            return self._bad(path, str(exc))
         try:
-            entry = json.loads(text)
-            if not (isinstance(entry, dict) and entry.get("key") == key and "result" in entry):
+            entry = loads_bounded(data, MAX_DEPTH)
+            if not isinstance(entry, dict):
+                return self._bad(path, f"is corrupt (a JSON {type(entry).__name__}, not an entry)")
+            if "digest" not in entry or entry.get("format") != ENTRY_FORMAT:
+                return self._old(path, entry.get("format"))
+            if entry["digest"] != entry_digest(entry):
+                return self._bad(path, "does not match its digest (edited or damaged)")
+            if entry.get("key") != key or "result" not in entry:
                 return self._bad(path, "is not an entry of this key")
             result = decode(entry["result"])
         except (ValueError, TypeError, KeyError) as exc:
-            return self._bad(path, f"is corrupt ({type(exc).__name__}: {exc})")
+            return self._bad(path, f"is corrupt ({exc})")
         self.hits += 1
         self.used.add(path)
         try:
@@ -444,19 +677,78 @@ class ResultCache:
     def _bad(self, path: Path, why: str) -> tuple[bool, None]:
         self.corrupt += 1
         self.misses += 1
+        self._warned.add(path)
         warnings.warn(f"cache entry {path} {why}: computing it again", CacheWarning, stacklevel=3)
         return False, None
 
-    def put(self, key: str, result: Any, inputs: Any = None) -> None:
-        """Store ``result`` (JSON-like or arrays) under ``key``, atomically."""
-        entry = {"key": key, "format": FORMAT, "result": encode(result)}
+    def _old(self, path: Path, version: Any) -> tuple[bool, None]:
+        self.stale += 1
+        self.misses += 1
+        if self.stale == 1:
+            warnings.warn(
+                f"cache entry {path} has the format {version!r}, not {ENTRY_FORMAT} (written by an "
+                "older bikegym, without a digest): computing it again, and every other such entry "
+                "of this run without a further warning",
+                CacheWarning,
+                stacklevel=3,
+            )
+        return False, None
+
+    def put(self, key: str, result: Any, inputs: Any = None) -> bool:
+        """Store ``result`` (JSON-like or arrays) under ``key``, atomically (a temporary file in
+        the shard folder, renamed over the entry), with its digest. Returns whether it was stored:
+        a write that fails is a :class:`CacheWarning` naming the entry, not an error (and a full or
+        read-only disk stops storing for the rest of this object's run); so is a result nested
+        deeper than :data:`MAX_DEPTH` or larger than :data:`MAX_ENTRY_BYTES`, which could not be
+        read back. A :class:`TypeError` for a result that cannot be encoded."""
+        entry: dict[str, Any] = {"key": key, "format": ENTRY_FORMAT, "result": encode(result)}
         if inputs is not None:
             entry["inputs"] = encode(inputs)
+        if not self.writable:
+            self.unstored += 1
+            return False
         path = self.path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(path, json.dumps(entry, allow_nan=False))
+        body = json.dumps(entry, separators=(",", ":"), allow_nan=False)  # as entry_digest
+        data = ('{"digest":"' + hashlib.sha256(body.encode()).hexdigest() + '",' + body[1:]).encode()
+        depth = json_depth(data)
+        if depth > MAX_DEPTH or len(data) > MAX_ENTRY_BYTES:
+            self.unstored += 1
+            warnings.warn(
+                f"cache entry {path} not stored: its result nests {depth} levels deep in "
+                f"{len(data)} bytes (at most {MAX_DEPTH} levels and {MAX_ENTRY_BYTES} bytes are read back)",
+                CacheWarning,
+                stacklevel=2,
+            )
+            return False
+        try:
+            for attempt in range(5):
+                try:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    write_bytes_atomic(path, data)
+                    break
+                except FileNotFoundError:  # the shard folder pruned away meanwhile: make it again
+                    if attempt == 4:
+                        raise
+        except OSError as exc:
+            self.unstored += 1
+            if exc.errno in _DISK_ERRORS:
+                self.writable = False
+                warnings.warn(
+                    f"cannot write the cache entry {path} ({exc.strerror or exc}): the remaining "
+                    "cases of this run are computed and not stored",
+                    CacheWarning,
+                    stacklevel=2,
+                )
+            elif path not in self._warned:
+                warnings.warn(
+                    f"cannot write the cache entry {path} ({exc.strerror or exc}): computed, not stored",
+                    CacheWarning,
+                    stacklevel=2,
+                )
+            return False
         self.used.add(path)
         self.written += 1
+        return True
 
     def prune(self) -> tuple[int, int]:
         """Remove least recently used entries until the folder fits :attr:`max_bytes` (none that
@@ -469,10 +761,12 @@ class ResultCache:
         return removed, freed
 
     def stats(self) -> str:
-        """``"H cached, M computed"`` (plus corrupt entries)."""
-        extra = (
-            f", {self.corrupt} corrupt entr{'y' if self.corrupt == 1 else 'ies'} recomputed"
-            if self.corrupt
-            else ""
-        )
+        """``"H cached, M computed"`` (plus refused and older entries, and results not stored)."""
+        extra = ""
+        if self.corrupt:
+            extra += f", {self.corrupt} refused entr{'y' if self.corrupt == 1 else 'ies'} recomputed"
+        if self.stale:
+            extra += f", {self.stale} older entr{'y' if self.stale == 1 else 'ies'} recomputed"
+        if self.unstored:
+            extra += f", {self.unstored} not stored"
         return f"{self.hits} cached, {self.misses} computed{extra}"
