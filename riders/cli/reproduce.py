@@ -18,7 +18,9 @@ ETA: before each section, its time in the last report written with this cache, b
 cases read from the cache and with them computed; after the section's cache lookup, the time of
 the cases it must compute, from the rate (worker-seconds per unit of case cost) measured when
 they were last computed; while they run, the progress bar's ETA counts the computed cases only
-(:mod:`riders.experiments.eta`).
+(:mod:`riders.experiments.eta`). Those times are kept in ``report-timings.json`` in the cache
+folder; a file there that does not check out (:func:`riders.experiments.eta.check_timings`) is
+ignored with a warning and written anew.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import sys
 import time
 
 from riders.experiments import add_arguments, runner_from_args
-from riders.experiments.eta import format_seconds
+from riders.experiments.eta import TIMINGS_NAME, format_seconds, load_timings
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,18 +165,11 @@ def _rates(history: dict, mode: str) -> dict[str, float]:
 
 
 def _timings_path(runner):
-    return None if runner.cache is None else runner.cache.root / "report-timings.json"
+    return None if runner.cache is None else runner.cache.root / TIMINGS_NAME
 
 
 def _load_timings(runner) -> dict:
-    import json
-
-    path = _timings_path(runner)
-    try:
-        data = json.loads(path.read_text()) if path is not None and path.exists() else {}
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
+    return load_timings(_timings_path(runner))  # a bad file: a warning, and no history
 
 
 def _save_timings(runner, history: dict, mode: str, timings: dict) -> None:

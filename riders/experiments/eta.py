@@ -19,14 +19,34 @@ over the cases not finished (``running_j``: how long case ``j`` has run, 0 if qu
 first case finishes the rate is ``prior`` (the rate measured in an earlier run of the same batch,
 e.g. the report's, kept in its cache folder) if there is one, else unknown. The clock is injected
 (``clock=``) so that the arithmetic is tested without waiting.
+
+The report's history of those rates and of its sections' times (``report-timings.json`` in the
+cache folder) is read by :func:`load_timings`, which checks every field (:func:`check_timings`)
+and ignores a file that does not check out, with a warning: an ETA is a hint, never a reason
+for a command to fail.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import time
+import warnings
 from collections.abc import Callable, Sequence
+from typing import Any
 
-__all__ = ["CostEta", "format_seconds"]
+from riders.experiments.cache import CacheWarning, UnreadableFile, loads_bounded, read_regular_file
+
+__all__ = ["CostEta", "format_seconds", "check_timings", "load_timings", "TIMINGS_NAME"]
+
+#: The report's timings file in its cache folder.
+TIMINGS_NAME = "report-timings.json"
+#: Largest timings file that is read [bytes] (a report's is a few kB).
+TIMINGS_MAX_BYTES = 1 << 20
+#: Largest time [s], rate [worker-s per unit of cost] and summed cost a timings file may hold.
+MAX_SECONDS = 1e9
+MAX_COST = 1e15
+MODES = ("quick", "full")
 
 
 class CostEta:
@@ -97,8 +117,8 @@ class CostEta:
 
 
 def format_seconds(seconds: float | None) -> str:
-    """``"?"`` (unknown), ``"45 s"``, ``"3 min 20 s"``, ``"1 h 05 min"``."""
-    if seconds is None:
+    """``"?"`` (unknown, or not a finite number), ``"45 s"``, ``"3 min 20 s"``, ``"1 h 05 min"``."""
+    if seconds is None or not math.isfinite(seconds):
         return "?"
     s = int(round(max(0.0, seconds)))
     if s < 60:
@@ -106,3 +126,71 @@ def format_seconds(seconds: float | None) -> str:
     if s < 3600:
         return f"{s // 60} min {s % 60:02d} s"
     return f"{s // 3600} h {(s % 3600) // 60:02d} min"
+
+
+# ----------------------------------------------------------------------------- the timings file
+def _check_number(value: Any, where: str, high: float, positive: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{where} is {value!r:.60}, not a number")
+    if not (math.isfinite(value) and (value > 0 if positive else value >= 0) and value <= high):
+        low = "> 0" if positive else ">= 0"
+        raise ValueError(f"{where} is {value!r}, not a number {low} and <= {high:g}")
+
+
+def _check_table(table: Any, where: str, high: float, positive: bool = False) -> None:
+    if not isinstance(table, dict):
+        raise ValueError(f"{where} is a {type(table).__name__}, not an object")
+    for name, value in table.items():
+        _check_number(value, f"{where}[{name!r}]", high, positive)
+
+
+def check_timings(data: Any) -> dict:
+    """``data`` if it is a report's timings history, else a ValueError naming the first bad field.
+
+    The history is ``{mode: {section: record}, "rates": {mode: {batch: rate}}}`` with ``mode``
+    ``"quick"`` or ``"full"``; a record is ``{"seconds": s, "overhead": s, "costs": {batch:
+    cost}}`` (:func:`riders.cli.reproduce.section_record`; a bare number of seconds in files of
+    older versions). Times are in [0, :data:`MAX_SECONDS`] s, costs in [0, :data:`MAX_COST`],
+    rates in (0, :data:`MAX_SECONDS`] worker-s per unit of cost. Other top-level keys are left
+    alone.
+    """
+    if not isinstance(data, dict):
+        raise ValueError(f"it holds a JSON {type(data).__name__}, not an object")
+    for mode in MODES:
+        sections = data.get(mode, {})
+        if not isinstance(sections, dict):
+            raise ValueError(f"{mode!r} is a {type(sections).__name__}, not an object")
+        for name, record in sections.items():
+            where = f"{mode}[{name!r}]"
+            if not isinstance(record, dict):
+                _check_number(record, where, MAX_SECONDS)
+                continue
+            for field in ("seconds", "overhead"):
+                if field in record:
+                    _check_number(record[field], f"{where}[{field!r}]", MAX_SECONDS)
+            if "costs" in record:
+                _check_table(record["costs"], f"{where}['costs']", MAX_COST)
+    rates = data.get("rates", {})
+    if not isinstance(rates, dict):
+        raise ValueError(f"'rates' is a {type(rates).__name__}, not an object")
+    for mode, table in rates.items():
+        _check_table(table, f"rates[{mode!r}]", MAX_SECONDS, positive=True)
+    return data
+
+
+def load_timings(path: str | os.PathLike | None) -> dict:
+    """The timings history at ``path`` (:func:`check_timings`); ``{}`` if there is none (or no
+    path), and ``{}`` with a :class:`~riders.experiments.cache.CacheWarning` naming the file and
+    its first bad field if it is not one (not a regular file, larger than
+    :data:`TIMINGS_MAX_BYTES`, not JSON, a field of the wrong type or out of range): the ETAs then
+    start afresh, and the file is written anew at the end of the report."""
+    if path is None:
+        return {}
+    try:
+        return check_timings(loads_bounded(read_regular_file(path, TIMINGS_MAX_BYTES), 8))
+    except FileNotFoundError:
+        return {}
+    except (UnreadableFile, ValueError) as exc:
+        why = str(exc)
+    warnings.warn(f"report timings {path} ignored ({why}): the ETAs start afresh", CacheWarning, stacklevel=2)
+    return {}
