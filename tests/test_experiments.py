@@ -212,6 +212,13 @@ def test_roundtrip_is_what_the_cache_returns(tmp_path):
         (["--executor", "spark"], "unknown executor 'spark'"),
         (["--executor", "dask://no-port"], "HOST:PORT"),
         (["--workers", "0"], "--workers must be at least 1"),
+        (["--workers", "-3"], "--workers must be at least 1, got -3"),
+        (["--workers", "1e23"], "--workers must be a whole number of processes from 1 to 1024, got '1e23'"),
+        (["--workers", "2.5"], "got '2.5'"),
+        (["--workers", "inf"], "got 'inf'"),
+        (["--workers", "9" * 5000], "from 1 to 1024"),
+        (["--workers", "1025"], "--workers must be at most 1024, got 1025"),
+        (["--workers", str(10**11)], "--workers must be at most 1024"),
     ],
 )
 def test_commands_reject_a_bad_executor_with_exit_2(argv, message, capsys, tmp_path):
@@ -224,7 +231,18 @@ def test_commands_reject_a_bad_executor_with_exit_2(argv, message, capsys, tmp_p
         with pytest.raises(SystemExit) as exit_info:
             main([*argv, "--cache", str(tmp_path)])
         assert exit_info.value.code == 2
-        assert message in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+        assert err.startswith("usage:")  # a usage error, before any work
+
+
+def test_workers_in_range_parse_and_the_runner_bounds_them_too():
+    from riders.experiments import MAX_WORKERS, parse_workers
+
+    assert parse_workers("1") == 1 and parse_workers(" 16 ") == 16 and parse_workers("1024") == MAX_WORKERS
+    for bad in (0, 1025, 10**23, 2.5, True):
+        with pytest.raises(ExecutorError, match="whole number from 1 to 1024"):
+            Runner("local", workers=bad)
 
 
 def test_commands_reject_a_cache_folder_that_is_not_writable(capsys, tmp_path):

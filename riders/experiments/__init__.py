@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import re
 import sys
 import time
 import warnings
@@ -38,11 +39,13 @@ from riders.experiments.cache import (
 from riders.experiments.eta import CostEta, format_seconds
 from riders.experiments.executor import (
     EXECUTOR_HELP,
+    MAX_WORKERS,
     DaskExecutor,
     Executor,
     ExecutorError,
     LocalExecutor,
     SerialExecutor,
+    check_workers,
     default_workers,
     make_executor,
     parse_executor,
@@ -63,6 +66,8 @@ __all__ = [
     "make_executor",
     "parse_executor",
     "default_workers",
+    "parse_workers",
+    "MAX_WORKERS",
     "ResultCache",
     "CacheError",
     "CacheWarning",
@@ -144,9 +149,7 @@ class Runner:
             self.spec = executor
             self._executor = None
             self._owned = True
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-            raise ExecutorError(f"workers must be a positive integer, got {workers!r}")
-        self.workers = workers
+        self.workers = None if workers is None else check_workers(workers)
         self.timeout = timeout
         self.cache = cache if isinstance(cache, ResultCache) or cache is None else ResultCache(cache)
         self.progress = progress
@@ -390,6 +393,35 @@ def _encodable(result: Any) -> bool:
 
 
 # ------------------------------------------------------------------------------- command options
+_WHOLE = re.compile(r"[+-]?[0-9]{1,12}")
+
+
+def parse_workers(text: str) -> int:
+    """The number of processes of ``--workers TEXT``: a whole number from 1 to
+    :data:`~.executor.MAX_WORKERS`; a ValueError saying so otherwise (``"1e23"``, ``"2.5"``)."""
+    text = str(text).strip()
+    if not _WHOLE.fullmatch(text):
+        raise ValueError(
+            f"--workers must be a whole number of processes from 1 to {MAX_WORKERS}, got {text!r}"
+        )
+    n = int(text)
+    if n < 1:
+        raise ValueError(f"--workers must be at least 1, got {n}")
+    if n > MAX_WORKERS:
+        raise ValueError(f"--workers must be at most {MAX_WORKERS}, got {n}")
+    return n
+
+
+class WorkersAction(argparse.Action):
+    """``--workers N``: :func:`parse_workers`, a usage error (exit 2) naming the value otherwise."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        try:
+            setattr(namespace, self.dest, parse_workers(values))
+        except ValueError as exc:
+            parser.error(str(exc))
+
+
 def add_arguments(parser: argparse.ArgumentParser, cache_default: str | None = "") -> None:
     """Add ``--executor``, ``--workers``, ``--cache`` and ``--no-cache`` to a command's parser.
 
@@ -403,8 +435,9 @@ def add_arguments(parser: argparse.ArgumentParser, cache_default: str | None = "
         "--executor", default="local", metavar="{local,dask,dask://HOST:PORT}", help=EXECUTOR_HELP
     )
     parser.add_argument(
-        "--workers", type=int, default=None,
-        help=f"processes of the local pool or Dask LocalCluster (default: the cores, here {default_workers()})",
+        "--workers", action=WorkersAction, default=None, metavar="N",
+        help=f"processes of the local pool or Dask LocalCluster, 1 to {MAX_WORKERS} (default: the "
+        f"cores, here {default_workers()})",
     )  # fmt: skip
     where = f"default {cache_default}" if cache_default else "default: no cache"
     parser.add_argument(

@@ -46,6 +46,8 @@ __all__ = [
     "parse_executor",
     "make_executor",
     "default_workers",
+    "check_workers",
+    "MAX_WORKERS",
 ]
 
 #: ``--help`` text of every command's ``--executor`` option.
@@ -54,6 +56,9 @@ EXECUTOR_HELP = (
     "Dask LocalCluster of --workers processes) or 'dask://HOST:PORT' (an existing Dask scheduler; "
     "needs the [cluster] extra; see docs/scaling.md)"
 )
+
+#: The most processes of a local pool or LocalCluster (``--workers``).
+MAX_WORKERS = 1024
 
 _ADDRESS = re.compile(r"^(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>[0-9]{1,5})$")
 
@@ -181,7 +186,7 @@ class LocalExecutor(Executor):
     name = "local"
 
     def __init__(self, workers: int | None = None, retries: int = 1) -> None:
-        self.workers = default_workers() if workers is None else _check_workers(workers)
+        self.workers = default_workers() if workers is None else check_workers(workers)
         self.retries = int(retries)
         self._pool = None
 
@@ -278,7 +283,7 @@ class DaskExecutor(Executor):
         if address is None:
             import logging
 
-            self.workers = default_workers() if workers is None else _check_workers(workers)
+            self.workers = default_workers() if workers is None else check_workers(workers)
             self._cluster = distributed.LocalCluster(
                 n_workers=self.workers,
                 threads_per_worker=1,
@@ -331,9 +336,10 @@ class DaskExecutor(Executor):
         return f"Dask scheduler {self.address} ({self.workers} worker threads)"
 
 
-def _check_workers(workers: Any) -> int:
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ExecutorError(f"workers must be a positive integer, got {workers!r}")
+def check_workers(workers: Any) -> int:
+    """``workers`` if it is a whole number from 1 to :data:`MAX_WORKERS`, else :class:`ExecutorError`."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ExecutorError(f"workers must be a whole number from 1 to {MAX_WORKERS}, got {workers!r}")
     return workers
 
 
@@ -350,7 +356,7 @@ def make_executor(
         return spec
     parsed = parse_executor("local" if spec is None else spec)
     if workers is not None:
-        _check_workers(workers)
+        check_workers(workers)
     if parsed.kind == "local":
         n = default_workers() if workers is None else workers
         return SerialExecutor() if n <= 1 else LocalExecutor(n)
