@@ -128,8 +128,12 @@ class Runner:
         the result cache folder (None: no cache)
     progress : bool
         progress bars (with an ETA) for every batch
-    timeout : float
-        seconds to wait for a Dask scheduler
+    timeout : float, optional
+        [s] to reach a Dask scheduler and complete its handshake (default
+        ``$BIKEGYM_DASK_CONNECT_TIMEOUT``, else 10 s)
+    first_task_timeout : float, optional
+        [s] for a Dask scheduler's workers to run a first test task (default
+        ``$BIKEGYM_DASK_FIRST_TASK_TIMEOUT``, else 120 s)
     """
 
     def __init__(
@@ -138,7 +142,8 @@ class Runner:
         workers: int | None = None,
         cache: str | os.PathLike | ResultCache | None = None,
         progress: bool = True,
-        timeout: float = 10.0,
+        timeout: float | None = None,
+        first_task_timeout: float | None = None,
     ) -> None:
         if isinstance(executor, Executor):
             self.spec = executor.name
@@ -151,6 +156,7 @@ class Runner:
             self._owned = True
         self.workers = None if workers is None else check_workers(workers)
         self.timeout = timeout
+        self.first_task_timeout = first_task_timeout
         self.cache = cache if isinstance(cache, ResultCache) or cache is None else ResultCache(cache)
         self.progress = progress
         self.computed = 0
@@ -167,7 +173,7 @@ class Runner:
     def executor(self) -> Executor:
         """The executor, started on first use."""
         if self._executor is None:
-            self._executor = make_executor(self.spec, self.workers, self.timeout)
+            self._executor = make_executor(self.spec, self.workers, self.timeout, self.first_task_timeout)
         return self._executor
 
     @property

@@ -32,6 +32,10 @@ import math
 import multiprocessing as mp
 import os
 import re
+import socket
+import struct
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -47,7 +51,13 @@ __all__ = [
     "make_executor",
     "default_workers",
     "check_workers",
+    "probe_scheduler",
+    "worker_probe",
     "MAX_WORKERS",
+    "DEFAULT_CONNECT_TIMEOUT",
+    "DEFAULT_FIRST_TASK_TIMEOUT",
+    "CONNECT_TIMEOUT_ENV",
+    "FIRST_TASK_TIMEOUT_ENV",
 ]
 
 #: ``--help`` text of every command's ``--executor`` option.
@@ -59,6 +69,16 @@ EXECUTOR_HELP = (
 
 #: The most processes of a local pool or LocalCluster (``--workers``).
 MAX_WORKERS = 1024
+#: Seconds to reach a Dask scheduler and complete its handshake (``$BIKEGYM_DASK_CONNECT_TIMEOUT``).
+DEFAULT_CONNECT_TIMEOUT = 10.0
+CONNECT_TIMEOUT_ENV = "BIKEGYM_DASK_CONNECT_TIMEOUT"
+#: Seconds for a scheduler's workers to run a first test task (``$BIKEGYM_DASK_FIRST_TASK_TIMEOUT``).
+DEFAULT_FIRST_TASK_TIMEOUT = 120.0
+FIRST_TASK_TIMEOUT_ENV = "BIKEGYM_DASK_FIRST_TASK_TIMEOUT"
+#: The longest timeout accepted [s] (a week).
+MAX_TIMEOUT = 7 * 24 * 3600.0
+#: The longest first message of a Dask scheduler believed [bytes] (its handshake takes < 100).
+MAX_HANDSHAKE_BYTES = 1 << 20
 
 _ADDRESS = re.compile(r"^(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>[0-9]{1,5})$")
 
@@ -107,6 +127,142 @@ def parse_executor(spec: str) -> ExecutorSpec:
     raise ExecutorError(
         f"unknown executor {spec!r}: expected 'local', 'dask' or 'dask://HOST:PORT' (a Dask scheduler)"
     )
+
+
+def _seconds(value: float | None, env: str, default: float, what: str) -> float:
+    """A timeout [s]: ``value``, else ``$env``, else ``default``; :class:`ExecutorError` unless
+    it is a positive, finite number (naming the variable when it came from there)."""
+    where = what
+    if value is None:
+        text = os.environ.get(env, "").strip()
+        if not text:
+            return default
+        where = f"${env}"
+        try:
+            value = float(text)
+        except ValueError:
+            raise ExecutorError(f"{where} must be a number of seconds, got {text!r}") from None
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not (math.isfinite(value) and 0 < value <= MAX_TIMEOUT)
+    ):
+        raise ExecutorError(
+            f"{where} must be a positive number of seconds (at most {MAX_TIMEOUT:g}), got {value!r}"
+        )
+    return float(value)
+
+
+def _host_port(address: str) -> tuple[str, int]:
+    host, _, port = address.removeprefix("tcp://").rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def _receive(sock: socket.socket, n: int, deadline: float) -> bytes:
+    """``n`` bytes from ``sock`` by ``deadline`` (time.monotonic); fewer if it closes first, or
+    TimeoutError."""
+    data = b""
+    while len(data) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        chunk = sock.recv(min(n - len(data), 1 << 16))
+        if not chunk:
+            break
+        data += chunk
+    return data
+
+
+def probe_scheduler(address: str, timeout: float) -> None:
+    """Check, within ``timeout`` seconds, that a Dask scheduler listens at ``tcp://HOST:PORT``.
+
+    A Dask scheduler speaks first: it sends its handshake (a frame of a few dozen bytes, its
+    length first as 8 bytes) as soon as a connection is accepted. Anything else is an
+    :class:`ExecutorError` naming the address and what was expected: nothing listening, a
+    listener that sends nothing (a silent one, an HTTP server waiting for its request), one
+    that closes, or one whose first frame declares an absurd length (never allocated).
+    """
+    host, port = _host_port(address)
+    deadline = time.monotonic() + timeout
+    hint = "check the address and port (docs/scaling.md)"
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError as exc:
+        raise ExecutorError(
+            f"could not reach the Dask scheduler at {address} within {timeout:g} s: "
+            f"{exc.strerror or exc}. Is `dask scheduler` running there, and the port "
+            "open? (docs/scaling.md)"
+        ) from None
+    n, body = 0, b""
+    with sock:
+        try:
+            header = _receive(sock, 8, deadline)
+            if len(header) == 8:
+                (n,) = struct.unpack("Q", header)
+                if not 0 < n <= MAX_HANDSHAKE_BYTES:
+                    raise ExecutorError(
+                        f"{address} is not a Dask scheduler: its first message declares {n} bytes, "
+                        f"where a Dask handshake takes a few dozen; {hint}"
+                    )
+                body = _receive(sock, n, deadline)
+        except TimeoutError:
+            raise ExecutorError(
+                f"{address} accepted the connection but sent no Dask handshake within {timeout:g} s: "
+                f"it is not a Dask scheduler (one speaks first), or it is stuck; {hint}"
+            ) from None
+        except OSError as exc:
+            raise ExecutorError(
+                f"{address} broke the connection before its Dask handshake ({exc.strerror or exc}); {hint}"
+            ) from None
+    if len(header) < 8 or len(body) < n:
+        raise ExecutorError(
+            f"{address} closed the connection without a Dask handshake: it is not a Dask scheduler; {hint}"
+        )
+
+
+def _client_within(distributed: Any, address: str, timeout: float) -> Any:
+    """``distributed.Client(address)``, connected and through its handshake within ``timeout``
+    seconds (plus a few for its threads to start), else :class:`ExecutorError`: made in a thread
+    that is left behind (and closes the client if it comes late) when the time is up."""
+    box: dict[str, Any] = {}
+    late = threading.Event()
+
+    def connect() -> None:
+        try:
+            client = distributed.Client(address, timeout=timeout)
+        except BaseException as exc:  # MemoryError, distributed's own errors: reported below
+            box["error"] = exc
+            return
+        if late.is_set():
+            client.close()
+        else:
+            box["client"] = client
+
+    thread = threading.Thread(target=connect, name=f"connect {address}", daemon=True)
+    thread.start()
+    thread.join(timeout + 5.0)
+    if thread.is_alive():
+        late.set()
+        raise ExecutorError(
+            f"the Dask scheduler at {address} did not complete its handshake within {timeout:g} s: "
+            "is it a Dask scheduler of a compatible version? (docs/scaling.md)"
+        )
+    if "error" in box:
+        exc = box["error"]
+        raise ExecutorError(
+            f"could not connect to the Dask scheduler at {address} within {timeout:g} s "
+            f"({type(exc).__name__}: {exc}). Is `dask scheduler` running there, and the port open? "
+            "(docs/scaling.md)"
+        ) from None
+    return box["client"]
+
+
+def worker_probe() -> str:
+    """The first task sent to a Dask scheduler's workers: imports the project, returns its version."""
+    import bikegym
+
+    return str(bikegym.__version__)
 
 
 def _call(func: Callable[[Any], Any], item: Any) -> Any:
@@ -247,6 +403,12 @@ class LocalExecutor(Executor):
 class DaskExecutor(Executor):
     """Cases as tasks of a Dask distributed scheduler (``address``), or of a LocalCluster it starts.
 
+    Connecting to ``address`` never hangs: the scheduler must speak Dask within the connect
+    timeout (:func:`probe_scheduler`, then :class:`distributed.Client` under the same bound),
+    and a first test task (:func:`worker_probe`) must come back within the first-task timeout,
+    so that a scheduler with no workers, or with workers that cannot import the project, is an
+    :class:`ExecutorError` naming the address and what was expected, not a wait.
+
     Parameters
     ----------
     address : str, optional
@@ -254,16 +416,26 @@ class DaskExecutor(Executor):
         of ``workers`` processes with one thread each
     workers : int, optional
         LocalCluster size (default: the cores); ignored with ``address``
-    timeout : float
-        seconds to wait for the scheduler before an :class:`ExecutorError`
+    timeout : float, optional
+        [s] connect timeout: to reach the scheduler and complete Dask's handshake (default
+        ``$BIKEGYM_DASK_CONNECT_TIMEOUT``, else :data:`DEFAULT_CONNECT_TIMEOUT`, 10 s)
     retries : int
         Dask's ``retries`` of a task that raised (a lost worker's tasks are rescheduled anyway)
+    first_task_timeout : float, optional
+        [s] with ``address``: how long the first test task may take to come back, i.e. for a
+        worker to be there and run it (default ``$BIKEGYM_DASK_FIRST_TASK_TIMEOUT``, else
+        :data:`DEFAULT_FIRST_TASK_TIMEOUT`, 120 s; raise it while a batch system starts workers)
     """
 
     name = "dask"
 
     def __init__(
-        self, address: str | None = None, workers: int | None = None, timeout: float = 10.0, retries: int = 1
+        self,
+        address: str | None = None,
+        workers: int | None = None,
+        timeout: float | None = None,
+        retries: int = 1,
+        first_task_timeout: float | None = None,
     ) -> None:
         try:
             import distributed
@@ -272,12 +444,14 @@ class DaskExecutor(Executor):
                 'the Dask executors need the distributed package: pip install -e ".[cluster]" '
                 f"(or pip install distributed); {exc}"
             ) from None
-        if not (isinstance(timeout, int | float) and math.isfinite(timeout) and timeout > 0):
-            raise ExecutorError(
-                f"the scheduler timeout must be a positive number of seconds, got {timeout!r}"
-            )
+        timeout = _seconds(timeout, CONNECT_TIMEOUT_ENV, DEFAULT_CONNECT_TIMEOUT, "connect timeout")
+        first = _seconds(
+            first_task_timeout, FIRST_TASK_TIMEOUT_ENV, DEFAULT_FIRST_TASK_TIMEOUT, "first-task timeout"
+        )
         self.address = address
         self.retries = int(retries)
+        self.timeout = timeout
+        self.first_task_timeout = first
         self._cluster = None
         self.client: Any = None  # a distributed.Client while open
         if address is None:
@@ -292,15 +466,40 @@ class DaskExecutor(Executor):
                 silence_logs=logging.ERROR,
             )
             self.client = distributed.Client(self._cluster, timeout=timeout)
-        else:
+            return
+        probe_scheduler(address, timeout)
+        self.client = _client_within(distributed, address, timeout)
+        try:
+            self._first_task(first)
+        except BaseException:
+            self.close()
+            raise
+        self.workers = max(1, sum(self.client.nthreads().values()))
+
+    def _first_task(self, timeout: float) -> None:
+        """Run :func:`worker_probe` on a worker within ``timeout`` s, else :class:`ExecutorError`."""
+        future = self.client.submit(worker_probe, pure=False)
+        try:
+            future.result(timeout=timeout)
+        except TimeoutError:
+            future.cancel()
             try:
-                self.client = distributed.Client(address, timeout=timeout)
-            except (OSError, TimeoutError) as exc:
-                raise ExecutorError(
-                    f"could not reach the Dask scheduler at {address} within {timeout:g} s: {exc}. Is "
-                    "`dask scheduler` running there, and the port open? (docs/scaling.md)"
-                ) from None
-            self.workers = max(1, sum(self.client.nthreads().values()))
+                n = len(self.client.nthreads())
+            except Exception:  # the scheduler gone meanwhile
+                n = 0
+            which = "it has no workers" if n == 0 else f"none of its {n} workers ran it"
+            raise ExecutorError(
+                f"the Dask scheduler at {self.address} ran no test task within {timeout:g} s "
+                f"({which}): start workers with `dask worker {self.address} --nthreads 1`, or set "
+                f"${FIRST_TASK_TIMEOUT_ENV} to wait longer for a batch system to start them "
+                "(docs/scaling.md)"
+            ) from None
+        except Exception as exc:  # the task itself failed: the project not importable there
+            raise ExecutorError(
+                f"a worker of the Dask scheduler at {self.address} could not run a test task "
+                f"({type(exc).__name__}: {exc}): every worker needs this project installed, the same "
+                "version (docs/scaling.md)"
+            ) from None
 
     def imap(self, func, items, on_error=None):
         from distributed import as_completed
@@ -344,13 +543,17 @@ def check_workers(workers: Any) -> int:
 
 
 def make_executor(
-    spec: str | Executor | None = "local", workers: int | None = None, timeout: float = 10.0
+    spec: str | Executor | None = "local",
+    workers: int | None = None,
+    timeout: float | None = None,
+    first_task_timeout: float | None = None,
 ) -> Executor:
     """The executor named by ``spec`` (an :class:`Executor` is returned as it is).
 
     ``"local"`` with ``workers=1`` runs in this process (:class:`SerialExecutor`).
     Raises :class:`ExecutorError` for an unknown name, an address that does not parse, Dask not
-    installed, or a scheduler that does not answer within ``timeout`` seconds.
+    installed, a scheduler that does not answer as one within ``timeout`` seconds, or one whose
+    workers run no first task within ``first_task_timeout`` seconds (:class:`DaskExecutor`).
     """
     if isinstance(spec, Executor):
         return spec
@@ -362,4 +565,4 @@ def make_executor(
         return SerialExecutor() if n <= 1 else LocalExecutor(n)
     if parsed.kind == "dask":
         return DaskExecutor(None, workers, timeout)
-    return DaskExecutor(parsed.address, timeout=timeout)
+    return DaskExecutor(parsed.address, timeout=timeout, first_task_timeout=first_task_timeout)
