@@ -32,6 +32,7 @@ import math
 import multiprocessing as mp
 import os
 import re
+import signal
 import socket
 import struct
 import threading
@@ -332,11 +333,44 @@ class SerialExecutor(Executor):
         return "this process"
 
 
+def _watch_parent(parent: int, period: float = 1.0) -> None:
+    """In a pool worker: exit as soon as the process that started it is gone (killed with
+    SIGKILL, out of memory), instead of finishing a case nobody will read."""
+    while True:
+        time.sleep(period)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """Set up a local pool's worker: one BLAS thread, Ctrl-C left to the parent (which stops
+    the pool), and a watch on the parent."""
+    from bikegym.threads import single_threaded_blas
+
+    single_threaded_blas()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), name="watch-parent", daemon=True).start()
+
+
+#: The signals on which a local pool stops its workers before the command stops.
+STOP_SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(signal, name)
+)
+
+
 class LocalExecutor(Executor):
     """A pool of ``workers`` spawned processes, reused by every batch until :meth:`close`.
 
     A worker that dies (the pool is then broken) has the unfinished cases resubmitted to a fresh
     pool, at most ``retries`` times; after that they go to ``on_error`` as the pool's error.
+
+    Stopping: while a pool runs (and this is the main thread), SIGTERM, SIGINT and SIGHUP
+    terminate its worker processes at once, then do what they did before (SIGINT: a
+    KeyboardInterrupt; SIGTERM and SIGHUP without a handler of their own: ``SystemExit(128 +
+    signal)``, so that ``finally`` blocks run and the exit status is the shell's for that signal);
+    a batch left by an exception (a case that raised with no ``on_error``, Ctrl-C) terminates the
+    workers too (:meth:`terminate`) instead of waiting for their cases. A worker whose parent is
+    gone (killed with SIGKILL) exits within a second.
     """
 
     name = "local"
@@ -344,20 +378,92 @@ class LocalExecutor(Executor):
     def __init__(self, workers: int | None = None, retries: int = 1) -> None:
         self.workers = default_workers() if workers is None else check_workers(workers)
         self.retries = int(retries)
-        self._pool = None
+        self._pool: Any = None
+        self._handlers: dict[int, tuple[Any, Any]] = {}  # signal: (our handler, the one before)
+        self.stopped_by: int | None = None  # the signal that stopped the pool, if one did
 
     def _get_pool(self):
         from concurrent.futures import ProcessPoolExecutor
 
-        from bikegym.threads import single_threaded_blas
-
         if self._pool is None:
             self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=mp.get_context("spawn"), initializer=single_threaded_blas
+                self.workers,
+                mp_context=mp.get_context("spawn"),
+                initializer=_worker_init,
+                initargs=(os.getpid(),),
             )
+            self._install_handlers()
         return self._pool
 
+    # --------------------------------------------------------------------------------- stopping
+    def _install_handlers(self) -> None:
+        if self._handlers or threading.current_thread() is not threading.main_thread():
+            return
+        for sig in STOP_SIGNALS:
+            previous = signal.getsignal(sig)
+            if previous is signal.SIG_IGN or previous is None:  # ignored (nohup), or not Python's
+                continue
+            signal.signal(sig, self._on_signal)
+            self._handlers[sig] = (self._on_signal, previous)
+
+    def _restore_handlers(self) -> None:
+        handlers, self._handlers = self._handlers, {}
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig, (ours, previous) in handlers.items():
+            if signal.getsignal(sig) == ours:  # not replaced by someone else meanwhile
+                signal.signal(sig, previous)
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        previous = self._handlers.get(signum, (None, signal.SIG_DFL))[1]
+        self.stopped_by = signum
+        self._kill_workers()  # no lock taken here: the pool is shut down as the exception unwinds
+        self._restore_handlers()
+        if callable(previous):  # SIGINT: Python's default raises KeyboardInterrupt
+            previous(signum, frame)
+            return
+        raise SystemExit(128 + signum)  # SIG_DFL: stop, as the signal would have
+
+    def _kill_workers(self) -> list[Any]:
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        for p in processes:
+            try:
+                if p.is_alive():
+                    p.terminate()
+            except (ValueError, ProcessLookupError, OSError):  # closed or gone already
+                pass
+        return processes
+
+    def terminate(self) -> None:
+        """Stop now: cancel the pending cases, terminate the worker processes (SIGTERM, then
+        SIGKILL for one still alive after 5 s) and drop the pool (the next batch starts another)."""
+        pool = self._pool
+        if pool is None:
+            self._restore_handlers()
+            return
+        processes = self._kill_workers()
+        self._pool = None
+        self._restore_handlers()
+        pool.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + 5.0
+        for p in processes:
+            try:
+                p.join(max(0.0, deadline - time.monotonic()))
+                if p.is_alive():
+                    p.kill()
+                    p.join(1.0)
+            except (ValueError, AssertionError, OSError):
+                pass
+
+    # ---------------------------------------------------------------------------------- running
     def imap(self, func, items, on_error=None):
+        try:
+            yield from self._imap(func, items, on_error)
+        except BaseException:  # a case that raised, Ctrl-C, SIGTERM, the caller gone: stop now
+            self.terminate()
+            raise
+
+    def _imap(self, func, items, on_error):
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
@@ -382,8 +488,7 @@ class LocalExecutor(Executor):
                     pending.discard(i)
                     yield i, result
             if broken is not None:
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = None
+                self.terminate()  # what is left of the broken pool
                 attempts += 1
                 if attempts > self.retries:
                     for i in sorted(pending):
@@ -392,9 +497,12 @@ class LocalExecutor(Executor):
                     return
 
     def close(self) -> None:
+        if self.stopped_by is not None:  # its workers killed by a signal: nothing to wait for
+            self.terminate()
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        self._restore_handlers()
 
     def describe(self) -> str:
         return f"local pool of {self.workers} process{'es' if self.workers != 1 else ''}"
