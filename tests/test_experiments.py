@@ -182,10 +182,10 @@ def test_results_are_bit_identical_on_every_executor(tmp_path):
     """Serial, a local pool and a real Dask LocalCluster (2 worker processes, 1 thread each)
     give the same records, bit for bit; Dask also reruns the case of a worker that died."""
     distributed = pytest.importorskip("distributed")
-    serial = _validate(Runner("local", workers=1, progress=False))
-    with Runner("local", workers=2, progress=False) as runner:
+    serial = _validate(Runner("local", workers=1, cache=tmp_path / "serial", progress=False))
+    with Runner("local", workers=2, cache=tmp_path / "pool", progress=False) as runner:
         pool = _validate(runner)
-    with Runner("dask", workers=2, progress=False) as runner:
+    with Runner("dask", workers=2, cache=tmp_path / "dask", progress=False) as runner:
         assert isinstance(runner.executor.client, distributed.Client)
         assert len(runner.executor.client.nthreads()) == 2
         dask = _validate(runner)
@@ -193,6 +193,15 @@ def test_results_are_bit_identical_on_every_executor(tmp_path):
         assert isinstance(pid, int)  # the task that killed its worker ran again on a new one
     assert _without_times(serial.records) == _without_times(pool.records) == _without_times(dask.records)
     assert all("error" not in r for r in serial.records)
+    # and the same cached numbers: the same keys, the same entries but for the seconds spent
+    cached = {}
+    for name in ("serial", "pool", "dask"):
+        entries = {}
+        for path in sorted((tmp_path / name / "cases").glob("*/*.json")):
+            result = json.loads(path.read_text())["result"]
+            entries[path.name] = json.dumps(_without_times([result]))
+        cached[name] = entries
+    assert len(cached["serial"]) == 2 and cached["serial"] == cached["pool"] == cached["dask"]
 
 
 def test_roundtrip_is_what_the_cache_returns(tmp_path):
