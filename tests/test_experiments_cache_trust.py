@@ -11,6 +11,7 @@ import errno
 import json
 import multiprocessing as mp
 import os
+import random
 import subprocess
 import sys
 import threading
@@ -26,6 +27,7 @@ from riders.experiments.cache import (
     MAX_DEPTH,
     ResultCache,
     cache_entries,
+    entry_bytes,
     entry_digest,
     json_depth,
     loads_bounded,
@@ -112,13 +114,14 @@ def test_reordered_keys_are_an_edit_too(filled):
     [
         (lambda t: t.replace('"kphi_p":100.999', '"kphi_p":NaN'), "NaN"),
         (lambda t: t.replace('"kphi_p":100.999', '"kphi_p":-Infinity'), "Infinity"),
-        (lambda t: t.replace('"kphi_p":100.999', '"kphi_p":1e400'), "corrupt"),
+        (lambda t: t.replace('"kphi_p":100.999', '"kphi_p":1e400'), "does not match its digest"),
+        (lambda t: t.replace('"kphi_p":100.999', '"kphi_p": 100.999'), "does not match its digest"),
         (lambda t: t[: len(t) // 2], "corrupt"),
         (lambda t: "[" * 100_000 + "]" * 100_000, "levels deep"),
         (lambda t: '{"a":' * 50_000 + "1" + "}" * 50_000, "levels deep"),
         (lambda t: "[1, 2]", "not an entry"),
     ],
-    ids=["nan", "infinity", "overflow", "truncated", "deep-list", "deep-dict", "a-list"],
+    ids=["nan", "infinity", "overflow", "whitespace", "truncated", "deep-list", "deep-dict", "a-list"],
 )
 def test_damaged_entries_are_misses_with_a_warning(filled, edit, match):
     root, first = filled
@@ -141,8 +144,8 @@ def test_an_entry_with_a_forged_digest_but_a_tag_the_encoder_never_writes(filled
     path = _entry(root)
     entry = json.loads(path.read_text())
     entry["result"]["kphi_p"] = {"__float__": "100.999"}  # decode used to give 100.999
-    entry["digest"] = entry_digest(entry)
-    path.write_text(json.dumps(entry))
+    path.write_bytes(entry_bytes(entry))  # with a digest that matches: a forgery
+    assert json.loads(path.read_text())["digest"] == entry_digest(entry)
     _same(_rerun_expecting(root, "only 'nan', 'inf'"), first)
 
 
@@ -217,6 +220,33 @@ def test_a_device_in_place_of_an_entry(filled):
     _same(_rerun_expecting(root, "a device"), first)
 
 
+def _depth(obj) -> int:
+    if isinstance(obj, list | dict):
+        return 1 + max(map(_depth, obj.values() if isinstance(obj, dict) else obj), default=0)
+    return 0
+
+
+def test_json_depth_counts_brackets_outside_strings_only():
+    rng = random.Random(0)
+    pieces = ['"', "\\", "[", "]", "{", "}", "a", "\u00e9", "\n", "\\\\"]
+
+    def text():
+        return "".join(rng.choice(pieces) for _ in range(rng.randint(0, 6)))
+
+    def draw(level):
+        r = rng.random()
+        if level > 6 or r < 0.3:
+            return text()
+        if r < 0.65:
+            return [draw(level + 1) for _ in range(rng.randint(0, 3))]
+        return {text() + str(i): draw(level + 1) for i in range(rng.randint(0, 3))}
+
+    for _ in range(2000):
+        obj = draw(0)
+        for ascii_only in (True, False):
+            assert json_depth(json.dumps(obj, ensure_ascii=ascii_only).encode()) == _depth(obj)
+
+
 def test_loads_bounded_and_json_depth():
     assert json_depth(b'{"a": "[[[[", "b": [[1], {"c": "\\"]]"}]}') == 3
     assert loads_bounded(b'{"a": [1, 2.5]}', 2) == {"a": [1, 2.5]}
@@ -283,7 +313,11 @@ print([r["run"] for r in out], cache.unstored, len(w), str(w[0].message))
 
 # --------------------------------------------------------------------------- put vs prune
 def _put_many(root: str, start: int, seconds: float, errors: list) -> int:
-    cache = ResultCache(root, max_bytes=None)
+    try:
+        cache = ResultCache(root, max_bytes=None)  # several at once on one folder, too
+    except BaseException as exc:
+        errors.append(repr(exc))
+        return 0
     n = 0
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
@@ -341,3 +375,31 @@ def test_puts_racing_a_prune_in_another_process(tmp_path):
         n = _put_many(root, 0, 3.0, errors)
         assert pruning.get(timeout=60) == 0
     assert errors == [] and n > 100
+
+
+def test_arrays_come_back_exactly_whatever_their_dtype(tmp_path):
+    import numpy as np
+
+    arrays = {
+        "f8": np.array([[0.1, -0.0], [1e-300, np.pi]]),
+        "nan": np.array([1.0, np.nan, np.inf, -np.inf]),
+        "f4": np.array([0.1, 2.5], dtype=np.float32),
+        "c16": np.array([1 + 2j, -3.5j, complex(np.nan, 1)]),
+        "c8": np.array([0.1 + 0.2j], dtype=np.complex64),
+        "i8": np.array([-(2**63), 2**63 - 1]),
+        "u8": np.array([2**64 - 1, 0], dtype=np.uint64),
+        "i1": np.array([-128, 127], dtype=np.int8),
+        "b": np.array([[True, False]]),
+        "empty": np.zeros((0, 3)),
+        "empty-c": np.zeros(0, dtype=complex),
+        "scalar": np.array(7.25),
+    }
+    cache = ResultCache(tmp_path, max_bytes=None)
+    cache.put("c" * 64, arrays)
+    hit, back = cache.get("c" * 64)
+    assert hit
+    for name, a in arrays.items():
+        b = back[name]
+        assert b.dtype == a.dtype and b.shape == a.shape, name
+        assert a.tobytes() == b.tobytes() or np.array_equal(a, b, equal_nan=True), name
+        assert np.array_equal(np.signbit(a.real), np.signbit(b.real)), name

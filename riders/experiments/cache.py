@@ -4,10 +4,21 @@ A case's key is the SHA-256 of a canonical JSON of its inputs (the case, rider, 
 whatever the caller passes), the project version, and a fingerprint of the code and physics it
 runs on (:func:`code_fingerprint`: the source of every project module the case's function can
 reach, found by :mod:`.closure`, and the canonical matrices of the paper's bicycle). Change any
-of them and the case is computed again; change nothing and it is read back. Entries are JSON (numbers written with ``repr``, so floats
-come back bit for bit; arrays and complex numbers tagged, see :func:`encode`), never pickle, and
-are written atomically (:mod:`bikegym.files`). An entry that cannot be read (truncated, edited,
-from another key) is recomputed with a warning.
+of them and the case is computed again; change nothing and it is read back. Entries are JSON
+(numbers written with ``repr``, so floats come back bit for bit; arrays and complex numbers
+tagged, see :func:`encode`), never pickle, written atomically (a temporary file renamed over the
+entry, :mod:`bikegym.files`), and carry the SHA-256 of their content (:func:`entry_digest`).
+
+What is read is checked, and anything that does not check out is a miss, computed again with a
+:class:`CacheWarning` naming the entry (:meth:`ResultCache.get`): not a regular file (a symbolic
+link, folder, FIFO, socket or device: checked with ``lstat`` and opened with ``O_NOFOLLOW |
+O_NONBLOCK``, so never followed or waited on), larger than :data:`MAX_ENTRY_BYTES`, not UTF-8,
+nested deeper than :data:`MAX_DEPTH` (:func:`json_depth`, before parsing), not strict JSON
+(``NaN``, ``Infinity``, a number out of range), not matching its digest (edited, even into valid
+JSON, or damaged), of another key (copied), or with a tag the encoder never writes. Entries of
+an older format, without a digest, are misses too (recomputed once, one warning per run). The
+digest detects edits and damage, not forgery: anyone who can write the folder can also write a
+new digest, so a cache folder is trusted as much as the people who can write it.
 
 Layout: ``DIR/<namespace>/<key[:2]>/<key>.json``, and a ``CACHEDIR.TAG`` (the `cache directory
 tag <https://bford.info/cachedir/>`_ that backup tools skip). The folder is safe to delete at any
@@ -21,7 +32,10 @@ until the folder fits (:meth:`ResultCache.prune`: a scan of the folder, about 0.
 entries); reading an entry refreshes its modification time, which is what
 "recently used" means, and no entry read or written by this cache object (the current run) is
 removed, so a run whose own entries exceed the limit leaves the folder above it. ``bikegym-cache``
-(:mod:`riders.cli.manage_cache`) shows, prunes and clears a cache folder.
+(:mod:`riders.cli.manage_cache`) shows, prunes and clears a cache folder. Processes may put, get
+and prune the same folder at once: a prune skips what vanishes or appears meanwhile, and a put
+whose shard folder a prune removed makes it again. A put that fails (a full disk, a folder made
+read-only) is a warning: the case's result is used, not stored.
 """
 
 from __future__ import annotations
@@ -34,6 +48,7 @@ import os
 import re
 import shutil
 import stat
+import tempfile
 import warnings
 from collections.abc import Iterable, Mapping
 from functools import lru_cache
@@ -66,6 +81,8 @@ __all__ = [
     "json_depth",
     "loads_bounded",
     "entry_digest",
+    "entry_bytes",
+    "digest_matches",
     "UnreadableFile",
     "DEFAULT_MAX_BYTES",
     "MAX_ENTRY_BYTES",
@@ -329,6 +346,30 @@ def _number(x: Any) -> float | int:
     return x
 
 
+def _array(data: list, dtype: np.dtype) -> np.ndarray:
+    """The flat array of an ``__ndarray__`` tag's data: plain numbers (or [re, im] pairs of them)
+    at C speed, checked to be numbers, not strings or tags; element by element otherwise (NaN
+    and inf are tags)."""
+    pairs = dtype.kind == "c"
+    plain = np.array(data) if data else np.zeros((0, 2) if pairs else 0)
+    if (
+        plain.dtype.kind in "biuf"
+        and plain.ndim == (2 if pairs else 1)
+        and (not pairs or plain.shape[1] == 2)
+    ):
+        if not pairs:
+            return np.array(data, dtype=dtype)
+        out = np.empty(len(data), dtype=dtype)
+        out.real = np.array([re for re, _ in data], dtype=dtype.type(0).real.dtype)
+        out.imag = np.array([im for _, im in data], dtype=dtype.type(0).real.dtype)
+        return out
+    if pairs:
+        if not all(isinstance(z, list) and len(z) == 2 for z in data):
+            raise ValueError("complex __ndarray__ data must be [re, im] pairs")
+        return np.array([complex(_number(re), _number(im)) for re, im in data], dtype=dtype)
+    return np.array([_number(x) for x in data], dtype=dtype)
+
+
 def decode(obj: Any) -> Any:
     """The inverse of :func:`encode` (tuples come back as lists).
 
@@ -366,14 +407,8 @@ def decode(obj: Any) -> Any:
             and len(data) == math.prod(shape)
         ):
             raise ValueError(f"__ndarray__ of shape {shape!r:.80} does not match its data")
-        if dtype.kind == "c":
-            if not all(isinstance(z, list) and len(z) == 2 for z in data):
-                raise ValueError("complex __ndarray__ data must be [re, im] pairs")
-            values: list[Any] = [complex(_number(re), _number(im)) for re, im in data]
-        else:
-            values = [_number(x) for x in data]
         try:
-            return np.array(values, dtype=dtype).reshape(shape)
+            return _array(data, dtype).reshape(shape)
         except (OverflowError, TypeError) as exc:  # e.g. 300 in an int8 array
             raise ValueError(f"__ndarray__ of dtype {dtype}: {exc}") from None
     return {k: decode(v) for k, v in obj.items()}
@@ -468,32 +503,24 @@ def read_regular_file(path: str | os.PathLike, max_bytes: int) -> bytes:
     return b"".join(chunks)
 
 
-def json_depth(data: bytes, chunk: int = 1 << 22) -> int:
+_ESCAPE = re.compile(rb"\\.", re.DOTALL)
+_STRING = re.compile(rb'"[^"]*"')
+_NOT_BRACKETS = bytes(c for c in range(256) if c not in b"[]{}")
+
+
+def json_depth(data: bytes) -> int:
     """How deep the arrays and objects of the JSON text ``data`` nest (brackets inside strings
-    not counted), without parsing it: a linear scan of the bytes, in chunks of ``chunk``.
+    not counted), without parsing it: escapes removed, then strings, then every byte but the
+    brackets (linear passes in C), then a running sum of what is left.
 
     For text that is not valid JSON the count is exact up to the first invalid character, where a
     parser stops, so a parser never nests deeper than this says."""
-    inside = 0  # 1 if the chunk starts inside a string
-    run = 0  # backslashes just before the chunk
-    depth = best = 0
-    for start in range(0, len(data), chunk):
-        b = np.frombuffer(data, dtype=np.uint8, count=min(chunk, len(data) - start), offset=start)
-        idx = np.arange(b.size, dtype=np.int64)
-        last = np.maximum.accumulate(np.where(b == 0x5C, -1 - run, idx))  # last non-backslash <= i
-        before = np.empty(b.size, dtype=np.int64)  # backslashes just before each byte
-        before[0] = run
-        before[1:] = idx[:-1] - last[:-1]
-        quotes = np.cumsum((b == 0x22) & (before % 2 == 0)) + inside  # unescaped quotes so far
-        outside = quotes % 2 == 0
-        opens = ((b == 0x5B) | (b == 0x7B)) & outside
-        closes = ((b == 0x5D) | (b == 0x7D)) & outside
-        level = np.cumsum(opens.astype(np.int64) - closes.astype(np.int64)) + depth
-        best = max(best, int(level.max()))
-        depth = int(level[-1])
-        inside = int(quotes[-1] % 2)
-        run = int(b.size - 1 - last[-1])
-    return best
+    brackets = _STRING.sub(b"", _ESCAPE.sub(b"", data)).translate(None, _NOT_BRACKETS)
+    if not brackets:
+        return 0
+    b = np.frombuffer(brackets, dtype=np.uint8)
+    step = np.where((b == 0x5B) | (b == 0x7B), 1, -1)
+    return max(0, int(np.cumsum(step).max()))
 
 
 def _no_constant(name: str) -> Any:
@@ -516,11 +543,29 @@ def loads_bounded(data: bytes, max_depth: int) -> Any:
 def entry_digest(entry: Mapping[str, Any]) -> str:
     """SHA-256 of an entry's canonical content, without its ``"digest"``: compact, strict JSON
     with the keys in their order (a result's dicts come back in the order they were written, so
-    the order is part of what is checked). What :meth:`ResultCache.put` stores with an entry and
-    :meth:`ResultCache.get` checks."""
+    the order is part of what is checked)."""
     body = {k: v for k, v in entry.items() if k != "digest"}
-    text = json.dumps(body, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return hashlib.sha256(json.dumps(body, separators=(",", ":"), allow_nan=False).encode()).hexdigest()
+
+
+def entry_bytes(entry: Mapping[str, Any]) -> bytes:
+    """The file of an entry: ``{"digest":"<entry_digest>",`` then the rest of its canonical
+    content, so that the digest is checked against the very bytes read (:func:`digest_matches`)."""
+    body = json.dumps(
+        {k: v for k, v in entry.items() if k != "digest"}, separators=(",", ":"), allow_nan=False
+    )
+    digest = hashlib.sha256(body.encode()).hexdigest()
+    return ('{"digest":"' + digest + '",' + body[1:]).encode()
+
+
+_DIGEST = re.compile(rb'\{"digest":"([0-9a-f]{64})",')
+
+
+def digest_matches(data: bytes) -> bool:
+    """Whether the bytes of an entry file are :func:`entry_bytes` of its content: its digest
+    first, then the canonical content it is the SHA-256 of."""
+    m = _DIGEST.match(data)
+    return m is not None and hashlib.sha256(b"{" + data[m.end() :]).hexdigest().encode() == m.group(1)
 
 
 # --------------------------------------------------------------------------------- fingerprints
@@ -558,6 +603,8 @@ def code_fingerprint(modules: Iterable[str] = (), roots: Iterable[str] = ()) -> 
 
 
 # ------------------------------------------------------------------------------------------ cache
+#: how often a put makes its shard folder again when a prune removes it meanwhile
+PUT_ATTEMPTS = 10
 #: errors of a put that no other entry of the run would escape: storing stops for the run
 _DISK_ERRORS = frozenset(
     getattr(errno, name)
@@ -606,9 +653,9 @@ class ResultCache:
             if self.root.exists() and not self.root.is_dir():
                 raise CacheError(f"cache folder {str(self.root)!r} is a file, not a folder")
             self.dir.mkdir(parents=True, exist_ok=True)
-            probe = self.dir / f".probe-{os.getpid()}"
-            probe.write_bytes(b"")
-            probe.unlink()
+            fd, probe = tempfile.mkstemp(prefix=".probe-", dir=self.dir)  # unique: threads, processes
+            os.close(fd)
+            os.unlink(probe)
             _tag(self.root)
         except CacheError:
             raise
@@ -659,7 +706,7 @@ class ResultCache:
                 return self._bad(path, f"is corrupt (a JSON {type(entry).__name__}, not an entry)")
             if "digest" not in entry or entry.get("format") != ENTRY_FORMAT:
                 return self._old(path, entry.get("format"))
-            if entry["digest"] != entry_digest(entry):
+            if not digest_matches(data):
                 return self._bad(path, "does not match its digest (edited or damaged)")
             if entry.get("key") != key or "result" not in entry:
                 return self._bad(path, "is not an entry of this key")
@@ -708,8 +755,7 @@ class ResultCache:
             self.unstored += 1
             return False
         path = self.path(key)
-        body = json.dumps(entry, separators=(",", ":"), allow_nan=False)  # as entry_digest
-        data = ('{"digest":"' + hashlib.sha256(body.encode()).hexdigest() + '",' + body[1:]).encode()
+        data = entry_bytes(entry)
         depth = json_depth(data)
         if depth > MAX_DEPTH or len(data) > MAX_ENTRY_BYTES:
             self.unstored += 1
@@ -721,13 +767,15 @@ class ResultCache:
             )
             return False
         try:
-            for attempt in range(5):
+            for attempt in range(PUT_ATTEMPTS):
                 try:
                     path.parent.mkdir(parents=True, exist_ok=True)
                     write_bytes_atomic(path, data)
                     break
-                except FileNotFoundError:  # the shard folder pruned away meanwhile: make it again
-                    if attempt == 4:
+                # the shard folder pruned away meanwhile (FileExistsError: pathlib's mkdir found
+                # it, then found it gone): make it again
+                except (FileNotFoundError, FileExistsError):
+                    if attempt == PUT_ATTEMPTS - 1:
                         raise
         except OSError as exc:
             self.unstored += 1
