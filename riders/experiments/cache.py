@@ -7,7 +7,8 @@ reach, found by :mod:`.closure`, and the canonical matrices of the paper's bicyc
 of them and the case is computed again; change nothing and it is read back. Entries are JSON
 (numbers written with ``repr``, so floats come back bit for bit; arrays and complex numbers
 tagged, see :func:`encode`), never pickle, written atomically (a temporary file renamed over the
-entry, :mod:`bikegym.files`), and carry the SHA-256 of their content (:func:`entry_digest`).
+entry, :mod:`bikegym.files`), and carry the SHA-256 of their content (:func:`entry_digest`),
+checked against the bytes read (:func:`entry_bytes`, :func:`digest_matches`).
 
 What is read is checked, and anything that does not check out is a miss, computed again with a
 :class:`CacheWarning` naming the entry (:meth:`ResultCache.get`): not a regular file (a symbolic
@@ -620,7 +621,7 @@ class ResultCache:
     otherwise). ``hits`` / ``misses`` / ``corrupt`` / ``stale`` count the lookups of this object.
 
     Every entry carries the SHA-256 of its canonical content (:func:`entry_digest`), checked
-    when it is read: an entry that is not a regular file, too large (:data:`MAX_ENTRY_BYTES`),
+    against the bytes read (:func:`digest_matches`): an entry that is not a regular file, too large (:data:`MAX_ENTRY_BYTES`),
     not UTF-8, not strict JSON, nested deeper than :data:`MAX_DEPTH`, not matching its digest,
     of another key, or holding a tag :func:`decode` refuses is a miss, computed again with a
     :class:`CacheWarning` naming it; an entry of an older format (no digest) is a miss too

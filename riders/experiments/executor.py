@@ -24,6 +24,15 @@ mid-case (killed, out of memory) does not lose the batch: the local pool is rest
 unfinished cases submitted again (``retries`` times); Dask's scheduler reschedules the tasks of a
 lost worker itself and gives up on a case that has killed ``distributed.scheduler.allowed-failures``
 (3) workers, which is then reported through ``on_error`` as a ``KilledWorker``.
+
+Never a hang: an address is probed before Dask's client is made (:func:`probe_scheduler`: a
+scheduler speaks first), the client must connect within the connect timeout
+(``$BIKEGYM_DASK_CONNECT_TIMEOUT``, default 10 s) and a first test task must come back from a
+worker within the first-task timeout (``$BIKEGYM_DASK_FIRST_TASK_TIMEOUT``, default 120 s);
+each failure is an :class:`ExecutorError` naming the address and what was expected. Stopping: a
+local pool's workers are terminated when the command gets SIGTERM, SIGINT or SIGHUP, when a
+batch is left by an exception, and (within a second, by themselves) when the command is killed
+(:class:`LocalExecutor`).
 """
 
 from __future__ import annotations
