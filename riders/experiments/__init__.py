@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import re
 import sys
 import time
 import warnings
@@ -38,11 +39,13 @@ from riders.experiments.cache import (
 from riders.experiments.eta import CostEta, format_seconds
 from riders.experiments.executor import (
     EXECUTOR_HELP,
+    MAX_WORKERS,
     DaskExecutor,
     Executor,
     ExecutorError,
     LocalExecutor,
     SerialExecutor,
+    check_workers,
     default_workers,
     make_executor,
     parse_executor,
@@ -65,6 +68,8 @@ __all__ = [
     "make_executor",
     "parse_executor",
     "default_workers",
+    "parse_workers",
+    "MAX_WORKERS",
     "ResultCache",
     "CacheError",
     "CacheWarning",
@@ -159,8 +164,12 @@ class Runner:
         the result cache folder (None: no cache)
     progress : bool
         progress bars (with an ETA) for every batch
-    timeout : float
-        seconds to wait for a Dask scheduler
+    timeout : float, optional
+        [s] to reach a Dask scheduler and complete its handshake (default
+        ``$BIKEGYM_DASK_CONNECT_TIMEOUT``, else 10 s)
+    first_task_timeout : float, optional
+        [s] for a Dask scheduler's workers to run a first test task (default
+        ``$BIKEGYM_DASK_FIRST_TASK_TIMEOUT``, else 120 s)
     """
 
     def __init__(
@@ -169,7 +178,8 @@ class Runner:
         workers: int | None = None,
         cache: str | os.PathLike | ResultCache | None = None,
         progress: bool = True,
-        timeout: float = 10.0,
+        timeout: float | None = None,
+        first_task_timeout: float | None = None,
     ) -> None:
         if isinstance(executor, Executor):
             self.spec = executor.name
@@ -180,10 +190,9 @@ class Runner:
             self.spec = executor
             self._executor = None
             self._owned = True
-        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-            raise ExecutorError(f"workers must be a positive integer, got {workers!r}")
-        self.workers = workers
+        self.workers = None if workers is None else check_workers(workers)
         self.timeout = timeout
+        self.first_task_timeout = first_task_timeout
         self.cache = cache if isinstance(cache, ResultCache) or cache is None else ResultCache(cache)
         self.progress = progress
         self.computed = 0
@@ -200,7 +209,7 @@ class Runner:
     def executor(self) -> Executor:
         """The executor, started on first use."""
         if self._executor is None:
-            self._executor = make_executor(self.spec, self.workers, self.timeout)
+            self._executor = make_executor(self.spec, self.workers, self.timeout, self.first_task_timeout)
         return self._executor
 
     @property
@@ -439,6 +448,35 @@ def _encodable(result: Any) -> bool:
 
 
 # ------------------------------------------------------------------------------- command options
+_WHOLE = re.compile(r"[+-]?[0-9]{1,12}")
+
+
+def parse_workers(text: str) -> int:
+    """The number of processes of ``--workers TEXT``: a whole number from 1 to
+    :data:`~.executor.MAX_WORKERS`; a ValueError saying so otherwise (``"1e23"``, ``"2.5"``)."""
+    text = str(text).strip()
+    if not _WHOLE.fullmatch(text):
+        raise ValueError(
+            f"--workers must be a whole number of processes from 1 to {MAX_WORKERS}, got {text!r}"
+        )
+    n = int(text)
+    if n < 1:
+        raise ValueError(f"--workers must be at least 1, got {n}")
+    if n > MAX_WORKERS:
+        raise ValueError(f"--workers must be at most {MAX_WORKERS}, got {n}")
+    return n
+
+
+class WorkersAction(argparse.Action):
+    """``--workers N``: :func:`parse_workers`, a usage error (exit 2) naming the value otherwise."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        try:
+            setattr(namespace, self.dest, parse_workers(values))
+        except ValueError as exc:
+            parser.error(str(exc))
+
+
 def add_arguments(parser: argparse.ArgumentParser, cache_default: str | None = "") -> None:
     """Add ``--executor``, ``--workers``, ``--cache`` and ``--no-cache`` to a command's parser.
 
@@ -452,8 +490,9 @@ def add_arguments(parser: argparse.ArgumentParser, cache_default: str | None = "
         "--executor", default="local", metavar="{local,dask,dask://HOST:PORT}", help=EXECUTOR_HELP
     )
     parser.add_argument(
-        "--workers", type=int, default=None,
-        help=f"processes of the local pool or Dask LocalCluster (default: the cores, here {default_workers()})",
+        "--workers", action=WorkersAction, default=None, metavar="N",
+        help=f"processes of the local pool or Dask LocalCluster, 1 to {MAX_WORKERS} (default: the "
+        f"cores, here {default_workers()})",
     )  # fmt: skip
     where = f"default {cache_default}" if cache_default else "default: no cache"
     parser.add_argument(
