@@ -18,6 +18,12 @@ caller holding the state itself both work).
 control step ``k`` it reads its inputs ``y_k`` from chosen observation components, outputs
 ``T_k = Cd z_k + Dd y_k``, updates ``z_{k+1} = Ad z_k + Bd y_k`` and applies ``T_{k - n_d}``
 through a delay line of ``n_d`` control periods (see :mod:`riders.controller`).
+
+Control period: a rider whose output depends on its control period (a lag, a delay line, an
+integrator, a held command) is built for one ``dt`` [s]; every rider's default is
+:data:`DEFAULT_DT`, the env's default control period, so a rider built without ``dt`` rides an
+env built without ``dt``. For an env of another period, build the rider with
+``dt=env.unwrapped.dt`` (the PPO rider also re-times itself with ``with_dt``).
 """
 
 from __future__ import annotations
@@ -30,8 +36,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bikegym.checks import integer, positive_number
+from bikegym.envs import ENV_DEFAULTS
 
-__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rider_for_dt", "rollout"]
+__all__ = ["DEFAULT_DT", "OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rider_for_dt", "rollout"]
+
+#: The default control period [s] of every rider: the env's default ``dt``
+#: (``bikegym.envs.ENV_DEFAULTS["dt"]``, the paper's 200 Hz).
+DEFAULT_DT: float = float(ENV_DEFAULTS["dt"])
 
 #: Length of the treadmill observation ``[phi, delta, phi_dot, delta_dot, psi, y_P, y_Q, v]``.
 OBS_DIM = 8

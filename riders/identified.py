@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import real_number
 from riders import paper
-from riders.base import LinearRider
+from riders.base import DEFAULT_DT, LinearRider
 from riders.controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
@@ -109,7 +109,8 @@ class IdentifiedRider(LinearRider):
         the speed [m/s] the gains belong to; used by the default outer loop and to warn when the
         env runs at another speed (by more than :data:`SPEED_TOLERANCE`)
     dt : float
-        control period [s]: the env's ``dt`` (default 0.005 s)
+        control period [s]: the env's ``dt`` (default :data:`riders.base.DEFAULT_DT`, the env's
+        default, 0.005 s)
     wc, zeta : float
         neuromuscular cut-off [rad/s] and damping ratio [-] (defaults: ``2 pi 2.17``, ``1/sqrt(2)``)
     delay : float
@@ -141,7 +142,7 @@ class IdentifiedRider(LinearRider):
         self,
         gains: Mapping[str, Any],
         speed: float | None = None,
-        dt: float = 0.005,
+        dt: float = DEFAULT_DT,
         wc: float = WC_DEFAULT,
         zeta: float = ZETA_DEFAULT,
         delay: float = 0.0,

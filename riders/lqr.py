@@ -51,7 +51,7 @@ from scipy.optimize import least_squares
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import positive_number, real_number
 from riders import paper
-from riders.base import LinearRider
+from riders.base import DEFAULT_DT, LinearRider
 from riders.controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
@@ -512,7 +512,8 @@ class LQRRider(LinearRider):
         the design speed [m/s], kept for reference and reports (the rider itself does not
         depend on it)
     dt : float
-        control period [s] (the env's ``dt``)
+        control period [s]: the env's ``dt`` (default :data:`riders.base.DEFAULT_DT`, the env's
+        default)
     wc, zeta : float
         neuromuscular cut-off [rad/s] and damping ratio [-] when ``neuromuscular``
     delay : float
@@ -539,7 +540,7 @@ class LQRRider(LinearRider):
         self,
         gains: Mapping[str, Any],
         speed: float | None = None,
-        dt: float = 0.005,
+        dt: float = DEFAULT_DT,
         wc: float = WC_DEFAULT,
         zeta: float = ZETA_DEFAULT,
         delay: float = 0.0,

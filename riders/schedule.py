@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import real_number
 from riders import paper
-from riders.base import LinearRider
+from riders.base import DEFAULT_DT, LinearRider
 from riders.controller import (
     GAIN_NAMES,
     WC_DEFAULT,
@@ -192,7 +192,8 @@ class ScheduledRider(LinearRider):
     speed : float, optional
         fixed speed [m/s]; ``None``: read from the observation per episode
     dt : float
-        control period [s]
+        control period [s]: the env's ``dt`` (default :data:`riders.base.DEFAULT_DT`, the env's
+        default)
     wc, zeta, delay :
         as :class:`~riders.IdentifiedRider`
     outer_loop : bool
@@ -218,7 +219,7 @@ class ScheduledRider(LinearRider):
         self,
         schedule: GainSchedule | None = None,
         speed: float | None = None,
-        dt: float = 0.005,
+        dt: float = DEFAULT_DT,
         wc: float = WC_DEFAULT,
         zeta: float = ZETA_DEFAULT,
         delay: float = 0.0,

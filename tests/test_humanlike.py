@@ -213,7 +213,7 @@ def test_the_humanlike_rider_predicts_one_observation_and_a_batch(humanlike):
     command = 30.0 * float(humanlike.policy_mean(np.r_[obs, 0.0, 0.0][None])[0])  # [N m], lag at rest
     a, state = humanlike.predict(obs, episode_start=[True])
     assert a.shape == (1,) and len(state) == 3  # count, held command, lag state (no delay line)
-    assert 0.0 < a[0] / command < 0.05  # G_nm from rest passes ~1 % of a step in its first 20 ms
+    assert 0.0 < a[0] / command < 0.05  # G_nm from rest passes little of a step in its first period
     batch = np.stack([obs, -obs])
     batch[1, 7] = 4.0
     b, state = humanlike.predict(batch, episode_start=[True, True])
@@ -326,9 +326,10 @@ def tiny_delayed_run(tmp_path_factory):
 
 @pytest.mark.rl
 def test_episode_starts_reset_the_lag_and_the_delay_line(tiny_delayed_run):
-    rider = PPORider.load(tiny_delayed_run[1])
+    rider = PPORider.load(tiny_delayed_run[1], dt=0.02)  # at its training period
     assert rider.delay_steps == 1
-    _episode_starts_reset(rider, PPORider.load(tiny_delayed_run[1]), moving=[2, 3])  # lag, pending command
+    fresh = PPORider.load(tiny_delayed_run[1], dt=0.02)
+    _episode_starts_reset(rider, fresh, moving=[2, 3])  # lag, pending command
 
 
 @pytest.mark.rl
@@ -371,7 +372,7 @@ def test_the_rider_rides_exactly_as_the_training_env_fed_its_policy(run, options
     speeds = {"speed": [2.5, 4.0, 6.5]}
     o_stack, _ = stack.reset(seed=[5, 6, 7], options=speeds)
     o_plain, _ = plain.reset(seed=[5, 6, 7], options=speeds)
-    rider = PPORider.load(tiny_run[1])
+    rider = PPORider.load(tiny_run[1], dt=0.02)  # the training env's period
     inv = np.sqrt(rider._arrays["obs_var"] + rider.meta["epsilon"])
     start = np.ones(n, bool)
     for _ in range(steps):
@@ -416,7 +417,7 @@ def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_delay
         obs_var=arrays["obs_var"][keep],
         w0=arrays["w0"][:, np.concatenate([keep + j * width for j in range(blocks)])],
     )
-    coarse = PPORider(meta, arrays)
+    coarse = PPORider(meta, arrays, dt=0.02)
     fine = coarse.with_dt(0.005)
     assert coarse.delay_steps == 1 and fine.delay_steps == 4 and fine.neuromuscular is None
     logs = []

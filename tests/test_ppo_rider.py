@@ -120,7 +120,7 @@ def test_save_load_roundtrip_leaves_no_temp_files(tmp_path):
 
 def test_hold_over_env_steps_that_divide_the_training_period():
     meta, arrays = synthetic(dt=0.02)
-    slow = PPORider(meta, arrays)
+    slow = PPORider(meta, arrays, dt=0.02)
     fast = PPORider(meta, arrays, dt=0.005)
     assert (fast.hold, slow.hold) == (4, 1)
     obs = random_obs(12, seed=5)
@@ -143,7 +143,7 @@ def test_a_period_that_does_not_divide_the_training_period_is_refused(dt):
 
 def test_neuromuscular_rider_passes_its_command_through_the_lag():
     meta, arrays = synthetic(neuromuscular=True)
-    rider = PPORider(meta, arrays)
+    rider = PPORider(meta, arrays, dt=0.02)  # at its training period: one policy step per env step
     obs = random_obs(30, seed=2)
     T = np.array([rider.predict(obs[k], episode_start=[k == 0])[0][0] for k in range(30)])
     u = manual_command(meta, arrays, obs.astype(float))
@@ -166,7 +166,7 @@ def test_a_rider_that_observes_its_lag_feeds_the_lag_state_to_the_policy():
     arrays["obs_mean"] = np.concatenate([OBS_OFFSET, [0.0, 0.0]])
     arrays["obs_var"] = np.concatenate([OBS_SCALE, [10.0, 136.0]]) ** 2
     arrays["w0"] = rng.normal(scale=0.3, size=(16, 10))
-    rider = PPORider(meta, arrays)
+    rider = PPORider(meta, arrays, dt=0.02)
     obs = random_obs(6, seed=8).astype(float)
     Ad, Bd, Cm, Dm = lag_matrices(0.02)
     z = np.zeros(2)
@@ -300,7 +300,8 @@ def test_pretrained_rider_meets_the_99_percent_goal_on_held_out_episodes(which):
     """The issues' acceptance test: 100 held-out 60 s episodes at each of five speeds."""
     from riders.studies.heldout import HELDOUT_SEED, evaluate_rider
 
-    result = evaluate_rider(PPORider.pretrained(which), episodes=100, seed=HELDOUT_SEED)
+    rider = PPORider.pretrained(which, dt=0.02)  # the held-out evaluation rides at the training period
+    result = evaluate_rider(rider, episodes=100, seed=HELDOUT_SEED)
     for row in result.summary():
         assert row["survival"] >= 0.99, row
 

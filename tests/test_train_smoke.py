@@ -222,7 +222,7 @@ def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_ri
         "checkpoint.freq=0",
     ]
     assert cli()(["--config", str(PPO_YAML), "--out", str(run), "--no-progress", *sets(TINY + extra)]) == 0
-    rider = PPORider.load(run)
+    rider = PPORider.load(run, dt=0.02)  # at its training period, as the training env
     assert rider.neuromuscular == pytest.approx({"wc": 2 * np.pi * 2.17, "zeta": 2**-0.5})
     model = PPO.load(run / "model.zip", device="cpu")
     with open(run / "vecnormalize.pkl", "rb") as f:
@@ -242,7 +242,7 @@ def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_ri
 
     with pytest.warns(UnpicklingWarning, match="load only run folders you made yourself or trust"):
         export_run(run)
-    again, _ = PPORider.load(run).predict(obs, episode_start=np.ones(5, bool))
+    again, _ = PPORider.load(run, dt=0.02).predict(obs, episode_start=np.ones(5, bool))
     assert_allclose(again, ours, rtol=1e-6)
 
 

@@ -39,7 +39,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"first episode seed (default: {HELDOUT_SEED}, held out)",
     )
     parser.add_argument(
-        "--dt", type=float, default=None, help="env control period [s] (default: the rider's)"
+        "--dt",
+        type=float,
+        default=None,
+        help="env control period [s] (default: the period the rider was trained at)",
     )
     parser.add_argument(
         "--json", default=None, help="also write the per-speed summary to this JSON file (default: none)"

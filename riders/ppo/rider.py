@@ -24,12 +24,14 @@ At each control step the rider (exactly what the training env did around the pol
 
 Control period
 --------------
-The policy acts once per training period ``dt_train`` (default 0.02 s). The rider can ride an env
-whose control period ``dt`` divides ``dt_train`` (e.g. the env's default 0.005 s): it then
-evaluates the policy on every ``n = dt_train / dt``-th observation of an episode (the first one
-included) and holds its command for ``n`` steps; the lag, if any, is discretised at ``dt``. Give
-the env's period as ``dt`` to :meth:`PPORider.load` / :meth:`PPORider.pretrained` (or call
-:meth:`PPORider.with_dt`); a period that does not divide ``dt_train`` is refused.
+The policy acts once per training period ``dt_train`` (default 0.02 s). The rider rides an env
+of control period ``dt`` that divides ``dt_train``: it evaluates the policy on every
+``n = dt_train / dt``-th observation of an episode (the first one included) and holds its
+command for ``n`` steps; the lag and the delay, if any, are discretised at ``dt``. Like every
+rider, it rides the env's default period :data:`riders.base.DEFAULT_DT` (0.005 s) unless told
+otherwise, so a rider built without ``dt`` rides an env built without ``dt``; for an env of
+another period give its ``dt`` to :meth:`PPORider.load` / :meth:`PPORider.pretrained` (or call
+:meth:`PPORider.with_dt`). A period that does not divide ``dt_train`` is refused.
 
 Neither torch nor Stable-Baselines3 is needed to load or ride (exporting a model is
 :func:`riders.rl.export.export_rider`, which needs them).
@@ -47,7 +49,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from riders.base import Rider, needs_fresh_rows
+from riders.base import DEFAULT_DT, Rider, needs_fresh_rows
 from riders.neuromuscular import NeuromuscularLag
 from riders.ppo.constraints import (
     check_constraints,
@@ -119,7 +121,8 @@ class PPORider(Rider):
         the rider file's arrays
     dt : float, optional
         control period [s] of the env it will ride; must divide the training period ``meta["dt"]``
-        (default: the training period)
+        (default, or ``None``: :data:`riders.base.DEFAULT_DT`, the env's default period, whatever
+        the training period)
     seed : int, optional
         seeds the generator of stochastic actions (``deterministic=False``)
     name : str
@@ -141,8 +144,8 @@ class PPORider(Rider):
     Examples
     --------
     >>> import gymnasium as gym, bikegym  # doctest: +SKIP
-    >>> rider = PPORider.pretrained(dt=0.005)  # doctest: +SKIP
     >>> env = gym.make("bikegym/Treadmill-v0", speed=4.3)  # doctest: +SKIP
+    >>> rider = PPORider.pretrained(dt=env.unwrapped.dt)  # doctest: +SKIP
     >>> obs, _ = env.reset(seed=0)  # doctest: +SKIP
     >>> action, _ = rider.predict(obs, episode_start=[True])  # doctest: +SKIP
     """
@@ -161,7 +164,7 @@ class PPORider(Rider):
         self.meta = meta
         self.name = name
         self.train_dt = float(meta["dt"])
-        self.dt: float = self.train_dt if dt is None else float(dt)
+        self.dt: float = DEFAULT_DT if dt is None else float(dt)
         self.hold = _hold_steps(self.train_dt, self.dt)
         self.torque_scale = float(meta["torque_scale"])
         nm = meta["neuromuscular"]
@@ -211,7 +214,8 @@ class PPORider(Rider):
         path : path-like
             a run folder written by ``train/ppo.py`` or a ``.npz`` rider file (e.g. a checkpoint's)
         dt : float, optional
-            control period [s] of the env to ride (see the class docstring)
+            control period [s] of the env to ride (default: the env's default period,
+            :data:`riders.base.DEFAULT_DT`; see the module docstring)
         seed : int, optional
             seeds the generator of stochastic actions
         name : str

@@ -246,7 +246,7 @@ def current_rider(model: PPO, env: VecNormalize, config: TrainConfig) -> PPORide
     arrays.update(obs_statistics(env, config))
     meta = rider_meta(config, model.num_timesteps, activation, sum(1 for k in arrays if k.startswith("w")))
     meta.update({"format": FORMAT, "version": FORMAT_VERSION})
-    return PPORider(meta, arrays, name=f"PPO@{model.num_timesteps}")
+    return PPORider(meta, arrays, dt=config.env.dt, name=f"PPO@{model.num_timesteps}")
 
 
 def _atomic_model_save(model: PPO, path: Path) -> None:

@@ -30,9 +30,13 @@ _SCALARS = ("duration", "dt", "meta")
 
 
 def load_ppo_rider(source: str, dt: float | None):
+    """The PPO rider ``source`` (``"pretrained"``, a run folder or a rider file) for the held-out
+    evaluation at control period ``dt`` [s]; ``None``: the period it was trained at (the held-out
+    evaluation's default, unlike a rider's own default, the env's period)."""
     from riders.ppo import PPORider
 
-    return PPORider.pretrained(dt=dt) if source == "pretrained" else PPORider.load(source, dt=dt)
+    rider = PPORider.pretrained(dt=dt) if source == "pretrained" else PPORider.load(source, dt=dt)
+    return rider if dt is not None else rider.with_dt(rider.train_dt)
 
 
 def _speed_case(job: tuple[str, float, int, float, int, float | None]) -> dict[str, Any]:

@@ -153,6 +153,7 @@ def measure(
 
     file = path if path.suffix == ".npz" else path / ("rider_best.npz" if which == "best" else "rider.npz")
     rider = PPORider.load(file)
+    rider = rider.with_dt(rider.train_dt)  # the held-out evaluation rides at the training period
     t0 = time.perf_counter()
     ev = evaluate_rider(rider, episodes=episodes)
     out: dict[str, Any] = {
