@@ -22,6 +22,33 @@ imports its heavy dependencies inside ``main`` so that ``--help`` stays fast.
 """
 
 import argparse
+from pathlib import Path
+
+#: The folder above the ``riders`` package: a source checkout's root when it holds the project's
+#: ``pyproject.toml`` (an editable install or ``PYTHONPATH``), else an installed package's
+#: ``site-packages``.
+PACKAGE_ROOT = Path(__file__).resolve().parents[2]
+
+
+def is_checkout(root: Path = PACKAGE_ROOT) -> bool:
+    """Whether ``root`` is a source checkout of this project (its ``pyproject.toml`` names bikegym)."""
+    try:
+        text = (root / "pyproject.toml").read_text(encoding="utf-8")
+    except OSError:
+        return False
+    return 'name = "bikegym"' in text
+
+
+def install_hint(extra: str, root: Path = PACKAGE_ROOT) -> str:
+    """The pip command that installs the package's optional dependencies ``extra`` (e.g. ``"rl"``).
+
+    ``pip install "bikegym[EXTRA]"`` for an installed package; from a source checkout also the
+    editable form, run in the checkout's root.
+    """
+    installed = f'pip install "bikegym[{extra}]"'
+    if is_checkout(root):
+        return f'{installed} (in this source checkout: pip install -e ".[{extra}]" in {root})'
+    return installed
 
 
 def positive_int(text: str) -> int:

@@ -4,12 +4,12 @@ Examples
 --------
 ::
 
-    python eval/compare.py                     # all 15 runs, 20 episodes each, into out/compare/
-    python eval/compare.py --quick             # a small run for a first look (about a minute)
-    python eval/compare.py --ppo runs/ppo --runs 252 191 --episodes 50 --out out/compare-252
+    bikegym-compare                     # all 15 runs, 20 episodes each, into out/compare/
+    bikegym-compare --quick             # a small run for a first look (about a minute)
+    bikegym-compare --ppo runs/ppo --runs 252 191 --episodes 50 --out out/compare-252
 
 Writes ``compare.md`` (the table), ``compare.csv``, ``compare.json`` and ``compare.png`` to
-``--out`` (default ``out/compare``, outside the ``report`` folder that ``eval/reproduce.py`` replaces
+``--out`` (default ``out/compare``, outside the ``report`` folder that ``bikegym-reproduce`` replaces
 as a whole). See ``docs/ppo.md``.
 """
 
@@ -34,12 +34,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     single_threaded_blas()
 
     parser = argparse.ArgumentParser(
-        description="Compare the identified, scheduled, LQR, inverse-LQR and PPO riders."
+        prog="bikegym-compare",
+        description="Compare the identified, scheduled, LQR, inverse-LQR and PPO riders.",
     )
     parser.add_argument(
         "--out",
         default="out/compare",
-        help="output folder (default out/compare; not inside report/, which eval/reproduce.py replaces)",
+        help="output folder (default out/compare; not inside report/, which bikegym-reproduce replaces)",
     )
     parser.add_argument(
         "--quick", action="store_true", help="two runs, 2 short episodes, light identification"

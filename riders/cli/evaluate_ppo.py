@@ -17,7 +17,9 @@ from riders.studies.heldout import evaluate_ppo, load_ppo_rider
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m riders.cli.evaluate_ppo``: the held-out survival evaluation of a PPO rider."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="bikegym-evaluate-ppo", description="The held-out survival evaluation of a PPO rider."
+    )
     parser.add_argument(
         "--rider",
         default="pretrained",

@@ -13,8 +13,8 @@ from riders.rl.zoo import export_zoo_run
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m riders.cli.export_zoo export RUN``: the rider file of a zoo run."""
     parser = argparse.ArgumentParser(
-        prog="python -m riders.cli.export_zoo",
-        description="Riders from rl-baselines3-zoo runs (module docstring).",
+        prog="bikegym-export-zoo",
+        description="Riders from rl-baselines3-zoo runs: the NumPy rider file of a zoo run's model.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     ex = sub.add_parser("export", help="write the rider file of a zoo run folder's model")
@@ -32,7 +32,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"rider: {path} (evaluate: python -m riders.cli.evaluate_ppo --rider {path})")
+    print(f"rider: {path} (evaluate: bikegym-evaluate-ppo --rider {path})")
     return 0
 
 

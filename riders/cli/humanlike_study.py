@@ -23,12 +23,15 @@ from riders.studies.humanlike import (
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="bikegym-humanlike-study",
+        description="The human-like rider identified at the Table 3 speeds, beside the human riders' gains.",
+    )
     parser.add_argument("riders", nargs="*", help="run folders or rider .npz files")
     parser.add_argument(
         "--out",
         default="out/humanlike",
-        help="output folder (default out/humanlike, outside report/, which eval/reproduce.py replaces)",
+        help="output folder (default out/humanlike, outside report/, which bikegym-reproduce replaces)",
     )
     parser.add_argument(
         "--runs",

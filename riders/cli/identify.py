@@ -10,8 +10,8 @@ Exit status: 0 on success; 1 if the full model's VAF is below the --threshold (t
 then printed but are no identification); 2 on bad input (one line on stderr).
 
 examples:
-  python eval/identify.py run.csv --speed 4.25
-  python eval/identify.py run.npz --json result.json --estimate-delay
+  bikegym-identify run.csv --speed 4.25
+  bikegym-identify run.npz --json result.json --estimate-delay
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import sys
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="bikegym-identify", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
         "log", metavar="LOG", help="the run: RunLog CSV or .npz (columns t, phi, delta, w; optional v)"

@@ -1,4 +1,4 @@
-"""Look at and clean a result cache folder (``bikegym-cache``, ``python -m riders.cli.manage_cache``).
+"""Look at and clean a result cache folder.
 
 examples:
 
@@ -6,11 +6,11 @@ examples:
     bikegym-cache --prune 200M         # keep the most recently used 200 MiB of entries
     bikegym-cache --cache /tmp/c --clear
 
-The folder is ``--cache DIR``, default ``$BIKEGYM_CACHE`` or ``~/.cache/bikegym``. Sizes take
-K/M/G/T (powers of 1024, also KiB/MiB/...) or kB/MB/GB/TB (powers of 1000); ``--prune 0``
+The folder is --cache DIR, default $BIKEGYM_CACHE or ~/.cache/bikegym. Sizes take
+K/M/G/T (powers of 1024, also KiB/MiB/...) or kB/MB/GB/TB (powers of 1000); --prune 0
 removes every entry. Only a cache's own files are ever removed (entries, empty shard folders,
 the report's timings); a folder that holds anything else is refused. The commands that compute
-cases keep their cache under ``$BIKEGYM_CACHE_MAX_BYTES`` (default 1 GiB; 0 or none: no limit)
+cases keep their cache under $BIKEGYM_CACHE_MAX_BYTES (default 1 GiB; 0 or none: no limit)
 by themselves, removing the least recently used entries at the end of each run.
 """
 

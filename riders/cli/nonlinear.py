@@ -11,12 +11,14 @@ from riders.studies.nonlinear import divergence, figure, identification_bias, ta
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="bikegym-nonlinear", description="Linear vs nonlinear bicycle after one seat-post pulse."
+    )
     parser.add_argument(
         "--out",
         type=Path,
-        default=Path("docs/nonlinear_pulse.png"),
-        help="figure path (default: docs/nonlinear_pulse.png)",
+        default=Path("out/nonlinear_pulse.png"),
+        help="figure path (default: out/nonlinear_pulse.png; its folder is created)",
     )
     parser.add_argument("--impulse", type=float, default=20.0, help="pulse impulse [N s] (default 20)")
     parser.add_argument("--duration", type=float, default=0.25, help="pulse duration [s] (default 0.25)")

@@ -5,12 +5,12 @@ Uses only built-in defaults (no data, no training).
 
 examples:
 
-    python eval/reproduce.py --out report/          # the full report
-    python eval/reproduce.py --out /tmp/r --quick   # a half-minute smoke version
-    python eval/reproduce.py --executor dask://scheduler:8786   # the cases on a Dask cluster
+    bikegym-reproduce --out report/          # the full report
+    bikegym-reproduce --out /tmp/r --quick   # a half-minute smoke version
+    bikegym-reproduce --executor dask://scheduler:8786   # the cases on a Dask cluster
 
 Every simulated case (identification runs, rider comparisons) is stored in a result cache
-(--cache, default ``$BIKEGYM_CACHE`` or ``~/.cache/bikegym``) under a hash of its inputs and of
+(--cache, default $BIKEGYM_CACHE or ~/.cache/bikegym) under a hash of its inputs and of
 the code it ran: a second report with nothing changed reads them back; a changed setting or
 source file recomputes only the cases it touches.
 
@@ -18,7 +18,7 @@ ETA: before each section, its time in the last report written with this cache, b
 cases read from the cache and with them computed; after the section's cache lookup, the time of
 the cases it must compute, from the rate (worker-seconds per unit of case cost) measured when
 they were last computed; while they run, the progress bar's ETA counts the computed cases only
-(:mod:`riders.experiments.eta`).
+(riders.experiments.eta).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from riders.experiments.eta import format_seconds
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="bikegym-reproduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
         "--out", default="report", help="output folder (replaced atomically; default: report)"

@@ -4,10 +4,12 @@ Examples
 --------
 ::
 
-    python train/ppo.py --config train/ppo.yaml --out runs/ppo
-    python train/ppo.py --config train/ppo.yaml --out runs/lag -s options.neuromuscular=true
-    python train/ppo.py --config train/ppo.yaml --out runs/lqr252 -s options.lqr_cost={run_id: 252} -s env.speed=4.25
-    python train/ppo.py --out runs/ppo --resume -s total_timesteps=3000000
+    bikegym-train-ppo --config train/ppo.yaml --out runs/ppo
+    bikegym-train-ppo --config train/ppo.yaml --out runs/lag -s options.neuromuscular=true
+    bikegym-train-ppo --config train/ppo.yaml --out runs/lqr252 -s options.lqr_cost={run_id: 252} -s env.speed=4.25
+    bikegym-train-ppo --out runs/ppo --resume -s total_timesteps=3000000
+
+(``train/ppo.py`` in a source checkout is the same command.)
 
 See ``docs/ppo.md`` for the configuration keys and the run folder.
 """
@@ -18,12 +20,17 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from riders.cli import add_overrides
+from riders.cli import add_overrides, install_hint
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(description="Train a PPO rider on bikegym/Treadmill-v0.")
+    parser = argparse.ArgumentParser(
+        prog="bikegym-train-ppo",
+        description="Train a PPO rider on bikegym/Treadmill-v0.",
+        epilog="example: bikegym-train-ppo --config ppo.yaml --out runs/ppo -s total_timesteps=2000000 "
+        "(ppo.yaml: a training config keyed by env id, such as the source repository's train/ppo.yaml)",
+    )
     parser.add_argument(
         "--config", default=None, help="YAML file keyed by env id (default: built-in defaults)"
     )
@@ -52,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:
         print(
             f"error: training needs the [rl] extra ({exc.name or exc} is not installed): "
-            'pip install torch==2.13.0 && pip install -e ".[rl]"',
+            f"pip install torch==2.13.0 && {install_hint('rl')}",
             file=sys.stderr,
         )
         return 2

@@ -1,4 +1,4 @@
-"""``bikegym-tune-ppo`` (``train/tune.py``): an Optuna study of the PPO training config; the machinery is :mod:`riders.rl.tune`."""
+"""``bikegym-tune-ppo`` (``train/tune.py`` in a source checkout): an Optuna study of the PPO training config; the machinery is :mod:`riders.rl.tune`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from riders.cli import add_overrides
+from riders.cli import add_overrides, install_hint
 from riders.rl.config import (
     ENV_ID,
     ConfigError,
@@ -26,14 +26,16 @@ def default_search_space(config_path: str | os.PathLike | None) -> Path | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``train/tune.py``: an Optuna study of the PPO rider's config (module docstring)."""
+    """``bikegym-tune-ppo``: an Optuna study of the PPO rider's config (module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(
-        prog="train/tune.py",
+        prog="bikegym-tune-ppo",
         description="Optuna search of the PPO rider's hyperparameters: one training run per trial, "
         "scored by periodic held-out survival, pruned on it, in a journal file several processes can share.",
-        epilog="example: python train/tune.py --config train/ppo.yaml --trials 20 --storage runs/tune/study.log "
-        "--out runs/tune -s total_timesteps=500000",
+        epilog="example: bikegym-tune-ppo --config ppo.yaml --trials 20 --storage runs/tune/study.log "
+        "--out runs/tune -s total_timesteps=500000 (ppo.yaml: a training config keyed by env id, with its "
+        "search space ppo_search.yaml beside it, such as the source repository's train/ppo.yaml and "
+        "train/ppo_search.yaml)",
     )
     parser.add_argument(
         "--config", default=None, help="YAML file keyed by env id (default: built-in defaults)"
@@ -69,7 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     add_overrides(
         parser,
-        "override a config key for every trial, as in train/ppo.py (value parsed as YAML)",
+        "override a config key for every trial, as in bikegym-train-ppo (value parsed as YAML)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(argv)
@@ -83,11 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         import optuna  # noqa: F401
     except ImportError:
-        return fail("train/tune.py needs Optuna: pip install -e '.[rl,tune]'")
+        return fail(f"bikegym-tune-ppo needs Optuna: {install_hint('rl,tune')}")
     try:
         from riders.rl.training import train  # noqa: F401
     except ImportError as exc:
-        return fail(f"train/tune.py needs torch and Stable-Baselines3 ({exc}): pip install -e '.[rl,tune]'")
+        return fail(f"bikegym-tune-ppo needs torch and Stable-Baselines3 ({exc}): {install_hint('rl,tune')}")
     from bikegym.threads import single_threaded_blas
 
     single_threaded_blas()

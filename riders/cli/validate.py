@@ -9,12 +9,12 @@ the true ones. Prints a table and a summary; --json writes every record. Exit st
 run failed, 2 on bad input.
 
 examples:
-  python eval/validate.py --cases table3 --seeds 0 1 2 --json validation.json
-  python eval/validate.py --cases table3 --seeds 0 --workers 2      # the 15 Table 3 runs
-  python eval/validate.py --noise-free --cases table3
-  python eval/validate.py --monte-carlo 1000 --out mc/              # the method's operating curve
-  python eval/validate.py --replot mc/montecarlo.json --out mc2/    # its table and figure again
-  python eval/validate.py --cases table3 --executor dask://scheduler:8786   # on a Dask cluster
+  bikegym-validate --cases table3 --seeds 0 1 2 --json validation.json
+  bikegym-validate --cases table3 --seeds 0 --workers 2      # the 15 Table 3 runs
+  bikegym-validate --noise-free --cases table3
+  bikegym-validate --monte-carlo 1000 --out mc/              # the method's operating curve
+  bikegym-validate --replot mc/montecarlo.json --out mc2/    # its table and figure again
+  bikegym-validate --cases table3 --executor dask://scheduler:8786   # on a Dask cluster
 
 Every run goes through the result cache (--cache, default $BIKEGYM_CACHE or ~/.cache/bikegym):
 a run with the same case, seed, settings and code is read back, not computed again.
@@ -41,7 +41,7 @@ KINDS = ("table3", "table2", "scheduled", "lqr", "delay", "ppo")
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="bikegym-validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
         "--cases",
