@@ -323,6 +323,14 @@ class IdentificationResult:
                 f"{step.fit.gains[n]:>{width}.3f}" if n in step.free else f"{'':>{width}}" for n in names
             )
             lines.append(f"{label:<14}" + cells + f"{step.vaf:>{width}.2f}" + mark)
+        for i in self.reduction.mended:
+            step = self.reduction.steps[i]
+            lines.append(
+                f"(step {i}: its first fit failed, VAF {step.mended_from:.2f} % below a nested model's; "
+                "restarted from the nested model's gains)"
+            )
+        for i in self.reduction.unmended:
+            lines.append(f"(step {i}: {self.reduction.steps[i].failed})")
         red = self.reduced
         lines += [
             "",
@@ -528,7 +536,14 @@ def identify(
                 callback=lambda step: bar.update(1),
             )  # fmt: skip
 
+        def mended_full(path: ReductionPath) -> GrayBoxFit:
+            """The full model's fit, restarted by the reduction if a nested model fitted better."""
+            first = path.steps[0].fit
+            assert first is not None
+            return first
+
         path = reduce(full, nd)
+        full = mended_full(path)
         lap("reduction")
         bar.update(max(0, 2 + n_reduce + (n_delays if profile is not None else 0) - bar.n))
         # 6b. delay of the reduced model, alternated with the reduction at the estimated delay
@@ -542,6 +557,7 @@ def identify(
                 nd = profile.best.delay_steps
                 full = fit(settings.free, [full.gains], nd, True, settings.seed)
                 path = reduce(full, nd)
+                full = mended_full(path)
             lap("delay")
         bar.update(max(0, total - bar.n))
     return IdentificationResult(
