@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from riders.controller import GAIN_UNITS
 from riders.identification.filtering import lowpass_zero_phase
 
 __all__ = [
@@ -195,7 +196,13 @@ def graybox_figure(result: Any, start: float | None = None, length: float = 6.0,
     ax.set_xlabel("time [s]")
     ax.set_ylabel(r"steer $\delta$ [deg]")
     ax.legend(fontsize=8)
-    fig.suptitle(f"Gray box against the FIR model at {result.speed:.2f} m/s")
+    if win.start == 0 and win.stop >= t.size:
+        title = f"Gray box against the FIR model at {result.speed:.2f} m/s, the whole run"
+    else:
+        t0, t1 = float(t[win][0]), float(t[win][-1])
+        which = "the largest pulse" if start is None else "a window"
+        title = f"Gray box against the FIR model at {result.speed:.2f} m/s, zoomed on {which} ({t0:.1f}-{t1:.1f} s)"
+    fig.suptitle(title)
     return fig
 
 
@@ -257,26 +264,43 @@ def validation_figure(
     """Identified (reduced model) against true gains, one panel per gain, over validation records.
 
     ``records`` is a :class:`~riders.studies.validation.ValidationReport` or its
-    ``records``; only records with true gains of the model's form are drawn (removed gains at 0).
+    ``records``; only the riders of the reduced model's form are drawn (every non-zero true gain
+    one of ``gains``: the Table 3 and speed-scheduled riders), for which a structure other than
+    the true one is wrong. The Table 2 full models (eight gains), the LQR and the PPO riders are
+    left out: their reduced models keep other gains by design. A removed gain is drawn at 0.
     """
     recs = getattr(records, "records", records)
-    recs = [r for r in recs if "true_gains" in r and r.get("kind") not in ("lqr", "ppo")]
-    fig, axes = new_figure((3.0 * len(gains), 3.2), 1, len(gains))
+    recs = [
+        r for r in recs
+        if "true_gains" in r and r.get("kind") not in ("lqr", "ppo")
+        and all(k in gains for k, v in r["true_gains"].items() if v)
+    ]  # fmt: skip
+    fig, axes = new_figure((3.2 * len(gains), 3.4), 1, len(gains))
     for ax, g in zip(axes[0], gains, strict=True):
         true = np.array([r["true_gains"][g] for r in recs])
         found = np.array([r["reduced"]["gains"][g] for r in recs])
-        ok = np.array([bool(r.get("structure_correct")) for r in recs])
+        ok = np.array([bool(r.get("structure_correct")) for r in recs], dtype=bool)
         ax.plot(true[ok], found[ok], "o", ms=4, color="C0", label="structure right")
-        ax.plot(true[~ok], found[~ok], "x", ms=5, color="C3", label="structure wrong")
+        ax.plot(true[~ok], found[~ok], "x", ms=6, color="C3", label="structure wrong (removed: at 0)")
         if true.size:
-            lo, hi = min(true.min(), found.min(), 0.0), max(true.max(), found.max())
-            ax.plot([lo, hi], [lo, hi], color="k", lw=0.7)
-            tol = 0.2 if g == "kdelta_d" else 0.1
+            span = np.concatenate([true, found[ok]])  # the axes fit the riders with the right structure
+            lo, hi = float(span.min()), float(span.max())
+            pad = 0.15 * (hi - lo or abs(hi) or 1.0)
+            lo, hi = lo - pad, hi + pad
             xs = np.linspace(lo, hi, 2)
+            tol = 0.2 if g == "kdelta_d" else 0.1
             ax.fill_between(xs, xs * (1 - tol), xs * (1 + tol), color="0.9", zorder=0)
+            ax.plot(xs, xs, color="k", lw=0.7)
+            ax.set_xlim(lo, hi)
+            ax.set_ylim(min(lo, float(found.min()) - pad), max(hi, float(found.max()) + pad))
+        unit = GAIN_UNITS.get(g, "")
         ax.set_title(_LABELS.get(g, g))
-        ax.set_xlabel("true")
-    axes[0, 0].set_ylabel("identified")
+        ax.set_xlabel(f"true [{unit}]")
+        ax.set_ylabel(f"identified [{unit}]")
+        ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Identified against true gains (grey: the tolerance band)")
+    fig.suptitle(
+        "Identified against true gains of the riders of the reduced form (Table 3, speed-scheduled; "
+        "grey: the tolerance band)"
+    )
     return fig

@@ -103,6 +103,13 @@ def _drift_text(result) -> str:
     )
 
 
+def _identify_settings_text(settings: CompareSettings) -> str:
+    """The PPO identification's settings in words: the defaults, or the overrides."""
+    if not settings.identify_settings:
+        return "default settings"
+    return "settings " + ", ".join(f"{k} = {v}" for k, v in settings.identify_settings.items())
+
+
 def compare_settings(ctx: Context) -> CompareSettings:
     """The full report's comparison (10 one-minute episodes per run and rider), or the quick one."""
     if ctx.quick:
@@ -140,8 +147,14 @@ those whose `|phi|`, `|delta|` or `|psi|` exceeded 0.35 rad at some step, beyond
 model's validity range (the env's `info["beyond_linear"]`). The cost is
 `x'Qx + u'Ru` per second with the run's own Table 4 weights (what the human rider at that speed
 appears to minimise). The PPO rider is the shipped one (`riders.PPORider.pretrained()`); it was
-then identified like a human: a {settings.identify_duration:g} s perturbation run at 200 Hz,
-the paper's FIR + gray-box pipeline and reduction.
+then identified like a human: a {settings.identify_duration:g} s perturbation run at 200 Hz
+(the env's default random pulses, episode seed {settings.identify_seed} + i at the i-th of runs
+{list(settings.identify_runs)}; no remnant: the rider is deterministic), the paper's FIR +
+gray-box pipeline and reduction ({_identify_settings_text(settings)}). The learned rider is no
+PID + lag rider, so its reduced model's gains are *equivalent* gains, poorly determined by the
+data, that depend on the pulses it met: other pulse seeds (`bikegym-compare`'s default is
+{CompareSettings().identify_seed}) give other values at the same runs, with the same structure
+or another.
 
 Averages over the runs:
 
@@ -186,6 +199,7 @@ def humanlike_gains_text(ctx: Context) -> tuple[str, str | None]:
     if not path.is_file():
         return "", None
     data = json.loads(path.read_text())
+    source = path.relative_to(PRETRAINED_DIR.parents[2]).as_posix()  # riders/ppo/pretrained/...
     out = ctx.figure_dir / "compare" / "humanlike_gains.png"
     fig = figure({"PPO human-like": data}, out)
     rel = f"{ctx.figure_dir.name}/compare/{out.name}" if fig is not None else None
@@ -194,12 +208,12 @@ def humanlike_gains_text(ctx: Context) -> tuple[str, str | None]:
     for e in data["identified"]:
         red = e["reduced"]
         rows.append(
-            (f"{e['speed']:.2f}", ", ".join(red) or "-")
+            (e["run"], f"{e['speed']:.2f}", ", ".join(red) or "-")
             + tuple(f"{red[n]:.3g}" if n in red else "-" for n in names)
             + tuple(f"{e['human_fit'][n]:.3g}" for n in names)
             + (f"{e['reduced_vaf']:.1f}", "yes" if e["pass"] else "no")
         )
-    head = ["speed [m/s]", "reduced model keeps"] + [f"{n} (rider)" for n in names]
+    head = ["run", "speed [m/s]", "reduced model keeps"] + [f"{n} (rider)" for n in names]
     head += [f"{n} (human fit)" for n in names] + ["VAF [%]", "human-like"]
     return (
         f"""
@@ -207,7 +221,9 @@ def humanlike_gains_text(ctx: Context) -> tuple[str, str | None]:
 learned under human constraints, `docs/ppo.md`) identified by the paper's pipeline on 90 s, 200 Hz
 runs with a paper-like remnant (`{data.get("command", "eval/humanlike_study.py")}`), its reduced
 model beside the speed-scheduled fit of the human riders (Table 3); *human-like*: it keeps exactly
-`kphi_p, kphi_d, kdelta_i, kdelta_d`, each within a factor 1.5 of the fit, with VAF >= 90 %:
+`kphi_p, kphi_d, kdelta_i, kdelta_d`, each within a factor 1.5 of the fit, with VAF >= 90 %.
+Not computed in this run: read from `{source}`, committed with the rider (written by the command
+above in {data.get("measure_s", float("nan")):.0f} s of computing, left out of this report's run to keep it short).
 
 {markdown_table(head, rows)}
 """

@@ -17,7 +17,16 @@ from typing import Any
 
 from bikegym.files import make_temp_dir
 
-__all__ = ["Section", "Context", "comparison_table", "markdown_table", "write_report", "fmt"]
+__all__ = [
+    "Section",
+    "Context",
+    "comparison_table",
+    "markdown_table",
+    "write_report",
+    "fmt",
+    "difference_text",
+    "where_text",
+]
 
 
 def fmt(value: Any, digits: int = 4) -> str:
@@ -52,6 +61,15 @@ def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]], digits:
     return "\n".join(lines)
 
 
+def difference_text(diff: float, scale: float, digits: int = 5) -> str:
+    """A difference for a table: :func:`fmt` with ``digits``, or its size in three significant
+    digits (``-1.33e-14``) where it is at the rounding level of values of size ``scale``
+    (below 1e-6 of it), whose digits would only spell out the rounding."""
+    if diff != 0 and abs(diff) < 1e-6 * abs(scale):
+        return f"{diff:.3g}"
+    return fmt(diff, digits)
+
+
 def comparison_table(rows: Iterable[tuple[str, Any, Any]], digits: int = 5, relative: bool = False) -> str:
     """Rows of (quantity, ours, paper) with the difference (absolute, or relative in %)."""
     out = []
@@ -61,7 +79,7 @@ def comparison_table(rows: Iterable[tuple[str, Any, Any]], digits: int = 5, rela
         elif relative:
             diff = f"{100 * (ours - paper) / abs(paper):+.2f} %" if paper != 0 else None
         else:
-            diff = ours - paper
+            diff = difference_text(ours - paper, max(abs(ours), abs(paper)), digits)
         out.append((name, ours, paper, diff))
     return markdown_table(["quantity", "bikegym", "paper", "difference"], out, digits)
 
@@ -120,6 +138,15 @@ class Context:
         fig.savefig(path, dpi=110)
         plt.close(fig)
         return f"{self.figure_dir.name}/{path.name}"
+
+
+def where_text(runner: Any) -> str:
+    """Where a :class:`riders.experiments.Runner` computes, in words, without its cache folder
+    (a report names no path of the machine that wrote it)."""
+    text = str(runner.describe())
+    if getattr(runner, "cache", None) is not None:
+        text = text.rsplit(", cache ", 1)[0] + ", with a result cache"
+    return text
 
 
 def write_report(

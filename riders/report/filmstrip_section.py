@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 import bikegym  # noqa: F401  (registers the env)
+from bikegym.envs import pulse_force
 from riders.identified import IdentifiedRider
 from riders.paper import TABLE3
 from riders.report.core import Context, Section, markdown_table
@@ -15,12 +16,22 @@ from riders.report.core import Context, Section, markdown_table
 #: The run whose rider is filmed, and the pulse that knocks the bicycle.
 FILM_RUN = 252
 FILM_PULSE = (1.0, 0.2, 250.0)  # start [s], duration [s], peak [N]
+#: The frames' times [s]: before the pulse, at its peak, and the recovery.
+FILM_TIMES = (0.9, 1.1, 1.5, 1.9, 2.4, 3.0, 3.8, 5.0)
+#: The env's torque bound [N m] in the film: the full width of the frames' torque bar. Well above
+#: what the rider applies here (about 5 N m), so that the bound never acts (checked at each step).
+FILM_MAX_TORQUE = 10.0
 
 
-def filmstrip(run_id: int = FILM_RUN, times=(0.9, 1.2, 1.5, 1.9, 2.4, 3.0, 3.8, 5.0), seed: int = 0):
+def film_force(t: float) -> float:
+    """The film's seat-post force [N] at ``t`` [s] (``bikegym.envs.pulse_force`` of its pulse)."""
+    return float(pulse_force(t, [FILM_PULSE]))
+
+
+def filmstrip(run_id: int = FILM_RUN, times=FILM_TIMES, seed: int = 0):
     """Frames (rgb arrays, shape (400, 600, 3)) at ``times`` [s] of run ``run_id``'s rider after one pulse."""
     env = gym.make("bikegym/Treadmill-v0", speed=TABLE3[run_id].speed, render_mode="rgb_array",
-                   terminate_off_belt=False)  # fmt: skip
+                   terminate_off_belt=False, max_torque=FILM_MAX_TORQUE)  # fmt: skip
     base: Any = env.unwrapped
     rider = IdentifiedRider.from_paper(run_id, dt=base.dt)
     obs, _ = env.reset(seed=seed, options={"pulses": [FILM_PULSE]})
@@ -32,6 +43,11 @@ def filmstrip(run_id: int = FILM_RUN, times=(0.9, 1.2, 1.5, 1.9, 2.4, 3.0, 3.8, 
         if k in wanted:
             frames.append(np.asarray(env.render()))
         action, _ = rider.predict(obs, episode_start=np.array([start]))
+        if not abs(float(action[0])) < FILM_MAX_TORQUE:
+            raise RuntimeError(
+                f"the filmed rider's torque {float(action[0]):.3g} N m reaches the film's torque bound "
+                f"{FILM_MAX_TORQUE:g} N m: raise FILM_MAX_TORQUE"
+            )
         start = False
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
@@ -48,7 +64,7 @@ def _legend_handles():
     from bikegym.envs import render
 
     c = {name: tuple(x / 255 for x in rgb) for name, rgb in render.COLOURS.items()}
-    env = gym.make("bikegym/Treadmill-v0")
+    env = gym.make("bikegym/Treadmill-v0", max_torque=FILM_MAX_TORQUE)
     max_torque, max_roll = env.unwrapped.config.max_torque, env.unwrapped.config.max_roll
     env.close()
     return [
@@ -76,7 +92,8 @@ def filmstrip_section(ctx: Context) -> Section:
         ax.axis("off")
     for ax, frame, t in zip(np.ravel(axes), frames, times):
         ax.imshow(frame)
-        ax.set_title(f"t = {t:.1f} s", fontsize=10)
+        w = film_force(t)
+        ax.set_title(f"t = {t:.1f} s" + (f" (pulse: w = {w:.0f} N)" if w else ""), fontsize=10)
     fig.legend(handles=_legend_handles(), loc="outside lower center", ncols=4, fontsize=9, frameon=False)
     path = ctx.save_figure(fig, "filmstrip_run252")
     start, dur, peak = FILM_PULSE
@@ -86,9 +103,11 @@ def filmstrip_section(ctx: Context) -> Section:
 (`IdentifiedRider.from_paper({FILM_RUN})`, with `G_nm`), knocked by a single half-sine pull at the
 seat post: {peak:.0f} N peak, {dur} s long, starting at {start} s. Each frame is the env's own
 `render()` (`render_mode="rgb_array"`): the belt from above (left) with the bicycle's position
-and heading, and a rear view (right) of its roll and steer with the force and torque bars.
+and heading, and a rear view (right) of its roll and steer with the force and torque bars. The
+torque bar's full width is the env's torque bound, set to {FILM_MAX_TORQUE:g} N m for the film
+(the rider's torque stays below it, so the bound never acts).
 
-{markdown_table(["frame", "t [s]"], [(i + 1, t) for i, t in enumerate(times)])}
+{markdown_table(["frame", "t [s]", "seat-post force w [N]"], [(i + 1, t, film_force(t)) for i, t in enumerate(times)])}
 
 ![Filmstrip]({path})
 """

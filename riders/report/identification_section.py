@@ -21,7 +21,7 @@ from riders.identification.plots import (
     validation_figure,
 )
 from riders.paper import RUN_SPEEDS, TABLE2, TABLE3
-from riders.report.core import Context, Section, fmt, markdown_table
+from riders.report.core import Context, Section, fmt, markdown_table, where_text
 from riders.studies.validation import (
     TRUE_GAIN_TOLERANCE,
     ValidationCase,
@@ -192,7 +192,7 @@ def diagnose_failure(rec: dict[str, Any]) -> tuple[str, str, str]:
     for g in missing:
         k = next((i for i, st in enumerate(steps) if st.get("removed") == g), None)
         true = rec["true_gains"][g]
-        typical = float(np.median([abs(row.gains[g]) for row in TABLE3.values() if g in row.gains]))
+        typical = float(np.median([row.gains[g] for row in TABLE3.values() if g in row.gains]))
         how.append(f"removed {g} (true {true:.3g}, against a median {typical:.3g} over Table 3's riders)")
         if k is None or k == 0:
             continue
@@ -249,6 +249,36 @@ def _failures_text(rows, by_kind, speeds) -> str:
     )
 
 
+def _path_vaf(step: dict[str, Any]) -> str:
+    """A reduction step's VAF, marked where its first fit failed (restarted, or not mended)."""
+    text = fmt(step["vaf"])
+    if step.get("mended_from") is not None:
+        text += f" (first fit {fmt(step['mended_from'])}: failed, restarted)"
+    if step.get("failed"):
+        text += " (failed fit, not mended)"
+    return text
+
+
+def _mend_text(records: list[dict[str, Any]]) -> str:
+    """How many reductions had a failed refit (a nested model fitted better), mended or not."""
+    mended = [r for r in records if any(s.get("mended_from") is not None for s in _steps(r))]
+    failed = [r for r in records if any(s.get("failed") for s in _steps(r))]
+    if not mended and not failed:
+        return (
+            "No reduction had a failed refit (a nested model fitting better than its parent, "
+            "`riders.identification.reduction`)."
+        )
+    names = lambda rs: ", ".join(f"{r['case']} (seed {r['seed']})" for r in rs)  # noqa: E731
+    text = (
+        f"{len(mended)} of the {len(records)} reductions had a failed refit (a nested model fitted "
+        "better than its parent, so the parent's search had failed), restarted from the nested "
+        f"model's gains (`riders.identification.reduction`){': ' + names(mended) if mended else ''}"
+    )
+    if failed:
+        text += f"; not mended: {names(failed)}"
+    return text + "."
+
+
 def _gain_cell(true: float, found: float, kept: bool) -> str:
     if not kept:
         return "removed" if true else ""
@@ -277,10 +307,18 @@ def identification_section(ctx: Context) -> Section:
     costs = [6.0 if t[0].delay else 1.0 for t in tasks] + [3.0]
     out = ctx.map(apply, jobs, "identification", inputs=inputs, costs=costs)
     config = {"cases": [asdict(c) for c in cases], "seeds": list(seeds), "duration": duration,
-              "target_fir_vaf": 0.70, "remnant_rms": None, "executor": ctx.runner.describe(),
+              "target_fir_vaf": 0.70, "remnant_rms": None, "executor": where_text(ctx.runner),
               "settings": settings.to_json()}  # fmt: skip
     report = ValidationReport(out[:-1], config, time.perf_counter() - t0)
     figure_run = out[-1]
+    # the compute time of the runs as each was timed when computed (a cached record keeps its own)
+    compute_s = sum(r.get("time_simulate", 0.0) + r.get("time_identify", 0.0) for r in report.records)
+    batch = next((b for b in reversed(ctx.runner.batches) if b.desc == "identification"), None)
+    cached = (
+        f"; {batch.cached} of the {batch.n} cases were read from the result cache"
+        if batch and batch.cached
+        else ""
+    )
     recs = [r for r in report.records if "error" not in r]
     failed = report.errors()
 
@@ -327,7 +365,7 @@ def identification_section(ctx: Context) -> Section:
             removed_paper = None
             if paper is not None and i > 0:
                 removed_paper = ", ".join(sorted(set(TABLE2[rid][i - 1].gains) - set(paper.gains)))
-            prow.append((i, step.get("removed") or "—", fmt(step["vaf"]), removed_paper or "—",
+            prow.append((i, step.get("removed") or "—", _path_vaf(step), removed_paper or "—",
                          fmt(paper.vaf) if paper is not None else "—"))  # fmt: skip
         path_text.append(
             f"Run {rid} ({RUN_SPEEDS[rid]} m/s):\n\n"
@@ -380,7 +418,7 @@ bicycle closed with the 8-gain rider with `G_nm`) fitted to the FIR steer output
 search over stable gain sets polished by `least_squares`, then backward reduction by the largest
 normalised covariance down to VAF < 90 %. Criterion: the FIR-consistent variant of eq. 19 (the
 model response passed through the same FIR fit and smoothing; see `docs/identification.md`).
-Seeds {list(seeds)}; {len(report.records)} runs in {report.wall_time:.0f} s ({report.config["executor"]}; runs computed before with the same inputs and code are read from the result cache).
+Seeds {list(seeds)}; {len(report.records)} runs, {compute_s:.0f} s of computing (simulation and identification summed over the runs, each timed when it was computed; {report.config["executor"]}{cached}).
 
 ### The Table 3 riders: true against identified
 
@@ -394,6 +432,7 @@ true rider's gains, each within 10 % (`kdelta_d` 20 %), with VAF >= 90 %.
 Structure: {len(right)} of {len(t3)} reduced models keep exactly the true gains{f"; wrong in {structure_text}" if wrong else ""}.
 Gain errors, over the {len(right)} runs with the right structure (a removed gain counts as a structure
 error, not as a gain error of -100 %), largest relative error per gain: {worst_text}.{f" Runs that did not run: {[(e['case'], e['seed'], e['error']) for e in failed]}." if failed else ""}
+{_mend_text(recs)}
 
 {_failures_text(fail_rows, by_kind, fail_speeds)}
 
@@ -404,7 +443,8 @@ error, not as a gain error of -100 %), largest relative error per gain: {worst_t
 Which gain each step removed and the VAF after it, for the simulated Table 3 riders of runs 249,
 252 and 256 (whose true rider has the four gains of the reduced model) and, from Table 2, what
 the paper's reduction of the real data removed. Removing beyond the true structure collapses the
-VAF, as in the paper:
+VAF, as in the paper (a step whose first fit failed, fitting worse than the nested model after
+it, is refitted from that model's gains; its first VAF is given beside it):
 
 {(chr(10) * 2).join(path_text)}
 
@@ -472,7 +512,8 @@ framed).*
     ]
     for r in delay_recs:
         summary.append(
-            f"delay estimate {1e3 * r['delay']['estimate']:.0f} ms (true {1e3 * r['true_delay']:.0f} ms)"
+            f"{r['case']} (seed {r['seed']}): delay estimate {1e3 * r['delay']['estimate']:.0f} ms "
+            f"(true {1e3 * r['true_delay']:.0f} ms)"
         )
     return Section(
         title="The identification validated", body=body, figures=list(figs.values()), summary=summary

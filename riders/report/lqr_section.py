@@ -87,7 +87,8 @@ def lqr_section(ctx: Context) -> Section:
 
     fig14 = ctx.save_figure(
         lqr_weights_figure({rid: results[rid].log10_xhat_paper for rid in runs},
-                           {rid: TABLE4[rid].log10_xhat for rid in runs}),
+                           {rid: TABLE4[rid].log10_xhat for rid in runs},
+                           bounds=(float(results[runs[0]].bounds[0]), float(results[runs[0]].bounds[1]))),
         "fig14_lqr_weights",
     )  # fmt: skip
     fig13 = ctx.save_figure(
@@ -134,13 +135,14 @@ i.e. the weights to 12 %).
 
 ![Fig. 14: weights against speed]({fig14})
 
-*Fig. 14 equivalent: `log10` of the maximum allowable state values against speed; filled: ours,
-hollow squares: Table 4. The heading weight falls with speed: the faster the rider, the more he
-minimises heading error (the paper's conclusion); the others are mostly unconstrained.*
+*Fig. 14 equivalent: `log10` of the maximum allowable state values against speed; filled: ours
+(triangles: on the edge of the search box, where the weight is only a bound), hollow squares:
+Table 4. The heading weight falls with speed: the faster the rider, the more he minimises heading
+error (the paper's conclusion); the others are mostly unconstrained.*
 
 ![Fig. 13 with inverse-LQR gains]({fig13})
 
-*Fig. 13 with our inverse-LQR gains as stars.*
+*Fig. 13 with our inverse-LQR gains (green diamonds) beside Table 5's LQR gains (hollow stars).*
 """
     return Section(
         title="What the rider optimises",

@@ -96,7 +96,7 @@ COLUMNS = (
     ("rider", "rider", "", "s"),
     ("upright", "upright", "%", ".0f"),
     ("on_belt", "on belt", "%", ".0f"),
-    ("beyond_linear", "nonlin", "%", ".0f"),
+    ("beyond_linear", "beyond linear", "%", ".0f"),
     ("rms_phi", "RMS roll", "deg", ".3f"),
     ("rms_delta", "RMS steer", "deg", ".3f"),
     ("rms_y", "RMS y_P", "m", ".3f"),
@@ -558,6 +558,13 @@ def compare_figure(result: CompareResult):
             )
         if key == "on_belt":
             ax.set_ylim(-5, 105)
+        if key == "rms_y":  # the belt's edge: half its width from the centre line
+            from bikegym.envs import ENV_DEFAULTS
+
+            edge = float(ENV_DEFAULTS["belt_width"]) / 2
+            ax.axhline(edge, color="k", lw=0.9, ls="--")
+            ax.text(1.0, edge, f" belt edge ({edge:g} m)", transform=ax.get_yaxis_transform(),
+                    fontsize=8, va="bottom", ha="right")  # fmt: skip
         ax.grid(alpha=0.3, which="both")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=len(kinds), fontsize=9)
@@ -597,20 +604,41 @@ def gains_figure(result: CompareResult):
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_xlabel("speed [m/s]")
         ax.set_ylabel(f"{gain} [{GAIN_UNITS[gain]}]")
-        ax.set_yscale("symlog", linthresh=1.0)
+        _symlog_axis(ax)
         ax.set_xlim(1.8, 7.8)
-        ax.margins(y=0.25)
         ax.grid(alpha=0.3)
-        if notes:
-            ax.text(0.98, 0.97, "\n".join(notes), transform=ax.transAxes, fontsize=7, va="top", ha="right",
-                    color="0.25", bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})  # fmt: skip
+        if notes:  # above the panel, where it hides no point
+            ax.set_title("; ".join(notes), fontsize=8, color="0.25")
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=9)
     fig.suptitle(
         "which feedback does the learned rider use? (the paper's identification on its 200 Hz runs; "
-        "removed gains are not drawn; symmetric log axis, linear within +-1)"
+        "removed gains are not drawn; symmetric log axis: decades, linear within +-1)"
     )
     return fig
+
+
+def _symlog_axis(ax) -> None:
+    """A symmetric log axis (linear within +-1) that reads: decade ticks labelled as plain numbers
+    (``-100``, ``-10``, ``-1``, ``0``, ``1``, ``10``, ...), and limits that fit the data only."""
+    from matplotlib.ticker import FuncFormatter, NullLocator, SymmetricalLogLocator
+
+    def beyond(x: float, side: float) -> float:
+        """A limit a little beyond the extreme value ``x`` on ``side`` (+1 top, -1 bottom)."""
+        if side * x <= 0:
+            return 0.5 * side  # nothing on this side: just past 0
+        return side * max(3.0, 10 ** (math.log10(abs(x)) + 0.4))
+
+    values = np.concatenate(
+        [np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines()] or [np.zeros(1)]
+    )
+    values = values[np.isfinite(values)]
+    ax.set_yscale("symlog", linthresh=1.0)
+    if values.size:
+        ax.set_ylim(beyond(float(values.min()), -1.0), beyond(float(values.max()), 1.0))
+    ax.yaxis.set_major_locator(SymmetricalLogLocator(base=10, linthresh=1.0))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:.0e}" if abs(y) >= 1e4 else f"{y:g}"))
 
 
 def _figure(result: CompareResult, path: Path) -> Path | None:

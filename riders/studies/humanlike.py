@@ -297,9 +297,11 @@ def figure(
     """Fig. 13 of the paper, extended: identified gains against speed.
 
     The human riders (Table 3), the speed-scheduled fit, and the reduced model identified for
-    each rider of ``results`` (a gain the reduction removed is drawn at 0, hollow), one panel per
-    human gain (``kphi_p, kphi_d, kdelta_i, kdelta_d``). Speeds at which a rider falls (not
-    identified) are left out.
+    each rider of ``results``, one panel per human gain (``kphi_p, kphi_d, kdelta_i, kdelta_d``;
+    ``kdelta_i`` on a log axis, the others linear). The dashed line joins a rider's gains at the
+    speeds where its reduced model keeps the gain; a speed where the reduction removed it is marked
+    hollow on the panel's bottom edge (a removed gain is no measured zero). Speeds at which a rider
+    falls (not identified) are left out.
     """
     try:
         import matplotlib.pyplot as plt
@@ -332,23 +334,37 @@ def figure(
         )
         for i, (name, r) in enumerate(results.items()):
             ident = sorted((e for e in r["identified"] if e["reduced"]), key=lambda e: e["speed"])
-            sp = [e["speed"] for e in ident]
-            kept = [gain in e["reduced"] for e in ident]
-            val = [e["reduced"].get(gain, 0.0) for e in ident]
+            kept = [e for e in ident if gain in e["reduced"]]
+            removed = [e["speed"] for e in ident if gain not in e["reduced"]]
             m = markers[i % len(markers)]
             label = (labels or {}).get(name, name)
-            line = ax.plot(sp, val, m + "--", ms=7, lw=0.8, label=f"{label} (identified, reduced)")[0]
-            for x, y, k in zip(sp, val, kept, strict=True):
-                if not k:
-                    ax.plot([x], [y], m, ms=7, mfc="white", color=line.get_color())
+            line = ax.plot([e["speed"] for e in kept], [e["reduced"][gain] for e in kept], m + "--", ms=7,
+                           lw=0.8, label=f"{label} (identified, reduced)")[0]  # fmt: skip
+            if removed:  # on the bottom edge (axes coordinates), not at a value
+                ax.plot(removed, [0.03] * len(removed), m, ms=7, mfc="white", color=line.get_color(),
+                        transform=ax.get_xaxis_transform(), clip_on=False,
+                        label=f"{label}: removed by the reduction")  # fmt: skip
         ax.set_xlabel("speed [m/s]")
         ax.set_ylabel(f"{gain} [{units[gain]}]")
-        ax.set_yscale("symlog", linthresh=1.0 if gain == "kdelta_d" else 10.0)
-        ax.grid(alpha=0.3)
-    axes.flat[0].legend(fontsize=7)
+        if gain == "kdelta_i":  # two decades: label 2 and 5 of each as well
+            from matplotlib.ticker import FuncFormatter
+
+            ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+            ax.yaxis.set_minor_formatter(
+                FuncFormatter(
+                    lambda y, _: f"{y:g}" if round(y / 10 ** math.floor(math.log10(y))) in (2, 5) else ""
+                )
+            )
+        ax.grid(alpha=0.3, which="both")
+    handles: dict[str, Any] = {}
+    for ax in axes.flat:  # every entry once (a panel may lack the removed marker)
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    axes.flat[0].legend(list(handles.values()), list(handles), fontsize=7)
     fig.suptitle(
-        "identified rider gains against speed (hollow: removed by the reduction, drawn at 0; "
-        "speeds where a rider falls are left out)"
+        "identified gains against speed (hollow, on the bottom edge: removed by the reduction; "
+        "falls left out)"
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
