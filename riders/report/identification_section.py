@@ -32,7 +32,7 @@ from riders.studies.validation import (
     simulate_experiment,
 )
 
-__all__ = ["FIGURE_RUN", "identification_section", "diagnose_failure"]
+__all__ = ["FIGURE_RUN", "identification_section", "diagnose_failure", "runs_text"]
 
 #: The run of the paper's Figs. 7, 8, 10, 11, 12.
 FIGURE_RUN = 252
@@ -249,6 +249,24 @@ def _failures_text(rows, by_kind, speeds) -> str:
     )
 
 
+def runs_text(records: list[dict[str, Any]], where: str, batch: Any = None) -> str:
+    """``"44 runs, 1234 s of computing (...)"``: the runs' compute time, cached or not.
+
+    Each record keeps the seconds its simulation and identification took when it was computed
+    (``time_simulate``, ``time_identify``), so a run read from the result cache counts its own
+    compute time, not the moment it took to read it. ``where`` is the executor in words (no
+    machine paths, :func:`riders.report.core.where_text`); ``batch`` the
+    :class:`riders.experiments.Batch` of the runs, for how many came from the cache.
+    """
+    seconds = sum(float(r.get("time_simulate", 0.0)) + float(r.get("time_identify", 0.0)) for r in records)
+    cached = getattr(batch, "cached", 0)
+    from_cache = f"; {cached} of the {batch.n} cases read from the result cache" if cached else ""
+    return (
+        f"{len(records)} runs, {seconds:.0f} s of computing (simulation and identification summed over "
+        f"the runs, each timed when it was computed; {where}{from_cache})"
+    )
+
+
 def _path_vaf(step: dict[str, Any]) -> str:
     """A reduction step's VAF, marked where its first fit failed (restarted, or not mended)."""
     text = fmt(step["vaf"])
@@ -311,14 +329,7 @@ def identification_section(ctx: Context) -> Section:
               "settings": settings.to_json()}  # fmt: skip
     report = ValidationReport(out[:-1], config, time.perf_counter() - t0)
     figure_run = out[-1]
-    # the compute time of the runs as each was timed when computed (a cached record keeps its own)
-    compute_s = sum(r.get("time_simulate", 0.0) + r.get("time_identify", 0.0) for r in report.records)
     batch = next((b for b in reversed(ctx.runner.batches) if b.desc == "identification"), None)
-    cached = (
-        f"; {batch.cached} of the {batch.n} cases were read from the result cache"
-        if batch and batch.cached
-        else ""
-    )
     recs = [r for r in report.records if "error" not in r]
     failed = report.errors()
 
@@ -418,7 +429,7 @@ bicycle closed with the 8-gain rider with `G_nm`) fitted to the FIR steer output
 search over stable gain sets polished by `least_squares`, then backward reduction by the largest
 normalised covariance down to VAF < 90 %. Criterion: the FIR-consistent variant of eq. 19 (the
 model response passed through the same FIR fit and smoothing; see `docs/identification.md`).
-Seeds {list(seeds)}; {len(report.records)} runs, {compute_s:.0f} s of computing (simulation and identification summed over the runs, each timed when it was computed; {report.config["executor"]}{cached}).
+Seeds {list(seeds)}; {runs_text(report.records, report.config["executor"], batch)}.
 
 ### The Table 3 riders: true against identified
 

@@ -294,7 +294,17 @@ def summary_table(results: dict[str, dict[str, Any]]) -> str:
 def figure(
     results: dict[str, dict[str, Any]], path: Path, labels: dict[str, str] | None = None
 ) -> Path | None:
-    """Fig. 13 of the paper, extended: identified gains against speed.
+    """:func:`gains_figure` written to ``path`` (PNG); None without matplotlib."""
+    fig = gains_figure(results, labels)
+    if fig is None:
+        return None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def gains_figure(results: dict[str, dict[str, Any]], labels: dict[str, str] | None = None) -> Any:
+    """Fig. 13 of the paper, extended: identified gains against speed (a matplotlib Figure).
 
     The human riders (Table 3), the speed-scheduled fit, and the reduced model identified for
     each rider of ``results``, one panel per human gain (``kphi_p, kphi_d, kdelta_i, kdelta_d``;
@@ -304,7 +314,7 @@ def figure(
     falls (not identified) are left out.
     """
     try:
-        import matplotlib.pyplot as plt
+        from matplotlib.figure import Figure
     except ImportError:
         return None
     from riders import paper
@@ -312,7 +322,8 @@ def figure(
 
     fit = GainSchedule.fit()
     v = np.linspace(2.0, 7.5, 100)
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
+    fig = Figure(figsize=(11, 7.5), layout="constrained")  # no pyplot: the global backend left alone
+    axes = fig.subplots(2, 2)
     markers = ["^", "v", "D", "o", "P", "X", "*", "<", ">"]
     units = {"kphi_p": "N m/rad", "kphi_d": "N m s/rad", "kdelta_i": "N m/(rad s)", "kdelta_d": "N m s/rad"}
     for ax, gain in zip(axes.flat, HUMAN, strict=True):
@@ -366,7 +377,4 @@ def figure(
         "identified gains against speed (hollow, on the bottom edge: removed by the reduction; "
         "falls left out)"
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return fig
