@@ -18,6 +18,12 @@ caller holding the state itself both work).
 control step ``k`` it reads its inputs ``y_k`` from chosen observation components, outputs
 ``T_k = Cd z_k + Dd y_k``, updates ``z_{k+1} = Ad z_k + Bd y_k`` and applies ``T_{k - n_d}``
 through a delay line of ``n_d`` control periods (see :mod:`riders.controller`).
+
+Control period: a rider whose output depends on its control period (a lag, a delay line, an
+integrator, a held command) is built for one ``dt`` [s]; every rider's default is
+:data:`DEFAULT_DT`, the env's default control period, so a rider built without ``dt`` rides an
+env built without ``dt``. For an env of another period, build the rider with
+``dt=env.unwrapped.dt`` (the PPO rider also re-times itself with ``with_dt``).
 """
 
 from __future__ import annotations
@@ -31,10 +37,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from bikegym.checks import integer, positive_number
 from bikegym.conventions import OBS_DIM, OBS_INDEX, OBS_NAMES, retimed
+from bikegym.envs import ENV_DEFAULTS
 
 # OBS_DIM and OBS_INDEX (the observation's length and the index of each component by name) are
 # bikegym.conventions', re-exported here
-__all__ = ["OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
+__all__ = ["DEFAULT_DT", "OBS_DIM", "OBS_INDEX", "Rider", "LinearRider", "rollout"]
+
+#: The default control period [s] of every rider: the env's default ``dt``
+#: (``bikegym.envs.ENV_DEFAULTS["dt"]``, the paper's 200 Hz).
+DEFAULT_DT: float = float(ENV_DEFAULTS["dt"])
 
 
 def _as_batch(observation: ArrayLike) -> tuple[NDArray[np.float64], bool]:

@@ -37,7 +37,7 @@ from bikegym.bicycle import Bicycle, as_bicycle
 from bikegym.checks import check_speed
 from bikegym.conventions import GAIN_NAMES, SCHEDULE_SPEED_RANGE, SPEED_INDEX, delay_steps
 from riders import paper
-from riders.base import LinearRider
+from riders.base import DEFAULT_DT, LinearRider
 from riders.controller import (
     WC_DEFAULT,
     ZETA_DEFAULT,
@@ -196,7 +196,8 @@ class ScheduledRider(LinearRider):
     speed : float, optional
         fixed speed [m/s]; ``None``: read from the observation per episode
     dt : float
-        control period [s]
+        control period [s]: the env's ``dt`` (default :data:`riders.base.DEFAULT_DT`, the env's
+        default)
     wc, zeta, delay :
         as :class:`~riders.IdentifiedRider`
     outer_loop : bool
@@ -222,7 +223,7 @@ class ScheduledRider(LinearRider):
         self,
         schedule: GainSchedule | None = None,
         speed: float | None = None,
-        dt: float = 0.005,
+        dt: float = DEFAULT_DT,
         wc: float = WC_DEFAULT,
         zeta: float = ZETA_DEFAULT,
         delay: float = 0.0,

@@ -17,7 +17,9 @@ from riders.studies.heldout import evaluate_ppo, load_ppo_rider
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m riders.cli.evaluate_ppo``: the held-out survival evaluation of a PPO rider."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="bikegym-evaluate-ppo", description="The held-out survival evaluation of a PPO rider."
+    )
     parser.add_argument(
         "--rider",
         default="pretrained",
@@ -39,7 +41,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"first episode seed (default: {HELDOUT_SEED}, held out)",
     )
     parser.add_argument(
-        "--dt", type=float, default=None, help="env control period [s] (default: the rider's)"
+        "--dt",
+        type=float,
+        default=None,
+        help="env control period [s] (default: the period the rider was trained at)",
     )
     parser.add_argument(
         "--json", default=None, help="also write the per-speed summary to this JSON file (default: none)"

@@ -5,12 +5,12 @@ Uses only built-in defaults (no data, no training).
 
 examples:
 
-    python eval/reproduce.py --out report/          # the full report
-    python eval/reproduce.py --out /tmp/r --quick   # a half-minute smoke version
-    python eval/reproduce.py --executor dask://scheduler:8786   # the cases on a Dask cluster
+    bikegym-reproduce --out report/          # the full report
+    bikegym-reproduce --out /tmp/r --quick   # a half-minute smoke version
+    bikegym-reproduce --executor dask://scheduler:8786   # the cases on a Dask cluster
 
 Every simulated case (identification runs, rider comparisons) is stored in a result cache
-(--cache, default ``$BIKEGYM_CACHE`` or ``~/.cache/bikegym``) under a hash of its inputs and of
+(--cache, default $BIKEGYM_CACHE or ~/.cache/bikegym) under a hash of its inputs and of
 the code it ran: a second report with nothing changed reads them back; a changed setting or
 source file recomputes only the cases it touches.
 
@@ -36,7 +36,7 @@ from riders.experiments.eta import TIMINGS_NAME, format_seconds, load_timings
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="bikegym-reproduce", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
         "--out", default="report", help="output folder (replaced atomically; default: report)"
