@@ -59,10 +59,19 @@ def _finite(value: object, name: str, unit: str | None, expected: str) -> float:
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
         kind = "a bool" if isinstance(value, bool | np.bool_) else type(value).__name__
         raise NotANumberError(f"{name} must be {expected}{_units(unit)}, got {value!r} ({kind})")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an int beyond the floats, 10**400
+        x = math.inf
     if not math.isfinite(x):
-        raise ValueError(f"{name} must be {expected}{_units(unit)}, got {value!r}")
+        raise ValueError(f"{name} must be {expected}{_units(unit)}, got {_short(value)}")
     return x
+
+
+def _short(value: object) -> str:
+    """``repr(value)``, with an int of more than 30 digits shortened (10**400 has 401)."""
+    text = repr(value)
+    return text if len(text) <= 40 or not isinstance(value, int) else f"an integer of {len(text)} digits"
 
 
 def real_number(value: object, name: str, unit: str | None = None) -> float:

@@ -19,8 +19,16 @@ periods; finite numbers):
 * ``dt`` [s]: a multiple of the physics step, at most :data:`MAX_DT` (1 s: one step of 200
   physics steps).
 * ``belt_width`` [m] at least :data:`MIN_BELT_WIDTH`, ``max_torque`` [N m] at least
-  :data:`MIN_MAX_TORQUE` (the rewards divide by their squares).
-* ``initial_noise`` [rad, rad/s] at most :data:`MAX_INITIAL_NOISE`.
+  :data:`MIN_MAX_TORQUE` (the rewards divide by their squares) and at most
+  :data:`MAX_MAX_TORQUE` (100 kN m).
+* ``initial_noise`` [rad, rad/s] at most :data:`MAX_INITIAL_NOISE`; ``obs_noise`` at most
+  :data:`MAX_OBS_NOISE`; reward weights of magnitude at most :data:`MAX_REWARD_WEIGHT`.
+* the ``pulse_*`` arguments are checked whatever ``pulses`` is (each on its own; together only
+  for ``pulses="random"``), and pulses peak at most at
+  :data:`~bikegym.envs.perturbations.MAX_PULSE_PEAK` (100 kN).
+
+Far above anything physical, these bounds keep the observation, the reward and the float32
+spaces finite.
 """
 
 from __future__ import annotations
@@ -41,10 +49,14 @@ from bikegym.checks import (
     non_negative_number,
     number_in_range,
     positive_number,
-    real_number,
 )
 from bikegym.envs.dynamics import PHYSICS_DT
-from bikegym.envs.perturbations import PulseDistribution, PulseTrack, validate_pulses
+from bikegym.envs.perturbations import (
+    PulseDistribution,
+    PulseTrack,
+    check_pulse_arguments,
+    validate_pulses,
+)
 from bikegym.envs.physics import resolve_model
 from bikegym.envs.rewards import DEFAULT_WEIGHTS, REWARD_TERMS
 
@@ -57,7 +69,10 @@ __all__ = [
     "MAX_DT",
     "MIN_BELT_WIDTH",
     "MIN_MAX_TORQUE",
+    "MAX_MAX_TORQUE",
     "MAX_INITIAL_NOISE",
+    "MAX_OBS_NOISE",
+    "MAX_REWARD_WEIGHT",
     "SpeedRangeWarning",
     "TreadmillConfig",
     "EpisodeStart",
@@ -124,6 +139,14 @@ MIN_BELT_WIDTH = 0.01
 MIN_MAX_TORQUE = 0.01
 #: Largest initial-state spread [rad, rad/s].
 MAX_INITIAL_NOISE = math.pi / 2
+#: Largest action bound [N m] (a human steers with a few N m; beyond, the float32 action space
+#: and the effort reward lose their meaning).
+MAX_MAX_TORQUE = 1e5
+#: Largest standard deviation of the sensor noise, in the units of :data:`OBS_UNITS` (the
+#: float32 observation stays finite).
+MAX_OBS_NOISE = 1e6
+#: Largest magnitude of a reward weight (the reward stays finite).
+MAX_REWARD_WEIGHT = 1e6
 
 
 class SpeedRangeWarning(UserWarning):
@@ -197,12 +220,22 @@ def _obs_noise(obs_noise: object) -> NDArray:
         noise = np.full(n, float(noise))
     if noise.shape != (n,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
         raise ValueError(f"obs_noise must be {expected}, got {obs_noise!r}")
+    if np.any(noise > MAX_OBS_NOISE):
+        raise ValueError(f"obs_noise must be at most {MAX_OBS_NOISE:g} (in OBS_UNITS), got {obs_noise!r}")
     noise = np.array(noise)
     noise.setflags(write=False)
     return noise
 
 
 def _pulse_setting(kw: Mapping[str, Any]) -> PulseDistribution | NDArray | None:
+    # Every pulse_* argument is checked on its own whatever ``pulses`` is (one that is not used
+    # is still wrong); the checks of them together only matter for random pulses.
+    args = {name: kw[f"pulse_{name}"] for name in ("impulse", "width", "peak", "interval", "shape")}
+    checked = check_pulse_arguments(**args)
+    if checked["width"][0] < PHYSICS_DT:
+        raise ValueError(
+            f"pulse width low must be at least the physics step {PHYSICS_DT} s, got {kw['pulse_width']!r}"
+        )
     pulses = kw["pulses"]
     if pulses is None:
         return None
@@ -211,18 +244,7 @@ def _pulse_setting(kw: Mapping[str, Any]) -> PulseDistribution | NDArray | None:
             raise ValueError(
                 f"pulses must be 'random', None or a list of pulses (start_s, duration_s, peak_N), got {pulses!r}"
             )
-        dist = PulseDistribution(
-            impulse=kw["pulse_impulse"],
-            width=kw["pulse_width"],
-            peak=kw["pulse_peak"],
-            interval=kw["pulse_interval"],
-            shape=kw["pulse_shape"],
-        )
-        if dist.width[0] < PHYSICS_DT:
-            raise ValueError(
-                f"pulse width low must be at least the physics step {PHYSICS_DT} s, got {kw['pulse_width']!r}"
-            )
-        return dist
+        return PulseDistribution(**args)
     return validate_pulses(pulses)
 
 
@@ -290,9 +312,16 @@ class TreadmillConfig:
         max_torque = positive_number(kw["max_torque"], "max_torque", "N m")
         if max_torque < MIN_MAX_TORQUE:
             raise ValueError(f"max_torque must be at least {MIN_MAX_TORQUE:g} N m, got {kw['max_torque']!r}")
+        if max_torque > MAX_MAX_TORQUE:
+            raise ValueError(
+                f"max_torque must be at most {MAX_MAX_TORQUE:g} N m (a steer torque), got {kw['max_torque']!r}"
+            )
         initial_noise = non_negative_number(kw["initial_noise"], "initial_noise", "rad, rad/s")
         number_in_range(initial_noise, "initial_noise", "rad, rad/s", 0.0, MAX_INITIAL_NOISE)
-        weights = {name: real_number(kw[name], name) for name in REWARD_TERMS}
+        weights = {
+            name: number_in_range(kw[name], name, None, -MAX_REWARD_WEIGHT, MAX_REWARD_WEIGHT)
+            for name in REWARD_TERMS
+        }
         return cls(
             bicycle=bicycle,
             speed_range=_speed_range(kw["speed"]),

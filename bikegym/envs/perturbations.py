@@ -37,8 +37,11 @@ start[i] + duration[i]``), each given as
 
 It is held as an array of rows ``(start, duration, peak, shape code)``. A pulse lasts at most
 :data:`MAX_PULSE_DURATION` (10 s: a longer push is not a pulse, and its samples would be held
-in memory); a pulse starting later than :data:`MAX_START` [s] (2**52 physics steps, 713,000
-years) never begins.
+in memory) and peaks at most at :data:`MAX_PULSE_PEAK` (100 kN, hundreds of times the
+measured pushes, so that the state and the reward stay finite); a pulse starting later than
+:data:`MAX_START` [s] (2**52 physics steps, 713,000 years) never begins. Every number of a
+pulse or a distribution is a real number: a bool or a string (``"100"``) is refused
+(:mod:`bikegym.checks`).
 
 Default random schedule (:class:`PulseDistribution`), calibrated to run 105's 8 pulses
 (impulse 16.1-24.4 N s, mean 19.5 N s; width 0.21-0.285 s; peak 162-273 N; starts 5.7-10.3 s
@@ -81,6 +84,8 @@ from typing import Any, NamedTuple, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bikegym.checks import NotANumberError, real_number
+
 __all__ = [
     "Pulse",
     "PulseDistribution",
@@ -90,9 +95,12 @@ __all__ = [
     "SHAPE_WIDTH",
     "MEASURED_SHAPE",
     "MAX_PULSE_DURATION",
+    "MAX_PULSE_PEAK",
+    "MAX_PULSE_IMPULSE",
     "MAX_START",
     "shape_values",
     "shape_code",
+    "check_pulse_arguments",
     "draw_pulse",
     "draw_schedule",
     "validate_pulses",
@@ -113,6 +121,10 @@ SHAPES = ("half_sine", "measured")
 MEASURED_SHAPE = {"a": 0.7915, "b": 2.0, "c": 0.1694, "m": 0.1501, "sigma": 0.02974}
 #: Longest pulse [s].
 MAX_PULSE_DURATION = 10.0
+#: Largest ``|peak|`` of a pulse [N] (100 kN: the measured pushes peak at 160-275 N).
+MAX_PULSE_PEAK = 1e5
+#: Largest ``|impulse|`` of a pulse [N s] (the largest peak over the longest pulse).
+MAX_PULSE_IMPULSE = MAX_PULSE_PEAK * MAX_PULSE_DURATION
 #: Latest start of a pulse that begins [s] (2**52 physics steps of 5 ms); later ones never do.
 MAX_START = 2.0**52 * 0.005
 
@@ -196,20 +208,71 @@ class Pulse(NamedTuple):
         return cls(float(row[0, 0]), float(row[0, 1]), float(row[0, 2]), code)
 
 
-def _range(name: str, value: object, minimum: float, strict: bool, size: int = 2) -> tuple[float, ...]:
+def _range(
+    name: str,
+    value: object,
+    minimum: float,
+    strict: bool,
+    size: int = 2,
+    maximum: float | None = None,
+    unit: str = "",
+) -> tuple[float, ...]:
     what = "(low, high)" if size == 2 else "(low, mode, high)"
+    if isinstance(value, str | bytes | Mapping):
+        raise ValueError(f"{name} must be {what}, {size} numbers, got {value!r}")
     try:
-        values = tuple(float(v) for v in cast(Iterable[Any], value))
-        if len(values) != size:
-            raise ValueError
-    except (TypeError, ValueError):
+        items = list(cast(Iterable[Any], value))
+    except TypeError:
         raise ValueError(f"{name} must be {what}, {size} numbers, got {value!r}") from None
+    if len(items) != size:
+        raise ValueError(f"{name} must be {what}, {size} numbers, got {value!r}")
+    try:
+        values = tuple(real_number(v, f"{name} {what}", unit) for v in items)
+    except NotANumberError as exc:
+        raise NotANumberError(f"{exc} in {value!r}") from None
+    except ValueError:
+        values = (math.nan,)  # not finite: the message below
     lo = values[0]
     bad_lo = lo <= minimum if strict else lo < minimum
     if not all(math.isfinite(v) for v in values) or bad_lo or list(values) != sorted(values):
         bound = f"> {minimum}" if strict else f">= {minimum}"
         raise ValueError(f"{name} must be finite {what} with {bound} low <= ... <= high, got {value!r}")
+    if maximum is not None and values[-1] > maximum:
+        raise ValueError(f"{name} high must be at most {maximum:g}{' ' + unit if unit else ''}, got {value!r}")
     return values
+
+
+def check_pulse_arguments(
+    impulse: object, width: object, peak: object, interval: object, shape: object
+) -> dict[str, Any]:
+    """Each argument of :class:`PulseDistribution` checked on its own, normalised (floats, a shape name).
+
+    The checks that need several of them together (a peak range that leaves a width for every
+    impulse, an interval longer than the pulses) are :class:`PulseDistribution`'s. The envs
+    call this for their ``pulse_*`` arguments whatever ``pulses`` is, so that a wrong argument
+    is an error even where it is not used.
+
+    Raises
+    ------
+    ValueError
+        (:class:`~bikegym.checks.NotANumberError` for a bool or a string) naming the argument.
+    """
+    name = SHAPES[shape_code(shape)]
+    code = SHAPES.index(name)
+    out: dict[str, Any] = {
+        "shape": name,
+        "impulse": _range("pulse impulse", impulse, 0.0, True, 3, MAX_PULSE_IMPULSE, "N s"),
+        "width": _range("pulse width", width, 0.0, True, 2, None, "s"),
+        "peak": None if peak is None else _range("pulse peak", peak, 0.0, True, 2, MAX_PULSE_PEAK, "N"),
+        "interval": _range("pulse interval", interval, 0.0, True, 2, None, "s"),
+    }
+    longest = out["width"][1] / SHAPE_WIDTH[code]
+    if longest > MAX_PULSE_DURATION:
+        raise ValueError(
+            f"pulse width high {out['width'][1]!r} s gives {longest:.6g} s pulses of shape "
+            f"{name!r}, longer than the longest pulse {MAX_PULSE_DURATION} s"
+        )
+    return out
 
 
 @dataclass(frozen=True)
@@ -240,21 +303,19 @@ class PulseDistribution:
     shape: str = "measured"
 
     def __post_init__(self) -> None:
-        code = shape_code(self.shape)
-        object.__setattr__(self, "shape", SHAPES[code])
-        impulse = _range("pulse impulse", self.impulse, 0.0, strict=True, size=3)
-        width = _range("pulse width", self.width, 0.0, strict=True)
-        object.__setattr__(self, "impulse", impulse)
-        object.__setattr__(self, "width", width)
-        object.__setattr__(self, "interval", _range("pulse interval", self.interval, 0.0, strict=True))
-        if self.duration[1] > MAX_PULSE_DURATION:
-            raise ValueError(
-                f"pulse width high {width[1]!r} s gives {self.duration[1]:.6g} s pulses of shape "
-                f"{self.shape!r}, longer than the longest pulse {MAX_PULSE_DURATION} s"
-            )
-        if self.peak is not None:
-            peak = _range("pulse peak", self.peak, 0.0, strict=True)
-            object.__setattr__(self, "peak", peak)
+        checked = check_pulse_arguments(self.impulse, self.width, self.peak, self.interval, self.shape)
+        for key, value in checked.items():
+            object.__setattr__(self, key, value)
+        impulse, width = self.impulse, self.width
+        if self.peak is None:
+            highest = self.peak_factor * impulse[2] / width[0]
+            if highest > MAX_PULSE_PEAK:
+                raise ValueError(
+                    f"pulse impulse {impulse!r} N s and width {width!r} s give {self.shape} pulses peaking at "
+                    f"up to {highest:.4g} N, above the largest peak {MAX_PULSE_PEAK:g} N"
+                )
+        else:
+            peak = self.peak
             k = self.peak_factor
             # the window [max(w_lo, k J / p_hi), min(w_hi, k J / p_lo)] is empty for no J
             lo_ok = k * impulse[0] / peak[0] >= width[0]
@@ -370,9 +431,14 @@ def _pulse_row(i: int, p: object) -> NDArray:
             )
         code = shape_code(fields[3]) if len(fields) == 4 else 0
         fields = fields[:3]
+    for label, x in zip(("start_s", "duration_s", "peak_N or impulse"), fields, strict=True):
+        if isinstance(x, bool | np.bool_ | str | bytes):  # not numbers (True is not 1, "100" not 100)
+            raise NotANumberError(
+                f"pulse {i} must be {_FORMS} numbers: its {label} {x!r} is not a real number, in {p!r}"
+            )
     try:
         row = np.array([*fields, code], dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"pulse {i} must be {_FORMS} numbers, got {p!r}") from None
     if row.shape != (4,) or not np.all(np.isfinite(row)):
         raise ValueError(f"pulse {i} must be finite numbers, got {p!r}")
@@ -392,6 +458,12 @@ def _pulse_row(i: int, p: object) -> NDArray:
                 f"pulse {i} needs a non-zero impulse [N s] (its sign is the direction), got {value!r}"
             )
         row[2] = value / (duration * SHAPE_AREA[code])
+    if abs(row[2]) > MAX_PULSE_PEAK:
+        given = f"impulse {value!r} N s over {duration!r} s" if isinstance(p, Mapping) and "impulse" in p else ""
+        raise ValueError(
+            f"pulse {i} peaks at {float(row[2])!r} N{' (' + given + ')' if given else ''}, above the largest "
+            f"peak {MAX_PULSE_PEAK:g} N"
+        )
     return row
 
 
@@ -406,8 +478,10 @@ def validate_pulses(pulses: object) -> NDArray:
     ------
     ValueError
         naming the pulse, if it is not one of the forms of the module docstring, not finite,
-        ``start < 0``, ``duration <= 0`` or above :data:`MAX_PULSE_DURATION`, a zero impulse, an
-        unknown shape, or the schedule is not sorted by start without overlaps.
+        ``start < 0``, ``duration <= 0`` or above :data:`MAX_PULSE_DURATION`, a zero impulse, a
+        peak above :data:`MAX_PULSE_PEAK`, an unknown shape, or the schedule is not sorted by
+        start without overlaps (:class:`~bikegym.checks.NotANumberError`, a ``ValueError``, for
+        a bool or a string where a number belongs).
     """
     if isinstance(pulses, str | bytes | Mapping) or not isinstance(pulses, Sequence | np.ndarray):
         raise ValueError(f"pulses must be a sequence of pulses {_FORMS}, got {pulses!r}")

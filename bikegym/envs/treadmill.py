@@ -209,9 +209,15 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     and at most 1000 m/s, with a :class:`~bikegym.envs.config.SpeedRangeWarning` outside
     0.5-10 m/s, the range the model and the riders are meant for (the paper's runs are
     2-7.5 m/s); ``dt`` at most 1 s; ``belt_width`` at least 0.01 m and ``max_torque`` at least
-    0.01 N m (the rewards divide by their squares); ``initial_noise`` at most pi/2. A bool or a
-    string is not a number, and ``terminate_off_belt`` and ``record`` must be bools
-    (:mod:`bikegym.checks`).
+    0.01 N m (the rewards divide by their squares); ``max_torque`` at most 100 kN m,
+    ``initial_noise`` at most pi/2, pulses peaking at most at 100 kN (the state and reward stay
+    finite); every ``pulse_*`` argument is checked whatever ``pulses`` is. A bool or a string is
+    not a number, and ``terminate_off_belt`` and ``record`` must be bools (:mod:`bikegym.checks`).
+
+    A reset that fails (e.g. the nonlinear model's ``ConstraintError`` for a drawn initial
+    state) leaves the env as it was. A step that fails half-way ends the episode at the last
+    physics step that completed: the log keeps its rows up to there (metadata ``error``) and
+    ``step`` asks for a reset.
 
     ## Attributes (of ``env.unwrapped``)
 
@@ -268,6 +274,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._noise_std = cfg.obs_noise if cfg.noisy else None
         self._weights = cfg.weights
         self._x: list[float] | None = None
+        self._failed: str | None = None  # why the episode ended with an error (see _fail_step)
         self._seed: int | None = None
         self._episode = 0
         self._viewer: HumanViewer | None = None
@@ -298,27 +305,43 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         seed = check_seed(seed)
         if speed is not None:
             self._models.get([speed])  # discretised (and cached) before anything changes
-        super().reset(seed=seed)
+        # The new episode is built in locals and committed only once it is complete: a reset
+        # that fails (the nonlinear model refusing the drawn initial state, say) leaves the
+        # env as it was, its generator included.
+        rng_before, seed_before = self._np_random, self._np_random_seed
+        rng_state = None if rng_before is None else rng_before.bit_generator.state
+        nl_before = None if self._nl is None else dict(vars(self._nl))
+        try:
+            super().reset(seed=seed)
+            start = draw_episode(self.np_random, self.config, speed, pulses)
+            Ad, BT, Bw = self._models.get([start.speed])
+            x0 = list(start.x0)
+            if self._nl is not None:
+                self._nl.reset(start.speed, x0)
+            noise_rng = None if self._noise_std is None else np.random.default_rng(start.noise_seed)
+            noise = None if noise_rng is None else noise_chunk(noise_rng)
+        except BaseException:
+            self._np_random, self._np_random_seed = rng_before, seed_before
+            if rng_before is not None:
+                rng_before.bit_generator.state = rng_state
+            if nl_before is not None:
+                vars(self._nl).update(nl_before)
+            raise
         if seed is not None:
             self._seed, self._episode = int(seed), 0
         else:
             self._episode += 1
-        start = draw_episode(self.np_random, self.config, speed, pulses)
-        Ad, BT, Bw = self._models.get([start.speed])
         self.v = start.speed
         self._A, self._bT, self._bw = Ad[0].tolist(), BT[0].tolist(), Bw[0].tolist()
-        self._x = list(start.x0)
-        if self._nl is not None:
-            self._nl.reset(self.v, self._x)
+        self._x = x0
+        self._failed = None
         self._yq_rows: list[float] = []
         self._k = 0
         assert start.track is not None  # draw_episode makes the track by default
         self._track: PulseTrack = start.track
         self._load_pulse()
-        if self._noise_std is not None:
-            self._noise_rng = np.random.default_rng(start.noise_seed)
-            self._noise = noise_chunk(self._noise_rng)
-            self._noise_i = 0
+        if noise_rng is not None:
+            self._noise_rng, self._noise, self._noise_i = noise_rng, noise, 0
         self._rows: list[tuple] = []
         self._w_last, self._T_last = 0.0, 0.0
         self._left_linear = False
@@ -339,6 +362,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Apply the steer torque for ``dt`` seconds; see the class docstring for the returns."""
         if self._x is None:
             raise RuntimeError("TreadmillEnv: call reset() before step()")
+        if self._failed is not None:
+            raise RuntimeError(f"TreadmillEnv: the episode ended with an error ({self._failed}); call reset()")
         requested = check_action(action)
         cfg = self.config
         bound = cfg.max_torque
@@ -348,25 +373,30 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         rows = self._rows if self.record else None
         nl = self._nl
         w_sum = 0.0
-        for _ in range(cfg.n_sub):
-            if k >= self._pend:
-                self._track.advance(self.np_random)
-                self._load_pulse()
-            i = k - self._pk0
-            if i >= 0:
-                values = self._pvals
-                if values is None:
-                    values = self._pvals = self._track.values.tolist()
-                w = values[i]
-            else:
-                w = 0.0
-            if rows is not None:
-                rows.append((k, *x, w, T))
-                if nl is not None:
-                    self._yq_rows.append(nl.front(x))
-            x = transition(A, bT, bw, x, T, w) if nl is None else nl.step(x, T, w)
-            w_sum = w_sum + w
-            k += 1
+        k_start, n_rows = k, (0 if rows is None else len(rows))
+        try:
+            for _ in range(cfg.n_sub):
+                if k >= self._pend:
+                    self._track.advance(self.np_random)
+                    self._load_pulse()
+                i = k - self._pk0
+                if i >= 0:
+                    values = self._pvals
+                    if values is None:
+                        values = self._pvals = self._track.values.tolist()
+                    w = values[i]
+                else:
+                    w = 0.0
+                if rows is not None:
+                    rows.append((k, *x, w, T))
+                    if nl is not None:
+                        self._yq_rows.append(nl.front(x))
+                x = transition(A, bT, bw, x, T, w) if nl is None else nl.step(x, T, w)
+                w_sum = w_sum + w
+                k += 1
+        except Exception as exc:
+            self._fail_step(exc, x, k, n_rows + (k - k_start))
+            raise
         self._x, self._k = x, k
         self._w_last, self._T_last = w_sum / cfg.n_sub, T
         phi, _, _, _, psi, y_P = x
@@ -393,6 +423,19 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.render_mode == "human" and k * self.physics_dt - self._last_frame_t >= 1.0 / HUMAN_FPS:
             self.render()
         return obs, reward, terminated, False, info
+
+    def _fail_step(self, exc: Exception, x: list[float], k: int, keep: int) -> None:
+        """A physics step failed (the nonlinear model left its valid range): end the episode there.
+
+        The state and the clock stay at the last physics step that completed, the log keeps its
+        rows up to it (and stays valid), and ``step`` refuses to go on until a reset.
+        """
+        if self.record:  # keep one row per completed physics step
+            del self._rows[keep:]
+            if self._nl is not None:
+                del self._yq_rows[keep:]
+        self._x, self._k = x, k
+        self._failed = f"{type(exc).__name__} at t = {k * self.physics_dt:.6g} s"
 
     # -- observation and info ---------------------------------------------------------------------
     def _front(self) -> float:
@@ -475,6 +518,8 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "pulses": [list(p) for p in self._track.pulses if p.start < end],
             "left_linear_range": bool(self._left_linear),
         }
+        if self._failed is not None:  # the episode ended with an error at the log's end
+            meta["error"] = self._failed
         meta.update(metadata)
         columns = {
             "t": k * cfg.physics_dt,

@@ -196,6 +196,7 @@ class TreadmillVectorEnv(VectorEnv):
         self._first_step = None if dist is None else PulseTrack.first_step(dist, cfg.physics_dt)
         self._noise_rngs: list[np.random.Generator | None] = [None] * n
         self._seeded = False
+        self._broken: str | None = None  # a reset or step that failed half-way: reset every sub-env
         self._model = BatchModel(n)
         # The state, one column per sub-env. A step makes a new array and nothing writes into
         # one that was handed out (info entries are its rows, not copies).
@@ -264,6 +265,8 @@ class TreadmillVectorEnv(VectorEnv):
                 raise ValueError("options['reset_mask'] must select at least one sub-env")
             if not self._seeded and not mask.all():
                 raise ValueError("the first reset must reset every sub-env (no reset_mask)")
+            if self._broken is not None and not mask.all():
+                raise ValueError(f"{self._broken}: reset every sub-env (no reset_mask)")
         else:
             mask = np.ones(n, dtype=bool)
         idx = np.flatnonzero(mask)
@@ -271,19 +274,24 @@ class TreadmillVectorEnv(VectorEnv):
         pulses = self._option_pulses(opts)
         if speeds is not None:
             self._models.get(np.unique(speeds[idx]))  # discretised (and cached) before anything changes
-        super().reset(
-            seed=seed if isinstance(seed, int | np.integer) and not isinstance(seed, bool) else None
-        )
-        for i in idx:
-            if seeds[i] is not None:
-                self._rngs[i] = seeding.np_random(seeds[i])[0]
-            elif self._rngs[i] is None:
-                self._rngs[i] = seeding.np_random(None)[0]
-        self._seeded = True
-        self._reset_envs(idx, speeds, pulses)
-        self._done[idx] = False
-        self._obs = self._obs.copy()
-        self._obs[idx] = self._observe(idx)
+        try:
+            super().reset(
+                seed=seed if isinstance(seed, int | np.integer) and not isinstance(seed, bool) else None
+            )
+            for i in idx:
+                if seeds[i] is not None:
+                    self._rngs[i] = seeding.np_random(seeds[i])[0]
+                elif self._rngs[i] is None:
+                    self._rngs[i] = seeding.np_random(None)[0]
+            self._seeded = True
+            self._reset_envs(idx, speeds, pulses)
+            self._done[idx] = False
+            self._obs = self._obs.copy()
+            self._obs[idx] = self._observe(idx)
+        except Exception as exc:  # half-reset (the nonlinear model refused a drawn start, say)
+            self._broken = f"TreadmillVectorEnv: a reset failed half-way ({type(exc).__name__})"
+            raise
+        self._broken = None
         info = self._batch({}, self._state_info(), None if mask.all() else np.flatnonzero(~mask))
         return self._obs.copy(), info
 
@@ -442,17 +450,34 @@ class TreadmillVectorEnv(VectorEnv):
     ) -> tuple[
         NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
-        """Step every sub-env by ``dt`` with torques ``actions``, shape (N, 1) [N m]."""
+        """Step every sub-env by ``dt`` with torques ``actions``, shape (N, 1) [N m].
+
+        A step that fails half-way (the nonlinear model leaving its valid range) leaves the env
+        unusable until every sub-env is reset (``step`` then says so).
+        """
         if not self._seeded:
             raise RuntimeError("TreadmillVectorEnv: call reset() before step()")
+        if self._broken is not None:
+            raise RuntimeError(f"{self._broken}; call reset() (of every sub-env) before step()")
         requested = self._check_actions(actions)
-        cfg = self.config
-        mode = self.autoreset_mode
-        if mode == AutoresetMode.DISABLED and self._done.any():
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._done.any():
             raise RuntimeError(
                 f"sub-envs {np.flatnonzero(self._done).tolist()} have ended; with autoreset_mode DISABLED "
                 "reset them with reset(options={'reset_mask': ...}) before stepping"
             )
+        try:
+            return self._step(requested)
+        except Exception as exc:  # the nonlinear model left its valid range, say: the clock moved on
+            self._broken = f"TreadmillVectorEnv: a step failed half-way ({type(exc).__name__})"
+            raise
+
+    def _step(
+        self, requested: NDArray[np.float64]
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        cfg = self.config
+        mode = self.autoreset_mode
         # NEXT_STEP: the sub-envs that ended last step start again instead of stepping
         resetting = np.flatnonzero(self._done) if mode == AutoresetMode.NEXT_STEP else self._all[:0]
         any_waiting = len(resetting) > 0
