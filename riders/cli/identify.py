@@ -2,9 +2,14 @@
 """Identify the rider of one perturbation run (Schwab et al. 2013): FIR, gray box, reduction.
 
 LOG is a bikegym RunLog (CSV or .npz) or any CSV/.npz with the columns t, phi, delta, w
-(s, rad, rad, N) and optionally v (m/s, used as the speed unless --speed is given). Prints the
-FIR VAFs, the reduction path and the reduced model; --json writes all of it (see
-docs/identification.md).
+(s, rad, rad, N) and optionally v (m/s, used as the speed unless --speed is given; it must be
+nearly constant). Prints the FIR VAFs, the reduction path and the reduced model; --json writes
+all of it (see docs/identification.md).
+
+The gains are fitted to the steer response alone (the force-to-steer FIR output); the roll phi
+only gets its own FIR model and VAF, so it does not change them. It is checked all the same: a
+roll beyond +-pi/2 rad, a copy of delta, or a spread a factor 100-1000 from delta's is refused,
+and a roll that hardly responds to the force gives a warning on stderr.
 
 Exit status: 0 on success; 1 if the full model's VAF is below the --threshold (the gains are
 then printed but are no identification); 2 on bad input (one line on stderr).
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         "--taps",
         type=int,
         default=768,
-        help="FIR length in samples, at most half the run's samples less |--first-lag| (default: 768)",
+        help="FIR length in samples, at most 8192 and half the run's samples less |--first-lag| "
+        "(default: 768)",
     )
     parser.add_argument(
         "--first-lag",
@@ -61,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         help="zero-phase smoothing of the FIR outputs (paper) or coefficients (original code) "
         "(default: output)",
     )
-    parser.add_argument("--filter-order", type=int, default=8, help="Butterworth order (default: 8)")
+    parser.add_argument(
+        "--filter-order", type=int, default=8, help="Butterworth order, 1-20 (default: 8)"
+    )
     parser.add_argument(
         "--filter-cutoff", type=float, default=10.0, help="Butterworth cut-off [Hz] (default: 10)"
     )
@@ -83,12 +92,14 @@ def main(argv: list[str] | None = None) -> int:
         "--delay",
         type=float,
         default=0.0,
-        help="fixed rider delay [s] in [0, 0.5], a multiple of the sample period (default: 0)",
+        help="fixed rider delay [s] in [0, 0.5], a multiple of the sample period and at most 100 "
+        "samples (default: 0)",
     )
     parser.add_argument(
         "--estimate-delay",
         action="store_true",
-        help="profile the reduced model over delays 0-150 ms (default: off)",
+        help="profile the reduced model over delays 0-150 ms, at most 100 samples: a run sampled "
+        "above 666 Hz must be resampled (default: off)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random search (default: 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -100,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     single_threaded_blas()  # many tiny matrix operations: BLAS threads only cost time
 
     from riders.identification import IdentificationSettings, identify, write_json
+    from riders.identification.prepare import RollColumnWarning
 
     overrides = dict(
         taps=args.taps,
@@ -119,9 +131,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             check_writable(args.json, "--json")  # before the work, not after it
         settings = IdentificationSettings(**overrides)
-        result = identify(
-            args.log, speed=args.speed, bicycle=args.bicycle, settings=settings, progress=not args.no_progress
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RollColumnWarning)
+            result = identify(
+                args.log, speed=args.speed, bicycle=args.bicycle, settings=settings, progress=not args.no_progress
+            )
+        for w in caught:
+            if issubclass(w.category, RollColumnWarning):
+                print(f"{prog}: warning: {str(w.message).replace(chr(10), ' ')}", file=sys.stderr)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         print(result.summary())
         if args.json:
             path = write_json(result.to_json(), args.json)

@@ -20,6 +20,7 @@ import json
 import math
 import os
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,13 +44,35 @@ from riders.identification.fir import (
 )
 from riders.identification.graybox import GrayBoxFit, GrayBoxProblem, SampledLoop, fit_graybox
 from riders.identification.metrics import vaf
-from riders.identification.prepare import PreparedRun, Run, as_run, check_perturbed, check_responds, prepare
+from riders.identification.prepare import (
+    PreparedRun,
+    RollColumnWarning,
+    Run,
+    as_run,
+    check_logged_speed,
+    check_perturbed,
+    check_responds,
+    check_roll,
+    prepare,
+)
 from riders.identification.reduction import ReductionPath, backward_reduction
 
 __all__ = ["IdentificationSettings", "FIRResult", "IdentificationResult", "identify", "write_json"]
 
 Smoothing = Literal["output", "coefficients", "none"]
 Criterion = Literal["paper", "fir"]
+
+
+#: Most samples of delay (``delay / dt``, and ``max_delay / dt`` with ``estimate_delay``): 0.5 s
+#: at 200 Hz. The fit's work grows with them (a state each, and one fit per delay of the
+#: profile): a run sampled faster must be resampled (to 200 Hz, say) to estimate a delay.
+MAX_DELAY_STEPS = 100
+#: Longest FIR [taps] (its least squares solves a taps x taps system: 8192 taps take 0.5 GB).
+MAX_TAPS = 8192
+#: Highest Butterworth order of the smoothing (the paper's is 8, the original code's 4).
+MAX_FILTER_ORDER = 20
+#: A roll FIR VAF below this [%], and below half the steer's, gives a :class:`RollColumnWarning`.
+ROLL_VAF_WARNING = 25.0
 
 
 @dataclass(frozen=True)
@@ -181,6 +204,22 @@ class IdentificationSettings:
                 raise ValueError(
                     f"{name} must be a {'positive' if positive else 'non-negative'} integer, got {value!r}"
                 ) from None
+        if self.taps > MAX_TAPS:
+            raise ValueError(
+                f"taps must be at most {MAX_TAPS} (the FIR's least squares solves a taps x taps system), "
+                f"got {self.taps!r}"
+            )
+        try:
+            integer(self.filter_order, "filter_order", minimum=1)
+        except ValueError:
+            raise ValueError(
+                f"filter_order must be a Butterworth order in 1-{MAX_FILTER_ORDER}, got {self.filter_order!r}"
+            ) from None
+        if self.filter_order > MAX_FILTER_ORDER:
+            raise ValueError(
+                f"filter_order must be a Butterworth order in 1-{MAX_FILTER_ORDER} (the paper's is 8), "
+                f"got {self.filter_order!r}"
+            )
         number_in_range(self.vaf_threshold, "vaf_threshold", "%", high=100.0)
         non_negative_number(self.delay, "delay", "s")
         non_negative_number(self.max_delay, "max_delay", "s")
@@ -355,7 +394,7 @@ MAX_DELAY = 0.5
 def _resolve_speed(run: Run, speed: float | None) -> float:
     where = "speed"
     if speed is None:
-        speed = run.logged_speed
+        speed = check_logged_speed(run)
         where = f"{run.source}: the mean of the logged speed 'v'"
         if speed is None:
             raise ValueError(
@@ -393,6 +432,15 @@ def _check_record(run: Run, settings: IdentificationSettings) -> None:
             raise ValueError(
                 f"{name} must be in [0, {MAX_DELAY:g}] s (a rider's delay; human riders' are 0.1-0.3 s), "
                 f"got {value:g} s"
+            )
+        steps = value / run.dt
+        if steps > MAX_DELAY_STEPS + 1e-9:
+            what = "--delay" if name == "delay" else "--estimate-delay (up to max_delay)"
+            raise ValueError(
+                f"{run.source}: {name} = {value:g} s is {steps:.0f} samples of {run.dt:g} s "
+                f"({1 / run.dt:.6g} Hz); the gray-box fit takes at most {MAX_DELAY_STEPS} samples of delay "
+                f"(each adds a state to every simulation): resample the run to a lower rate "
+                f"(e.g. 200 Hz) for {what}"
             )
 
 
@@ -441,6 +489,7 @@ def identify(
     _check_record(run, settings)
     check_perturbed(run.w, settings.min_force, run.source, t=run.t if settings.detrend_force else None)
     check_responds(run)
+    check_roll(run)
     nd0 = delay_steps(settings.delay, run.dt)
     n_delays = delay_grid(settings.max_delay, run.dt).size if settings.estimate_delay else 0
     if settings.delay_structure == "reduced":
@@ -465,6 +514,7 @@ def identify(
         bar.set_postfix_str("FIR")
         # 2-3. FIR, simulation, smoothing, remnant
         fir = _fir_step(prep, settings)
+        _warn_roll(run, fir)
         lap("fir")
         bar.update(1)
         # 4. gray box, full model
@@ -556,6 +606,19 @@ def identify(
         delay=profile,
         timings=timings,
     )
+
+
+def _warn_roll(run: Run, fir: FIRResult) -> None:
+    """A :class:`RollColumnWarning` if the roll responds to the force much less than the steer."""
+    roll, steer = fir.vaf["phi"], fir.vaf["delta"]
+    if roll < ROLL_VAF_WARNING and roll < steer / 2:
+        warnings.warn(
+            f"{run.source}: the roll 'phi' hardly responds to the force (FIR VAF {roll:.1f} %, the steer's "
+            f"{steer:.1f} %): is it the roll angle? The gains do not depend on it (they are fitted to the "
+            "steer response)",
+            RollColumnWarning,
+            stacklevel=3,
+        )
 
 
 def _fir_step(prep: PreparedRun, settings: IdentificationSettings) -> FIRResult:

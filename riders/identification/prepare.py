@@ -34,6 +34,12 @@ __all__ = [
     "prepare",
     "check_perturbed",
     "check_responds",
+    "check_roll",
+    "check_logged_speed",
+    "RollColumnWarning",
+    "MAX_ROLL",
+    "MAX_SPREAD_RATIO",
+    "SPEED_SPREAD",
 ]
 
 #: Columns every run must have: time [s], roll [rad], steer [rad], seat-post force [N].
@@ -50,6 +56,26 @@ SAMPLING_RTOL = 1e-3
 #: Smallest standard deviation [rad] of ``phi`` and ``delta`` (after the mean) of a run that
 #: responds to anything; a constant angle has nothing to identify.
 MIN_ANGLE_STD = 1e-9
+
+#: Largest ``|phi|`` [rad] of a run: a bicycle rolled 90 deg lies on the ground (a larger value
+#: is most likely in degrees).
+MAX_ROLL = math.pi / 2
+#: Largest ratio of the spreads (standard deviations) of ``phi`` and ``delta``, either way round:
+#: on the paper's bicycle they are within a factor 10 of each other (0.15-1.0 in the simulated
+#: Table 3 runs, 0.24 in the measured run 105); a factor 1000 (or 100 with roll the larger) is a
+#: column in other units or another signal.
+MAX_SPREAD_RATIO = (1e3, 1e2)  # (steer / roll, roll / steer)
+#: A logged speed ``v`` is nearly constant: its 5-95 % percentile spread at most this fraction of
+#: its median, and every entry within a factor 2 of the median (run 105's spread is 7 %).
+SPEED_SPREAD = 0.2
+
+
+class RollColumnWarning(UserWarning):
+    """The roll column ``phi`` does not respond to the force as a bicycle's roll does.
+
+    The identification's gains do not depend on ``phi`` (the gray-box criterion compares steer
+    outputs), so the run is identified anyway; the warning says the file may be wrong.
+    """
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,7 +265,15 @@ def _read_csv(path: str) -> tuple[list[str], dict[str, NDArray[np.float64]]]:
         )
     if any("\0" in line for _, line in lines):
         raise ValueError(f"{path}: holds NUL bytes: a binary file, not a CSV run file")
-    reader = csv.reader([line for _, line in lines])
+    parser = csv.reader([line for _, line in lines])
+    rows: list[list[str]] = []
+    try:
+        for row in parser:
+            rows.append(row)
+    except csv.Error as exc:  # e.g. a field longer than the csv module's limit (131072 characters)
+        lineno = lines[min(max(parser.line_num, 1), len(lines)) - 1][0]
+        raise ValueError(f"{path}, line {lineno}: not a readable CSV line ({exc})") from None
+    reader = iter(rows)
     header = [h.strip() for h in next(reader)]
     if len(set(header)) != len(header):
         raise ValueError(f"{path}: duplicate column names in the header {header}")
@@ -382,6 +416,81 @@ def check_responds(run: Run) -> None:
                 f"{run.source}: column {name!r} is constant ({float(x[0]):.6g} rad, standard deviation "
                 f"{std:.3g} rad): the run has no {'roll' if name == 'phi' else 'steer'} response to identify"
             )
+
+
+def check_roll(run: Run) -> None:
+    """Raise ``ValueError`` unless the roll column ``phi`` is plausibly a bicycle's roll in rad.
+
+    The method identifies the rider from the force to the steer response (the gray-box
+    criterion compares steer outputs only); the roll is only fitted by its own FIR model and
+    reported. A roll column that is not one is therefore refused here rather than ignored:
+
+    * ``|phi| >= MAX_ROLL`` (90 deg) anywhere: a bicycle on the ground, or degrees;
+    * ``phi`` equal to ``delta`` (or to ``-delta``) at every sample: a copied column;
+    * spreads (standard deviations) of ``phi`` and ``delta`` a factor :data:`MAX_SPREAD_RATIO`
+      apart: a column in other units (x1e8) or another signal.
+
+    (:func:`riders.identification.identify` also warns, :class:`RollColumnWarning`, when the
+    roll's FIR VAF is much below the steer's: a roll that does not respond to the force.)
+    """
+    phi, delta = run.phi, run.delta
+    big = np.flatnonzero(np.abs(phi) >= MAX_ROLL)
+    if big.size:
+        k = int(big[0])
+        raise ValueError(
+            f"{run.source}: column 'phi' is {float(phi[k]):.6g} at row {k}: a roll angle [rad] of a "
+            f"riding bicycle is within +-pi/2 (90 deg; {big.size} rows beyond; is it in degrees?)"
+        )
+    if np.array_equal(phi, delta) or np.array_equal(phi, -delta):
+        raise ValueError(
+            f"{run.source}: column 'phi' equals column 'delta'{'' if np.array_equal(phi, delta) else ' (negated)'} "
+            "at every sample: the roll column is a copy of the steer column"
+        )
+    s_phi, s_delta = float(np.std(phi)), float(np.std(delta))
+    low, high = MAX_SPREAD_RATIO
+    if s_phi > 0 and s_delta > 0 and not (1.0 / low <= s_phi / s_delta <= high):
+        raise ValueError(
+            f"{run.source}: the spreads of 'phi' ({s_phi:.3g} rad) and 'delta' ({s_delta:.3g} rad) are a "
+            f"factor {max(s_phi / s_delta, s_delta / s_phi):.3g} apart; a bicycle's roll and steer are "
+            f"within a factor 10 of each other (allowed here: steer / roll up to {low:g}, roll / steer up to "
+            f"{high:g}): is one column in other units, or another signal?"
+        )
+
+
+def check_logged_speed(run: Run) -> float | None:
+    """The mean of the finite entries of the logged speed ``v`` [m/s], if it is nearly constant.
+
+    Returns None if the run has no finite ``v``. Nearly constant: every finite entry positive and
+    within a factor 2 of their median, and their 5-95 % percentile spread at most
+    :data:`SPEED_SPREAD` of the median (the measured run 105's is 7 %): the identification
+    assumes one forward speed, and a mean of speeds far apart is none of them.
+
+    Raises
+    ------
+    ValueError
+        naming the file and the speeds, otherwise.
+    """
+    if run.v is None:
+        return None
+    v = run.v[np.isfinite(run.v)]
+    if not v.size:
+        return None
+    median = float(np.median(v))
+    if not median > 0 or float(v.min()) < median / 2 or float(v.max()) > 2 * median:
+        raise ValueError(
+            f"{run.source}: the logged speed 'v' is not nearly constant: it ranges over "
+            f"{float(v.min()):.4g}-{float(v.max()):.4g} m/s (median {median:.4g} m/s; a run is ridden at one "
+            "forward speed, every entry positive and within a factor 2 of the median); pass --speed (speed=) "
+            "to give the speed"
+        )
+    p5, p95 = (float(x) for x in np.percentile(v, [5, 95]))
+    if p95 - p5 > SPEED_SPREAD * median:
+        raise ValueError(
+            f"{run.source}: the logged speed 'v' is not nearly constant: 90 % of it spans {p5:.4g}-{p95:.4g} m/s, "
+            f"more than {100 * SPEED_SPREAD:g} % of its median {median:.4g} m/s; pass --speed (speed=) to give "
+            "the speed"
+        )
+    return float(v.mean())
 
 
 def prepare(run: Run, subtract_mean: bool = True, detrend_force: bool = True) -> PreparedRun:
