@@ -241,3 +241,5 @@ def pop_json_entry(arrays: dict[str, np.ndarray], key: str, where: str, what: st
         return json.loads(str(raw))
     except json.JSONDecodeError as exc:
         raise ValueError(f"{where} is not {what}: {key!r} is not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{where} is not {what}: {key!r} is JSON nested too deeply to read") from None

@@ -22,6 +22,19 @@ entry              what
 
 The file is read without pickle (an object array is refused), and :func:`check_rider_file`
 refuses a file whose entries are inconsistent, naming the file and the entry.
+
+Bounds
+------
+A file from elsewhere declares sizes that the rider allocates (layers, a delay line) and
+numbers it computes with; each is bounded before anything is allocated, far beyond any trained
+rider: at most :data:`MAX_LAYERS` layers (the shipped riders have 3), a control period of
+:data:`MIN_DT`-:data:`MAX_DT` s, a delay of at most :data:`MAX_DELAY` s and
+:data:`MAX_DELAY_STEPS` control periods, a neuromuscular lag with ``wc`` at most
+:data:`MAX_WC` rad/s and ``zeta`` at most :data:`MAX_ZETA`, weights, biases and input offsets
+of magnitude below :data:`MAX_WEIGHT` (trained ones are below 10), ``|log_std|`` at most
+:data:`MAX_LOG_STD`, input scales ``sqrt(obs_var + epsilon)`` of at least
+:data:`MIN_INPUT_SCALE`, so that the policy's output stays finite; and a JSON ``meta`` nested
+at most :data:`MAX_META_DEPTH` deep.
 """
 
 from __future__ import annotations
@@ -45,6 +58,10 @@ __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
     "MAX_TORQUE_SCALE",
+    "MAX_LAYERS",
+    "MAX_DELAY",
+    "MAX_DELAY_STEPS",
+    "MAX_WEIGHT",
     "ACTIVATION_FUNCTIONS",
     "with_header",
     "check_rider_file",
@@ -61,6 +78,24 @@ FORMAT_VERSION = 1
 #: Largest ``torque_scale`` [N m] a rider file may declare (a human steers with a few N m; the
 #: env's default ``max_torque`` is 50 N m).
 MAX_TORQUE_SCALE = 1000.0
+#: Most layers of the policy MLP (hidden layers and the output layer).
+MAX_LAYERS = 16
+#: Range of the training control period ``dt`` [s].
+MIN_DT, MAX_DT = 1e-3, 1.0
+#: Longest rider delay [s] (constraint ``delay``) and most control periods of it.
+MAX_DELAY, MAX_DELAY_STEPS = 1.0, 1000
+#: Largest neuromuscular-lag frequency [rad/s] and damping ratio (the defaults: 13.6, 0.707).
+MAX_WC, MAX_ZETA = 1e4, 100.0
+#: Largest magnitude of a weight, a bias or an input offset (obs_mean).
+MAX_WEIGHT = 1e6
+#: Largest ``|log_std|`` (the stochastic action's standard deviation exp(log_std)).
+MAX_LOG_STD = 20.0
+#: Smallest input scale ``sqrt(obs_var + epsilon)`` (the inputs are divided by it).
+MIN_INPUT_SCALE = 1e-6
+#: Deepest nesting of the JSON ``meta``.
+MAX_META_DEPTH = 32
+#: Largest sensor-noise standard deviation or coarse resolution of the constraints.
+MAX_SENSING = 1e6
 
 #: The hidden layers' activations by their ``meta["activation"]`` name.
 ACTIVATION_FUNCTIONS: Mapping[str, Callable[[NDArray[np.float64]], NDArray[np.float64]]] = {
@@ -124,7 +159,28 @@ def save_rider_file(
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    """A finite real number (not a bool; an int beyond the floats, 10**400, is not finite)."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _depth(value: Any, limit: int) -> int:
+    """The nesting depth of a JSON value, counted up to ``limit + 1`` (no recursion)."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > limit:
+            return depth
+        deepest = max(deepest, depth)
+        if isinstance(item, Mapping):
+            stack.extend((v, depth + 1) for v in item.values())
+        elif isinstance(item, list | tuple):
+            stack.extend((v, depth + 1) for v in item)
+    return deepest
 
 
 def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], where: str) -> None:
@@ -150,12 +206,18 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
     def bad(msg: str) -> ValueError:
         return ValueError(f"{where} is not a valid PPO rider file: {msg}")
 
+    def shown(value: Any) -> str:
+        text = repr(value)
+        return text if len(text) <= 80 else f"{text[:60]}... ({type(value).__name__})"
+
     def number(key: str, ok: Any, expected: str) -> float:
         value = meta[key]
-        if not _is_number(value) or not math.isfinite(value) or not ok(value):
-            raise bad(f"meta {key!r} must be {expected}, got {value!r}")
+        if not _is_number(value) or not ok(value):
+            raise bad(f"meta {key!r} must be {expected}, got {shown(value)}")
         return float(value)
 
+    if _depth(meta, MAX_META_DEPTH) > MAX_META_DEPTH:
+        raise bad(f"meta is nested more than {MAX_META_DEPTH} levels deep")
     if meta.get("format") != FORMAT:
         raise bad(f"meta format is {meta.get('format')!r}, expected {FORMAT!r}")
     if meta.get("version") != FORMAT_VERSION or isinstance(meta.get("version"), bool):
@@ -168,8 +230,12 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
         raise bad(f"meta 'activation' {activation!r} is not one of {sorted(ACTIVATION_FUNCTIONS)}")
     n = meta["n_layers"]
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise bad(f"meta 'n_layers' must be a positive integer, got {n!r}")
-    number("dt", lambda x: x > 0, "a positive control period [s]")
+        raise bad(f"meta 'n_layers' must be a positive integer, got {shown(n)}")
+    if n > MAX_LAYERS:
+        raise bad(f"meta 'n_layers' must be at most {MAX_LAYERS} (layers of the policy MLP), got {shown(n)}")
+    dt = number("dt", lambda x: x > 0, "a positive control period [s]")
+    if not MIN_DT <= dt <= MAX_DT:
+        raise bad(f"meta 'dt' must be a control period of {MIN_DT:g}-{MAX_DT:g} s, got {shown(meta['dt'])}")
     number("torque_scale", lambda x: 0 < x <= MAX_TORQUE_SCALE, f"a torque in (0, {MAX_TORQUE_SCALE:g}] N m")
     number("clip_obs", lambda x: x > 0, "a positive bound of the normalised inputs")
     number("epsilon", lambda x: x >= 0, "a non-negative variance offset")
@@ -177,10 +243,15 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
     if nm is not None:
         if not isinstance(nm, Mapping) or not {"wc", "zeta"} <= set(nm):
             raise bad(f"meta 'neuromuscular' must be null or {{'wc': ..., 'zeta': ...}}, got {nm!r}")
-        for key, unit in (("wc", "a positive frequency [rad/s]"), ("zeta", "a positive damping ratio")):
+        for key, unit, top in (
+            ("wc", "a positive frequency [rad/s]", MAX_WC),
+            ("zeta", "a positive damping ratio", MAX_ZETA),
+        ):
             value = nm[key]
-            if not _is_number(value) or not math.isfinite(value) or value <= 0:
-                raise bad(f"meta 'neuromuscular' {key!r} must be {unit}, got {value!r}")
+            if not _is_number(value) or value <= 0:
+                raise bad(f"meta 'neuromuscular' {key!r} must be {unit}, got {shown(value)}")
+            if value > top:
+                raise bad(f"meta 'neuromuscular' {key!r} must be {unit} of at most {top:g}, got {shown(value)}")
     observe_lag = meta.get("observe_lag", False)
     if not isinstance(observe_lag, bool):
         raise bad(f"meta 'observe_lag' must be true or false, got {observe_lag!r}")
@@ -200,24 +271,52 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
     constraints = meta.get("constraints")
     n_pending = 0
     schedule = None
+    config = meta.get("config")
+    if config is not None and not isinstance(config, dict):
+        raise bad(f"meta config must be a JSON object (the training config), got {shown(config)}")
     if constraints is not None:
         if not isinstance(constraints, dict):
             raise bad("meta constraints must be a JSON object")
-        if isinstance(meta.get("config"), dict):
-            check_constraints(
-                constraints,
-                meta["config"],
-                f"{where} is not a valid PPO rider file",
-                "its own training config",
-            )
+        if isinstance(config, dict):
+            for section in ("env", "options", "normalize", "ppo"):
+                value = config.get(section)
+                if value is not None and not isinstance(value, dict):
+                    raise bad(f"meta config {section!r} must be a JSON object, got {shown(value)}")
+            try:
+                check_constraints(
+                    constraints,
+                    config,
+                    f"{where} is not a valid PPO rider file",
+                    "its own training config",
+                )
+            except (TypeError, AttributeError, KeyError, OverflowError, ValueError) as exc:
+                if isinstance(exc, ValueError) and str(exc).startswith(where):
+                    raise  # the constraints differ from the config's: check_constraints's own message
+                raise bad(f"meta config cannot be read as a training config ({type(exc).__name__}: {exc})") from None
         nm = constraints.get("neuromuscular")
         if bool(nm) != bool(meta["neuromuscular"]) or bool(constraints.get("observe_lag")) != observe_lag:
             raise bad("meta constraints disagree with meta neuromuscular / observe_lag")
+        delay = constraints.get("delay", 0.0)
+        if not _is_number(delay) or not 0 <= delay <= MAX_DELAY:
+            raise bad(f"meta constraints delay must be a delay of 0-{MAX_DELAY:g} s, got {shown(delay)}")
+        for key in ("sensor_noise", "coarse"):
+            value = constraints.get(key)
+            values = list(value.values()) if isinstance(value, dict) else value
+            if values is not None and (
+                not isinstance(values, list)
+                or not all(_is_number(x) and 0 <= x <= MAX_SENSING for x in values)
+            ):
+                raise bad(f"meta constraints {key} must hold numbers in [0, {MAX_SENSING:g}], got {shown(value)}")
         try:
             sensing_arrays(constraints)
-            nd = delay_steps(float(constraints.get("delay", 0.0)), float(meta["dt"]))
+            nd = delay_steps(float(delay), dt)
         except (TypeError, ValueError) as exc:
             raise bad(f"meta constraints: {exc}") from None
+        if nd > MAX_DELAY_STEPS:
+            raise bad(
+                f"meta constraints delay {delay!r} s is {nd} control periods of {dt:g} s, more than "
+                f"{MAX_DELAY_STEPS}"
+            )
         n_pending = nd if constraints.get("observe_delay") else 0
         schedule = constraints.get("gain_schedule")
         if schedule is not None and (
@@ -249,10 +348,20 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
     for k in names:
         if not np.all(np.isfinite(arrays[k])):
             raise bad(f"array {k!r} holds non-finite values")
+    for k in names:
+        if k in ("obs_var", "log_std"):
+            continue
+        top = float(np.max(np.abs(arrays[k]), initial=0.0))
+        if not top < MAX_WEIGHT:
+            raise bad(f"array {k!r} holds a value of magnitude {top:.3g}, not below {MAX_WEIGHT:g} (trained ones are below 10)")
+    if not np.all(np.abs(arrays["log_std"]) <= MAX_LOG_STD):
+        raise bad(f"array 'log_std' must be within +-{MAX_LOG_STD:g}, got {arrays['log_std'].tolist()}")
     if not np.all(arrays["obs_var"] >= 0):
         raise bad("array 'obs_var' holds negative values")
     if not np.all(arrays["obs_var"] + meta["epsilon"] > 0):
         raise bad("obs_var + epsilon must be positive (it divides the inputs)")
+    if not np.all(np.sqrt(arrays["obs_var"].astype(np.float64) + meta["epsilon"]) >= MIN_INPUT_SCALE):
+        raise bad(f"the input scales sqrt(obs_var + epsilon) must be at least {MIN_INPUT_SCALE:g} (they divide the inputs)")
 
 
 def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:
