@@ -30,7 +30,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         path = export_zoo_run(args.run, args.model, args.out, args.env_id)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)  # one line
         return 2
     print(f"rider: {path} (evaluate: python -m riders.cli.evaluate_ppo --rider {path})")
     return 0
