@@ -121,7 +121,9 @@ def test_a_failed_vector_reset_leaves_the_env_unusable_until_a_full_reset():
 
 
 def test_the_fuzz_campaigns_vector_reset():
-    envs = gym.make_vec("bikegym/Treadmill-v0", num_envs=3, vectorization_mode="vector_entry_point", **HALF_RESET)
+    envs = gym.make_vec(
+        "bikegym/Treadmill-v0", num_envs=3, vectorization_mode="vector_entry_point", **HALF_RESET
+    )
     try:
         envs.reset(seed=10)
     except ConstraintError:

@@ -100,7 +100,9 @@ def test_a_speed_column_that_is_not_nearly_constant_is_refused(columns, tmp_path
     code, _, err = _cli(capsys, _write(tmp_path / "ramp.csv", dict(columns, v=ramp)))
     _one_line_error(code, err, "not nearly constant", "--speed")
     # with --speed the column is not used
-    code, _, err = _cli(capsys, _write(tmp_path / "v2.csv", dict(columns, v=v)), "--speed", "4.25", "--taps", "300")
+    code, _, err = _cli(
+        capsys, _write(tmp_path / "v2.csv", dict(columns, v=v)), "--speed", "4.25", "--taps", "300"
+    )
     assert code in (0, 1) and "error" not in err
 
 

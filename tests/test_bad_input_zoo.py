@@ -53,7 +53,11 @@ def _run(tmp_path, hp=None, args=None, **model):
     run = tmp_path / "run"
     (run / ENV_DIR).mkdir(parents=True, exist_ok=True)
     hp = zoo_hyperparams(ROOT / "train" / "zoo" / "ppo.yml") if hp is None else hp
-    text = hp if isinstance(hp, str) else yaml.dump(OrderedDict(sorted(hp.items())) if isinstance(hp, dict) else hp)
+    text = (
+        hp
+        if isinstance(hp, str)
+        else yaml.dump(OrderedDict(sorted(hp.items())) if isinstance(hp, dict) else hp)
+    )
     (run / ENV_DIR / "config.yml").write_text(text)
     if args is not None:
         (run / ENV_DIR / "args.yml").write_text(args if isinstance(args, str) else yaml.dump(args))
@@ -100,7 +104,10 @@ HP = zoo_hyperparams(ROOT / "train" / "zoo" / "ppo.yml")
         (dict(state={1: torch.zeros(1)}), "not a state dict"),
         (dict(state={**_state(), "mlp_extractor.policy_net.x.weight": torch.zeros(1)}), "not an MlpPolicy"),
         (dict(state={**_state(), "mlp_extractor.policy_net.0.weight": torch.zeros(8)}), "expected (out, in)"),
-        (dict(state={**_state(), "log_std": torch.zeros(1, dtype=torch.complex64)}), "not real floating-point"),
+        (
+            dict(state={**_state(), "log_std": torch.zeros(1, dtype=torch.complex64)}),
+            "not real floating-point",
+        ),
         (dict(data=[1, 2]), "'data' is not a JSON object"),
         (dict(data="{not json"), "not a Stable-Baselines3 model zip"),
         (dict(data={"policy_kwargs": {}, "num_timesteps": "many"}), "num_timesteps must be"),
@@ -115,7 +122,10 @@ HP = zoo_hyperparams(ROOT / "train" / "zoo" / "ppo.yml")
         (dict(hp={**HP, "learning_rate": [1]}), "learning_rate must be a number"),
         (dict(hp={**HP, "env_kwargs": {**HP["env_kwargs"], "dt": "fast"}}), "env_kwargs.dt"),
         (dict(hp={**HP, "env_kwargs": {**HP["env_kwargs"], "max_episode_steps": [3]}}), "max_episode_steps"),
-        (dict(hp={**HP, "env_wrapper": [{"riders.rl.wrappers.ScaledActionEnv": 5}]}), "kwargs must be a mapping"),
+        (
+            dict(hp={**HP, "env_wrapper": [{"riders.rl.wrappers.ScaledActionEnv": 5}]}),
+            "kwargs must be a mapping",
+        ),
         (dict(hp={**HP, "env_wrapper": [[1]]}), "cannot be described"),
         (dict(hp="!!python/object/apply:collections.OrderedDict 5\n"), "YAML"),
         (dict(hp="!!python/object/apply:collections.OrderedDict [[1, 2, 3]]\n"), "not a zoo YAML file"),

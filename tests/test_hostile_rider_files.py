@@ -117,7 +117,9 @@ def test_the_largest_allowed_weights_give_a_finite_command():
 def test_a_small_file_declaring_a_huge_array_is_refused(tmp_path):
     # a compressed entry declaring 1e8 float64 (800 MB) in a file of a few kB
     meta, arrays = synthetic()
-    path = _write_raw(tmp_path / "r.npz", meta, {**arrays, "w0": np.zeros((100_000_000 // 8, 8))}, compressed=True)
+    path = _write_raw(
+        tmp_path / "r.npz", meta, {**arrays, "w0": np.zeros((100_000_000 // 8, 8))}, compressed=True
+    )
     assert path.stat().st_size < 2_000_000
     with pytest.raises(ValueError, match="corrupt|do not take|not a valid"):
         load_rider_file(path)
@@ -134,6 +136,8 @@ def test_evaluate_ppo_refuses_a_hostile_rider_with_one_line(tmp_path, capsys):
     meta, arrays = synthetic()
     for change in ({"n_layers": 100_000_000}, {"constraints": _constraints(), "config": {"options": 5}}):
         path = _write_raw(tmp_path / "r.npz", {**meta, **change}, arrays)
-        code = main(["--rider", str(path), "--episodes", "1", "--duration", "1", "--no-progress", "--no-cache"])
+        code = main(
+            ["--rider", str(path), "--episodes", "1", "--duration", "1", "--no-progress", "--no-cache"]
+        )
         err = capsys.readouterr().err
         assert code == 2 and len(err.strip().splitlines()) == 1 and "not a valid PPO rider file" in err, err

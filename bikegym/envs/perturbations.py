@@ -238,7 +238,9 @@ def _range(
         bound = f"> {minimum}" if strict else f">= {minimum}"
         raise ValueError(f"{name} must be finite {what} with {bound} low <= ... <= high, got {value!r}")
     if maximum is not None and values[-1] > maximum:
-        raise ValueError(f"{name} high must be at most {maximum:g}{' ' + unit if unit else ''}, got {value!r}")
+        raise ValueError(
+            f"{name} high must be at most {maximum:g}{' ' + unit if unit else ''}, got {value!r}"
+        )
     return values
 
 
@@ -459,7 +461,9 @@ def _pulse_row(i: int, p: object) -> NDArray:
             )
         row[2] = value / (duration * SHAPE_AREA[code])
     if abs(row[2]) > MAX_PULSE_PEAK:
-        given = f"impulse {value!r} N s over {duration!r} s" if isinstance(p, Mapping) and "impulse" in p else ""
+        given = (
+            f"impulse {value!r} N s over {duration!r} s" if isinstance(p, Mapping) and "impulse" in p else ""
+        )
         raise ValueError(
             f"pulse {i} peaks at {float(row[2])!r} N{' (' + given + ')' if given else ''}, above the largest "
             f"peak {MAX_PULSE_PEAK:g} N"

@@ -318,11 +318,13 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             x0 = list(start.x0)
             if self._nl is not None:
                 self._nl.reset(start.speed, x0)
-            noise_rng = None if self._noise_std is None else np.random.default_rng(start.noise_seed)
-            noise = None if noise_rng is None else noise_chunk(noise_rng)
+            noise_start = None
+            if self._noise_std is not None:
+                noise_rng = np.random.default_rng(start.noise_seed)
+                noise_start = (noise_rng, noise_chunk(noise_rng))
         except BaseException:
             self._np_random, self._np_random_seed = rng_before, seed_before
-            if rng_before is not None:
+            if rng_before is not None and rng_state is not None:
                 rng_before.bit_generator.state = rng_state
             if nl_before is not None:
                 vars(self._nl).update(nl_before)
@@ -340,8 +342,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         assert start.track is not None  # draw_episode makes the track by default
         self._track: PulseTrack = start.track
         self._load_pulse()
-        if noise_rng is not None:
-            self._noise_rng, self._noise, self._noise_i = noise_rng, noise, 0
+        if noise_start is not None:
+            self._noise_rng, self._noise = noise_start
+            self._noise_i = 0
         self._rows: list[tuple] = []
         self._w_last, self._T_last = 0.0, 0.0
         self._left_linear = False
@@ -363,7 +366,9 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self._x is None:
             raise RuntimeError("TreadmillEnv: call reset() before step()")
         if self._failed is not None:
-            raise RuntimeError(f"TreadmillEnv: the episode ended with an error ({self._failed}); call reset()")
+            raise RuntimeError(
+                f"TreadmillEnv: the episode ended with an error ({self._failed}); call reset()"
+            )
         requested = check_action(action)
         cfg = self.config
         bound = cfg.max_torque

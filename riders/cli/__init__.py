@@ -25,14 +25,11 @@ import argparse
 
 
 def positive_int(text: str) -> int:
-    """An ``argparse`` type: a whole number >= 1 (a bad one is argparse's usage error, exit 2)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+    """An ``argparse`` type: a whole number in [1, 100000] (a bad one is argparse's usage error,
+    exit 2; :func:`riders.cli.numbers.count`)."""
+    from riders.cli.numbers import count
+
+    return count()(text)
 
 
 def add_overrides(parser: argparse.ArgumentParser, help: str) -> None:

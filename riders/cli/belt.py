@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from riders.cli import positive_int
+from riders.cli.outputs import add_force, check_output_file, matplotlib_png
 from riders.studies.belt import figure, linear_range_table, measure, table
 
 
@@ -22,10 +23,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--figure", default=None, help="write the front-contact figure (PNG) here (default: none)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force(parser)
     args = parser.parse_args(argv)
-    if args.figure is not None and not args.figure.lower().endswith(".png"):
-        print(f"error: --figure must name a .png file, got {args.figure!r}", file=sys.stderr)
-        return 2
+    if args.figure is not None:
+        if not args.figure.lower().endswith(".png"):
+            print(f"error: --figure must name a .png file, got {args.figure!r}", file=sys.stderr)
+            return 2
+        try:  # before the work, not after it
+            check_output_file(args.figure, "--figure", matplotlib_png, "a figure", args.force)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     from bikegym.threads import single_threaded_blas
 
     single_threaded_blas()

@@ -19,6 +19,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from riders.cli import numbers
+from riders.cli.numbers import count, real
+from riders.cli.outputs import add_force, check_output_folder, json_with
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     from bikegym.threads import single_threaded_blas
@@ -48,13 +52,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--riders", nargs="+", default=None, choices=RIDER_KINDS, help="riders to compare (default all)"
     )
-    parser.add_argument("--episodes", type=int, default=None, help="episodes per run and rider (default 20)")
-    parser.add_argument("--duration", type=float, default=None, help="episode length [s] (default 60)")
     parser.add_argument(
-        "--seed", type=int, default=None, help="first episode seed (default 3000000; --quick: the same)"
+        "--episodes", type=count(), default=None, help="episodes per run and rider (default 20)"
     )
     parser.add_argument(
-        "--dt", type=float, default=None, help="control period [s] of every rider (default 0.005)"
+        "--duration",
+        type=numbers.duration,
+        default=None,
+        help="episode length [s], at most 3600 (default 60)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=numbers.seed,
+        default=None,
+        help="first episode seed (default 3000000; --quick: the same)",
+    )
+    parser.add_argument(
+        "--dt",
+        type=real(0.0, 1.0, "s"),
+        default=None,
+        help="control period [s] of every rider (default 0.005)",
     )
     parser.add_argument("--ppo", default=None, help="'pretrained' (default), a run folder or a rider .npz")
     parser.add_argument(
@@ -63,6 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-identify", action="store_true", help="skip the identification of the PPO rider")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_arguments(parser)
+    add_force(parser)
     args = parser.parse_args(argv)
     runner = runner_from_args(args, parser, progress=not args.no_progress)
 
@@ -79,11 +97,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     changes = {k: v for k, v in changes.items() if v is not None}
     try:
-        from pathlib import Path
-
-        from bikegym.files import check_writable
-
-        check_writable(Path(args.out) / "compare.md", "--out")  # before the work
+        names = ("compare.md", "compare.csv", "compare.json", "compare.png", "gains.png")
+        check_output_folder(  # before the work
+            args.out, "--out", names, "compare.json", json_with("settings", "rows"), args.force
+        )
         settings = CompareSettings.quick(**changes) if args.quick else CompareSettings(**changes)
         with runner:
             result = run_comparison(settings, progress=not args.no_progress, runner=runner)

@@ -7,6 +7,9 @@ import json
 import sys
 from collections.abc import Sequence
 
+from riders.cli import numbers
+from riders.cli.numbers import count, real
+from riders.cli.outputs import add_force, check_output_file, json_with
 from riders.evaluation import (
     HELDOUT_SEED,
     HELDOUT_SPEEDS,
@@ -23,23 +26,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         default="pretrained",
         help="'pretrained', a run folder or a rider .npz file (default: pretrained)",
     )
-    parser.add_argument("--episodes", type=int, default=100, help="episodes per speed (default 100)")
+    parser.add_argument("--episodes", type=count(), default=100, help="episodes per speed (default 100)")
     parser.add_argument(
         "--speeds",
-        type=float,
+        type=real(0.0, 1000.0, "m/s"),
         nargs="+",
         default=list(HELDOUT_SPEEDS),
         help=f"speeds [m/s] (default: {' '.join(f'{v:g}' for v in HELDOUT_SPEEDS)})",
     )
-    parser.add_argument("--duration", type=float, default=60.0, help="episode length [s] (default: 60)")
+    parser.add_argument(
+        "--duration",
+        type=numbers.duration,
+        default=60.0,
+        help="episode length [s], at most 3600 (default: 60)",
+    )
     parser.add_argument(
         "--seed",
-        type=int,
+        type=numbers.seed,
         default=HELDOUT_SEED,
         help=f"first episode seed (default: {HELDOUT_SEED}, held out)",
     )
     parser.add_argument(
-        "--dt", type=float, default=None, help="env control period [s] (default: the rider's)"
+        "--dt", type=real(0.0, 1.0, "s"), default=None, help="env control period [s] (default: the rider's)"
     )
     parser.add_argument(
         "--json", default=None, help="also write the per-speed summary to this JSON file (default: none)"
@@ -48,13 +56,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     from riders.experiments import add_arguments, runner_from_args
 
     add_arguments(parser)
+    add_force(parser)
     args = parser.parse_args(argv)
     runner = runner_from_args(args, parser, progress=not args.no_progress)
-    from bikegym.files import check_writable
-
     try:
-        if args.json:
-            check_writable(args.json, "--json")  # before the work
+        if args.json:  # before the work
+            own = json_with("command", "rider", "survival", "summary")
+            check_output_file(args.json, "--json", own, "a JSON summary", args.force)
         rider = load_ppo_rider(args.rider, args.dt)
         with runner:  # one case per speed: a local pool or a Dask cluster rides the speeds in parallel
             result = evaluate_ppo(

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
+from riders.cli.outputs import add_force, check_output_file, rider_file
 from riders.rl.config import ENV_ID, ConfigError
 from riders.rl.zoo import export_zoo_run
 
@@ -26,8 +28,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ex.add_argument("--out", default=None, help="rider file to write (default RUN/rider.npz)")
     ex.add_argument("--env-id", default=ENV_ID, help=f"the env the run trained on (default: {ENV_ID})")
+    add_force(ex)
     args = parser.parse_args(argv)
     try:
+        from riders.ppo import RIDER_FILE
+
+        target = Path(args.run) / RIDER_FILE if args.out is None else Path(args.out)
+        check_output_file(target, "--out", rider_file, "a PPO rider file", args.force)  # before the work
         path = export_zoo_run(args.run, args.model, args.out, args.env_id)
     except (ConfigError, FileNotFoundError, ValueError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)  # one line

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from riders.cli import positive_int
+from riders.cli.outputs import check_output_file, check_output_folder, json_of, json_with, matplotlib_png
 from riders.studies.humanlike import (
     HUMAN,
     LIGHT,
@@ -41,7 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--which", choices=("final", "best"), default="final", help="a run folder's rider (default: final)"
     )
-    parser.add_argument("--force", action="store_true", help="recompute cached results")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="recompute cached results, and overwrite output files this command did not write "
+        "(default: refuse)",
+    )
     parser.add_argument("--light", action="store_true", help="lighter identification settings (LIGHT)")
     parser.add_argument(
         "--figure", default=None, help="also draw the Fig. 13-like gains figure (PNG) of the riders"
@@ -85,6 +91,25 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(f"--runs {args.runs!r}: {exc} (give Table 3 run ids, e.g. 250,184, or 'all')")
     out = Path(args.out)
+    fit_name = None
+    if args.human_fit_delay is not None:
+        tau = args.human_fit_tau_y
+        fit_name = f"human_fit_delay_{args.human_fit_delay:g}" + ("" if tau is None else f"_tau_y_{tau:g}")
+    names = (
+        [f"{_rider_name(Path(r))}.json" for r in args.riders] if fit_name is None else [f"{fit_name}.json"]
+    )
+    try:  # before the work
+        check_output_folder(out, "--out", [], force=args.force)
+        for name in names:  # a rider's cached result (read back) or the fit's: this command's own
+            check_output_file(out / name, "--out", json_with("identified"), "a result", args.force)
+        if fit_name is None:
+            check_output_folder(
+                out, "--out", ["study.json", "study.md"], "study.json", _own_study, args.force
+            )
+        if args.figure:
+            check_output_file(args.figure, "--figure", matplotlib_png, "a figure", args.force)
+    except ValueError as exc:
+        parser.error(str(exc))
     out.mkdir(parents=True, exist_ok=True)
     if args.human_fit_delay is not None:
         from bikegym.envs import PHYSICS_DT
@@ -96,8 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--human-fit-delay: {exc}")
         tau_y = args.human_fit_tau_y
         res = human_fit_with_delay(args.human_fit_delay, runs, LIGHT if args.light else None, tau_y=tau_y)
-        name = f"human_fit_delay_{args.human_fit_delay:g}" + ("" if tau_y is None else f"_tau_y_{tau_y:g}")
-        (out / f"{name}.json").write_text(json.dumps(res, indent=2))
+        (out / f"{fit_name}.json").write_text(json.dumps(res, indent=2))
         for e in res["identified"]:
             what = "falls, not identified" if not e["reduced"] else ", ".join(e["reduced"])
             ratio = ", ".join(format_ratio(e["ratio_to_fit"][k]) or "-" for k in HUMAN)
@@ -112,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         if not p.exists():
             print(f"error: {str(p)!r} does not exist", file=sys.stderr)
             return 2
-        name = p.stem if p.suffix == ".npz" else p.name
+        name = _rider_name(p)
         cache = out / f"{name}.json"
         if cache.is_file() and not args.force:
             results[name] = json.loads(cache.read_text())
@@ -136,6 +160,18 @@ def main(argv: list[str] | None = None) -> int:
         figure(results, Path(args.figure))
     print(table(results))
     return 0
+
+
+def _rider_name(path: Path) -> str:
+    """The name of a rider (file or run folder) in the study's tables and files."""
+    return path.stem if path.suffix == ".npz" else path.name
+
+
+def _own_study(path: Path) -> bool:
+    """A ``study.json`` this command wrote: an object of the riders' results."""
+    return json_of(
+        lambda d: isinstance(d, dict) and all(isinstance(r, dict) and "identified" in r for r in d.values())
+    )(path)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,9 @@ import argparse
 import sys
 import warnings
 
+from riders.cli import numbers
+from riders.cli.outputs import add_force, check_output_file, json_with
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
@@ -68,9 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         help="zero-phase smoothing of the FIR outputs (paper) or coefficients (original code) "
         "(default: output)",
     )
-    parser.add_argument(
-        "--filter-order", type=int, default=8, help="Butterworth order, 1-20 (default: 8)"
-    )
+    parser.add_argument("--filter-order", type=int, default=8, help="Butterworth order, 1-20 (default: 8)")
     parser.add_argument(
         "--filter-cutoff", type=float, default=10.0, help="Butterworth cut-off [Hz] (default: 10)"
     )
@@ -101,11 +102,11 @@ def main(argv: list[str] | None = None) -> int:
         help="profile the reduced model over delays 0-150 ms, at most 100 samples: a run sampled "
         "above 666 Hz must be resampled (default: off)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random search (default: 0)")
+    parser.add_argument("--seed", type=numbers.seed, default=0, help="seed of the random search (default: 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force(parser)
     args = parser.parse_args(argv)
     prog = parser.prog
-    from bikegym.files import check_writable
     from bikegym.threads import single_threaded_blas
 
     single_threaded_blas()  # many tiny matrix operations: BLAS threads only cost time
@@ -128,13 +129,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.criterion is not None:
         overrides["criterion"] = args.criterion
     try:
-        if args.json:
-            check_writable(args.json, "--json")  # before the work, not after it
+        if args.json:  # before the work, not after it
+            own = json_with("source", "speed", "fir", "full")
+            check_output_file(args.json, "--json", own, "a JSON result", args.force)
         settings = IdentificationSettings(**overrides)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", RollColumnWarning)
             result = identify(
-                args.log, speed=args.speed, bicycle=args.bicycle, settings=settings, progress=not args.no_progress
+                args.log,
+                speed=args.speed,
+                bicycle=args.bicycle,
+                settings=settings,
+                progress=not args.no_progress,
             )
         for w in caught:
             if issubclass(w.category, RollColumnWarning):

@@ -18,7 +18,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from riders.cli import positive_int
+from riders.cli import numbers, positive_int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -29,8 +29,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         epilog="See docs/environment.md, 'Perturbations'.",
     )
     parser.add_argument("--episodes", type=positive_int, default=20, help="env episodes (default 20)")
-    parser.add_argument("--duration", type=float, default=60.0, help="episode length [s] (default 60)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    parser.add_argument(
+        "--duration",
+        type=numbers.duration,
+        default=60.0,
+        help="episode length [s], at most 3600 (default 60)",
+    )
+    parser.add_argument("--seed", type=numbers.seed, default=0, help="seed of the first episode (default 0)")
     parser.add_argument(
         "--shape",
         choices=("measured", "half_sine"),

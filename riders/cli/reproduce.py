@@ -28,6 +28,8 @@ import os
 import sys
 import time
 
+from riders.cli import numbers
+from riders.cli.outputs import add_force, check_report_folder
 from riders.experiments import add_arguments, runner_from_args
 from riders.experiments.eta import format_seconds
 
@@ -37,21 +39,31 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--out", default="report", help="output folder (replaced atomically; default: report)"
+        "--out",
+        default="report",
+        help="output folder, replaced atomically as a whole: missing, empty, or a report this command "
+        "wrote, unless --force (default: report)",
     )
     parser.add_argument(
         "--quick", action="store_true", help="shrink every simulation for a sub-minute smoke run"
     )
     parser.add_argument(
-        "--seed", type=int, default=2013, help="base seed of every random draw (default: 2013)"
+        "--seed", type=numbers.seed, default=2013, help="base seed of every random draw (default: 2013)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_arguments(parser)
+    add_force(parser, " (here: replace an --out folder that is not a report)")
     args = parser.parse_args(argv)
+
+    from riders.report import TITLE, build_report
+
+    try:  # before the work: the folder is replaced as a whole
+        check_report_folder(args.out, "--out", TITLE, args.force)
+    except ValueError as exc:
+        parser.error(str(exc))
     runner = runner_from_args(args, parser, progress=not args.no_progress)
 
     from bikegym.threads import single_threaded_blas
-    from riders.report import build_report
 
     single_threaded_blas()
 

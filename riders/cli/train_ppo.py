@@ -19,6 +19,7 @@ import sys
 from collections.abc import Sequence
 
 from riders.cli import add_overrides
+from riders.cli.outputs import add_force, check_output_folder
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,7 +45,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         "override a config key, e.g. -s ppo.learning_rate=1e-3 -s env.num_envs=32 (value parsed as YAML)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force(parser, " (here: start a new run in a folder that holds other files)")
     args = parser.parse_args(argv)
+    try:  # before the work
+        out = check_output_folder(args.out, "--out", [])
+    except ValueError as exc:
+        parser.error(str(exc))
+    if not args.resume and out.is_dir() and not args.force:
+        others = sorted(e.name for e in out.iterdir())
+        is_run = "config.yaml" in others or "model.zip" in others  # train's own message: --resume
+        if others and not is_run:
+            parser.error(
+                f"--out {args.out!r} holds other files ({', '.join(others[:3])}{', ...' if len(others) > 3 else ''}): "
+                "a new run goes into a new or empty folder (give --force to write into it anyway)"
+            )
 
     try:  # the [rl] extra; a core-only install gets one line, not a traceback
         import stable_baselines3  # noqa: F401

@@ -8,7 +8,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from riders.cli import add_overrides
+from riders.cli import add_overrides, numbers
+from riders.cli.numbers import count
+from riders.cli.outputs import check_output_folder
 from riders.rl.config import (
     ENV_ID,
     ConfigError,
@@ -46,14 +48,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--env-id", default=ENV_ID, help=f"section of the config and search space to read (default: {ENV_ID})"
     )
-    parser.add_argument("--trials", type=int, required=True, help="trials this process runs (>= 1)")
+    parser.add_argument("--trials", type=count(), required=True, help="trials this process runs (1-100000)")
     parser.add_argument(
         "--storage", required=True, help="Optuna journal file (created if needed; share it between processes)"
     )
     parser.add_argument("--study", default="ppo", help="study name in the journal (default: ppo)")
     parser.add_argument("--out", required=True, help="folder of the trials' runs and best.yaml")
     parser.add_argument(
-        "--seed", type=int, default=0, help="sampler seed (give each worker its own; default 0)"
+        "--seed", type=numbers.seed, default=0, help="sampler seed (give each worker its own; default 0)"
     )
     parser.add_argument(
         "--pruner",
@@ -78,8 +80,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {msg}", file=sys.stderr)
         return 2
 
-    if args.trials < 1:
-        return fail(f"--trials must be at least 1, got {args.trials}")
+    try:  # before the work (the --storage journal is checked by riders.rl.tune, which appends to it)
+        check_output_folder(args.out, "--out", [])
+    except ValueError as exc:
+        return fail(str(exc))
     try:
         import optuna  # noqa: F401
     except ImportError:

@@ -34,6 +34,9 @@ import math
 import sys
 from typing import Any
 
+from riders.cli import numbers
+from riders.cli.numbers import count
+from riders.cli.outputs import add_force, check_output_file, check_output_folder, json_with
 from riders.experiments import add_arguments, runner_from_args
 
 KINDS = ("table3", "table2", "scheduled", "lqr", "delay", "ppo")
@@ -55,8 +58,12 @@ def main(argv: list[str] | None = None) -> int:
         help="PPO rider file or run folder ('pretrained' for the shipped one; default: none, needed by "
         "--cases ppo)",
     )
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default: 0 1 2)")
-    parser.add_argument("--duration", type=float, default=90.0, help="run length [s] (default: 90)")
+    parser.add_argument(
+        "--seeds", type=numbers.seed, nargs="+", default=[0, 1, 2], help="seeds (default: 0 1 2)"
+    )
+    parser.add_argument(
+        "--duration", type=numbers.duration, default=90.0, help="run length [s], at most 3600 (default: 90)"
+    )
     parser.add_argument(
         "--fir-vaf",
         type=float,
@@ -73,11 +80,11 @@ def main(argv: list[str] | None = None) -> int:
         help="gray-box criterion: FIR-consistent or eq. 19 as printed (default: fir)",
     )
     parser.add_argument(
-        "--monte-carlo", type=int, metavar="N", default=None,
+        "--monte-carlo", type=count(), metavar="N", default=None,
         help="instead of --cases: N riders drawn around the speed-scheduled one (the operating curve)",
     )  # fmt: skip
     parser.add_argument(
-        "--mc-seed", type=int, default=0, help="base seed of the Monte Carlo draws (default 0)"
+        "--mc-seed", type=numbers.seed, default=0, help="base seed of the Monte Carlo draws (default 0)"
     )
     parser.add_argument(
         "--replot", metavar="JSON", default=None,
@@ -91,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     add_arguments(parser)
     parser.add_argument("--json", metavar="OUT", default=None, help="write the report as JSON (atomically)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force(parser)
     args = parser.parse_args(argv)
     from bikegym.threads import single_threaded_blas
 
@@ -105,15 +113,13 @@ def main(argv: list[str] | None = None) -> int:
             else ""
         )
         parser.error(f"--fir-vaf must be a VAF in (1, 100] %, got {args.fir_vaf:g}{hint}")
-    from pathlib import Path
-
-    from bikegym.files import check_writable
-
+    own = json_with("config", "records")  # a ValidationReport's JSON
     try:  # refuse an output path before the work, not after it
         if args.json:
-            check_writable(args.json, "--json")
+            check_output_file(args.json, "--json", own, "a JSON report", args.force)
         if args.out:
-            check_writable(Path(args.out) / "montecarlo.md", "--out")
+            names = ("montecarlo.md", "montecarlo.json", "montecarlo.png")
+            check_output_folder(args.out, "--out", names, "montecarlo.json", own, args.force)
     except ValueError as exc:
         parser.error(str(exc))
 

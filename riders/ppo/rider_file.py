@@ -251,7 +251,9 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
             if not _is_number(value) or value <= 0:
                 raise bad(f"meta 'neuromuscular' {key!r} must be {unit}, got {shown(value)}")
             if value > top:
-                raise bad(f"meta 'neuromuscular' {key!r} must be {unit} of at most {top:g}, got {shown(value)}")
+                raise bad(
+                    f"meta 'neuromuscular' {key!r} must be {unit} of at most {top:g}, got {shown(value)}"
+                )
     observe_lag = meta.get("observe_lag", False)
     if not isinstance(observe_lag, bool):
         raise bad(f"meta 'observe_lag' must be true or false, got {observe_lag!r}")
@@ -292,7 +294,9 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
             except (TypeError, AttributeError, KeyError, OverflowError, ValueError) as exc:
                 if isinstance(exc, ValueError) and str(exc).startswith(where):
                     raise  # the constraints differ from the config's: check_constraints's own message
-                raise bad(f"meta config cannot be read as a training config ({type(exc).__name__}: {exc})") from None
+                raise bad(
+                    f"meta config cannot be read as a training config ({type(exc).__name__}: {exc})"
+                ) from None
         nm = constraints.get("neuromuscular")
         if bool(nm) != bool(meta["neuromuscular"]) or bool(constraints.get("observe_lag")) != observe_lag:
             raise bad("meta constraints disagree with meta neuromuscular / observe_lag")
@@ -306,7 +310,9 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
                 not isinstance(values, list)
                 or not all(_is_number(x) and 0 <= x <= MAX_SENSING for x in values)
             ):
-                raise bad(f"meta constraints {key} must hold numbers in [0, {MAX_SENSING:g}], got {shown(value)}")
+                raise bad(
+                    f"meta constraints {key} must hold numbers in [0, {MAX_SENSING:g}], got {shown(value)}"
+                )
         try:
             sensing_arrays(constraints)
             nd = delay_steps(float(delay), dt)
@@ -353,7 +359,9 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
             continue
         top = float(np.max(np.abs(arrays[k]), initial=0.0))
         if not top < MAX_WEIGHT:
-            raise bad(f"array {k!r} holds a value of magnitude {top:.3g}, not below {MAX_WEIGHT:g} (trained ones are below 10)")
+            raise bad(
+                f"array {k!r} holds a value of magnitude {top:.3g}, not below {MAX_WEIGHT:g} (trained ones are below 10)"
+            )
     if not np.all(np.abs(arrays["log_std"]) <= MAX_LOG_STD):
         raise bad(f"array 'log_std' must be within +-{MAX_LOG_STD:g}, got {arrays['log_std'].tolist()}")
     if not np.all(arrays["obs_var"] >= 0):
@@ -361,7 +369,9 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
     if not np.all(arrays["obs_var"] + meta["epsilon"] > 0):
         raise bad("obs_var + epsilon must be positive (it divides the inputs)")
     if not np.all(np.sqrt(arrays["obs_var"].astype(np.float64) + meta["epsilon"]) >= MIN_INPUT_SCALE):
-        raise bad(f"the input scales sqrt(obs_var + epsilon) must be at least {MIN_INPUT_SCALE:g} (they divide the inputs)")
+        raise bad(
+            f"the input scales sqrt(obs_var + epsilon) must be at least {MIN_INPUT_SCALE:g} (they divide the inputs)"
+        )
 
 
 def load_rider_file(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, NDArray]]:

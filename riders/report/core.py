@@ -145,6 +145,8 @@ def write_report(
     every section has succeeded; an existing ``out`` is replaced.
     """
     out = Path(out).resolve()
+    if out.exists() and not out.is_dir():  # never replace a file by the report folder
+        raise ValueError(f"{out} is a file, not a report folder")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = make_temp_dir(out.parent, prefix=f".{out.name}.partial-")  # 0o755 with umask 022
     try:

@@ -75,6 +75,12 @@ EVAL_SPEEDS = HELDOUT_SPEEDS
 ACTIVATIONS = ("tanh", "relu", "elu")
 
 
+#: Most batched training envs (each is a column of the batched state; 64 by default).
+MAX_NUM_ENVS = 4096
+#: Largest seed (NumPy's legacy seeding, which Stable-Baselines3 calls, takes 32 bits).
+MAX_SEED = 2**32 - 1
+
+
 class ConfigError(ValueError):
     """A configuration key or value is not valid (the message names it and what was expected)."""
 
@@ -90,7 +96,12 @@ class EnvSection:
     kwargs: dict[str, Any] = field(default_factory=dict)  # further TreadmillEnv keyword arguments
 
     def __post_init__(self) -> None:
-        _require(self.num_envs >= 1, "env.num_envs", self.num_envs, "an integer >= 1")
+        _require(
+            1 <= self.num_envs <= MAX_NUM_ENVS,
+            "env.num_envs",
+            self.num_envs,
+            f"an integer in [1, {MAX_NUM_ENVS}]",
+        )
         _require(math.isfinite(self.dt) and self.dt > 0, "env.dt", self.dt, "a positive control period [s]")
         lo, hi = self.speed
         _require(
@@ -421,6 +432,9 @@ class TrainConfig:
     def __post_init__(self) -> None:
         _require(self.env_id == ENV_ID, "env_id", self.env_id, f"{ENV_ID!r}")
         _require(self.total_timesteps >= 1, "total_timesteps", self.total_timesteps, "an integer >= 1")
+        _require(
+            0 <= self.seed <= MAX_SEED, "seed", self.seed, f"an integer in [0, {MAX_SEED}] (a 32-bit seed)"
+        )
         _require(self.torch_threads >= 1, "torch_threads", self.torch_threads, "an integer >= 1")
         try:
             delay_steps(self.options.delay, self.env.dt)

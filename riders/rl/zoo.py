@@ -87,8 +87,15 @@ def read_zoo_yaml(path: str | os.PathLike) -> Any:
         return yaml.load(path.read_text(), Loader=_ZooLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         raise ConfigError(f"zoo file {str(path)!r} is not valid YAML (or uses a Python tag): {exc}") from None
-    except (ValueError, TypeError, UnicodeDecodeError, RecursionError) as exc:  # a malformed OrderedDict tag, say
-        raise ConfigError(f"zoo file {str(path)!r} is not a zoo YAML file ({type(exc).__name__}: {exc})"[:400]) from None
+    except (
+        ValueError,
+        TypeError,
+        UnicodeDecodeError,
+        RecursionError,
+    ) as exc:  # a malformed OrderedDict tag, say
+        raise ConfigError(
+            f"zoo file {str(path)!r} is not a zoo YAML file ({type(exc).__name__}: {exc})"[:400]
+        ) from None
 
 
 def zoo_hyperparams(path: str | os.PathLike, env_id: str = ENV_ID) -> dict[str, Any]:
@@ -221,7 +228,9 @@ def zoo_config(hp: Mapping[str, Any], env_id: str = ENV_ID, seed: int = 0) -> Tr
     try:
         return config_from_dict(data, env_id)
     except (TypeError, AttributeError, KeyError, OverflowError) as exc:  # a value of an unexpected type
-        raise ConfigError(f"zoo hyperparameters cannot be read as a training config ({type(exc).__name__}: {exc})") from None
+        raise ConfigError(
+            f"zoo hyperparameters cannot be read as a training config ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def zoo_policy_arrays(model_zip: str | os.PathLike) -> tuple[str, dict[str, Any], int]:
@@ -253,7 +262,9 @@ def zoo_policy_arrays(model_zip: str | os.PathLike) -> tuple[str, dict[str, Any]
         ValueError, OSError, UnicodeDecodeError, RecursionError, NotImplementedError, zlib.error,
     ) as exc:  # fmt: skip
         text = " ".join(str(exc).split())[:300]
-        raise ValueError(f"{where} is not a Stable-Baselines3 model zip: {type(exc).__name__}: {text}") from None
+        raise ValueError(
+            f"{where} is not a Stable-Baselines3 model zip: {type(exc).__name__}: {text}"
+        ) from None
     if not isinstance(data, Mapping):
         raise ValueError(f"{where} is not a Stable-Baselines3 model zip: its 'data' is not a JSON object")
     if not isinstance(state, Mapping) or not all(isinstance(k, str) for k in state):
