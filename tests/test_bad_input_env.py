@@ -281,3 +281,16 @@ def test_a_pulse_distribution_checks_its_numbers():
     with pytest.raises(ValueError, match="above the largest peak"):
         PulseDistribution(peak=None, impulse=(1e5, 1e5, 1e5))
     assert PulseDistribution() == PulseDistribution(impulse=[16.1, 18.1, 24.4])
+
+
+def test_random_pulses_that_start_beyond_max_start_end_the_draws():
+    """An interval of up to 1e300 s draws a pulse that never begins: the draws stop (they looped)."""
+    import time
+
+    for env in (TreadmillEnv(pulse_interval=(10.5, 1e300), pulse_peak=None, dt=0.5),
+                TreadmillVectorEnv(2, pulse_interval=(10.5, 1e300), pulse_peak=None, dt=0.5)):  # fmt: skip
+        t0 = time.perf_counter()
+        env.reset(seed=1)
+        for _ in range(60):
+            env.step(np.zeros((2, 1) if isinstance(env, TreadmillVectorEnv) else 1, np.float32))
+        assert time.perf_counter() - t0 < 20

@@ -663,6 +663,9 @@ class PulseTrack:
                 return
             self.pulses.append(pulse)
             k0, k_end = pulse_steps(pulse.start, pulse.duration, h)
+            if k0 == NO_PULSE:  # beyond MAX_START: it never begins, nor does any later one
+                self.k0 = self.k_end = NO_PULSE
+                return
             if k_end > k0:
                 self.k0, self.k_end = k0, k_end
                 return

@@ -71,7 +71,8 @@ MAX_DELAY_STEPS = 100
 MAX_TAPS = 8192
 #: Highest Butterworth order of the smoothing (the paper's is 8, the original code's 4).
 MAX_FILTER_ORDER = 20
-#: A roll FIR VAF below this [%], and below half the steer's, gives a :class:`RollColumnWarning`.
+#: A roll FIR VAF below this [%] (or twice what the FIR reaches on noise), and below half the
+#: steer's, gives a :class:`RollColumnWarning`.
 ROLL_VAF_WARNING = 25.0
 
 
@@ -609,9 +610,15 @@ def identify(
 
 
 def _warn_roll(run: Run, fir: FIRResult) -> None:
-    """A :class:`RollColumnWarning` if the roll responds to the force much less than the steer."""
+    """A :class:`RollColumnWarning` if the roll responds to the force much less than the steer.
+
+    That is: its FIR VAF is below half the steer's and below :data:`ROLL_VAF_WARNING` or twice
+    what an FIR of that length reaches on noise alone (about ``100 taps / n`` %: a short run's
+    FIR fits some of any signal).
+    """
     roll, steer = fir.vaf["phi"], fir.vaf["delta"]
-    if roll < ROLL_VAF_WARNING and roll < steer / 2:
+    noise = 100.0 * fir.model.taps / run.n
+    if roll < max(ROLL_VAF_WARNING, 2 * noise) and roll < steer / 2:
         warnings.warn(
             f"{run.source}: the roll 'phi' hardly responds to the force (FIR VAF {roll:.1f} %, the steer's "
             f"{steer:.1f} %): is it the roll angle? The gains do not depend on it (they are fitted to the "

@@ -28,7 +28,6 @@ import json
 import os
 import re
 import zipfile
-import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -243,8 +242,6 @@ def zoo_policy_arrays(model_zip: str | os.PathLike) -> tuple[str, dict[str, Any]
         ``w0, b0, ...`` (hidden layers, then the action layer), ``log_std`` (float32)
     num_timesteps : int
     """
-    import pickle
-
     import numpy as np
     import torch
 
@@ -257,10 +254,7 @@ def zoo_policy_arrays(model_zip: str | os.PathLike) -> tuple[str, dict[str, Any]
             data = json.loads(z.read("data"))
             # weights_only: tensors and plain containers only, anything else is refused unpickled
             state = torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True, map_location="cpu")
-    except (
-        zipfile.BadZipFile, KeyError, json.JSONDecodeError, RuntimeError, pickle.UnpicklingError, EOFError,
-        ValueError, OSError, UnicodeDecodeError, RecursionError, NotImplementedError, zlib.error,
-    ) as exc:  # fmt: skip
+    except Exception as exc:  # noqa: BLE001 - untrusted bytes: torch's unpickler fails in many ways
         text = " ".join(str(exc).split())[:300]
         raise ValueError(
             f"{where} is not a Stable-Baselines3 model zip: {type(exc).__name__}: {text}"
