@@ -161,7 +161,10 @@ def max_episode_steps(dt: float, duration: float = 60.0) -> int:
     """
     dt = positive_number(dt, "dt", "s")
     duration = positive_number(duration, "duration", "s")
-    return int(round(duration / dt))
+    steps = duration / dt
+    if not steps < 2.0**62:  # (1e308 s of 5 ms steps do not fit an integer count)
+        raise ValueError(f"duration / dt = {duration!r} s / {dt!r} s is too many steps to count")
+    return int(round(steps))
 
 
 def check_speed(speed: object, name: str = "speed", warn: bool = True) -> float:

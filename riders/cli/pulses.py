@@ -31,7 +31,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=positive_int, default=20, help="env episodes (default 20)")
     parser.add_argument(
         "--duration",
-        type=numbers.duration,
+        type=float,
         default=60.0,
         help="episode length [s], at most 3600 (default 60)",
     )
@@ -56,7 +56,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     kwargs = {} if args.shape == "measured" else {"pulse_shape": "half_sine", "pulse_peak": None}
     try:
         env = TreadmillEnv(speed=7.0, dt=0.05, terminate_off_belt=False, record=True, **kwargs)
-        steps = max_episode_steps(0.05, args.duration)
+        if args.duration > numbers.MAX_DURATION:
+            raise ValueError(f"--duration must be at most {numbers.MAX_DURATION:g} s, got {args.duration!r}")
+        steps = max_episode_steps(0.05, args.duration)  # (a non-positive duration: its error)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
