@@ -77,6 +77,8 @@ ACTIVATIONS = ("tanh", "relu", "elu")
 
 #: Most batched training envs (each is a column of the batched state; 64 by default).
 MAX_NUM_ENVS = 4096
+#: Longest training episode [s] (60 s by default).
+MAX_DURATION = 3600.0
 #: Largest seed (NumPy's legacy seeding, which Stable-Baselines3 calls, takes 32 bits).
 MAX_SEED = 2**32 - 1
 
@@ -111,10 +113,10 @@ class EnvSection:
             "a range (low, high) with 0 < low <= high [m/s]",
         )
         _require(
-            math.isfinite(self.duration) and self.duration > 0,
+            math.isfinite(self.duration) and 0 < self.duration <= MAX_DURATION,
             "env.duration",
             self.duration,
-            "a positive episode length [s]",
+            f"a positive episode length [s] of at most {MAX_DURATION:g}",
         )
         reserved = sorted(set(self.kwargs) & {"speed", "dt", "num_envs", "obs_noise"})
         _require(
