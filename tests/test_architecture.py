@@ -8,17 +8,16 @@ import ast
 import importlib
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import PYPROJECT, ROOT
 
 
 def test_import_contracts_are_kept():
     from importlinter.cli import lint_imports
 
-    assert lint_imports(config_filename=str(ROOT / "pyproject.toml"), no_cache=True) == 0
+    assert lint_imports(config_filename=str(PYPROJECT), no_cache=True) == 0
 
 
 def _modules() -> list[str]:

@@ -11,10 +11,14 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
+
 # Built from pieces so that this file does not match itself.
 FORBIDDEN = ("../" + "shared", "/work/" + "shared", "REFERENCE" + ".md")
-SKIP_DIRS = {".git", ".venv", "build", "report", "runs", "out", "__pycache__", ".pytest_cache", ".ruff_cache"}
+SKIP_DIRS = {".git", ".venv", "build", "__pycache__", ".pytest_cache", ".ruff_cache"}
+#: The commands' output folders (.gitignore's /report/, /runs/, /out/): skipped at the root only, so
+#: that the test folder tests/riders/report/ is read.
+OUTPUT_DIRS = {"report", "runs", "out"}
 
 
 def _project_files() -> list[Path]:
@@ -26,7 +30,8 @@ def _project_files() -> list[Path]:
         return [ROOT / p for p in out.split("\0") if p and (ROOT / p).is_file()]
     files = []
     for dirpath, dirnames, filenames in os.walk(ROOT):
-        dirnames[:] = [d for d in dirnames if d not in SKIP_DIRS and not d.endswith(".egg-info")]
+        skip = SKIP_DIRS | OUTPUT_DIRS if Path(dirpath) == ROOT else SKIP_DIRS
+        dirnames[:] = [d for d in dirnames if d not in skip and not d.endswith(".egg-info")]
         files += [Path(dirpath) / f for f in filenames]
     return files
 

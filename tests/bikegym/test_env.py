@@ -70,11 +70,13 @@ def test_gymnasium_check_env_passes():
         check_env(env.unwrapped)
 
 
+@pytest.mark.rl
 def test_sb3_check_env_passes():
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sb3_checker.check_env(gym.make(ENV_ID), warn=True)
+        sb3_check_env(gym.make(ENV_ID), warn=True)
 
 
 def test_same_seed_gives_identical_episodes_and_different_seeds_differ():

@@ -307,7 +307,7 @@ def test_env_first_pulses_follow_the_distribution():
     """The env draws its pulses from np_random, the first one 5.7 s after the reset.
 
     Sampled with the batched env, whose sub-env i is the single env seeded 100 + i
-    (tests/test_vector_env.py).
+    (tests/bikegym/test_vector_env.py).
     """
     n = 2000
     envs = TreadmillVectorEnv(n, speed=7.0, dt=0.25, terminate_off_belt=False)

@@ -295,7 +295,6 @@ def test_paper_riders_sweep_and_belt():
 @pytest.mark.rl
 def test_sb3_evaluate_policy_accepts_the_riders():
     """The riders are SB3 PolicyPredictors: evaluate_policy threads state and episode_start through."""
-    pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv

@@ -8,12 +8,12 @@ import os
 import subprocess
 import sys
 import tomllib
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+from tests.helpers import PYPROJECT, ROOT
+
+SCRIPTS = tomllib.loads(PYPROJECT.read_text())["project"]["scripts"]
 # the repository scripts that wrap an entry point: path -> entry point
 WRAPPERS = {
     "eval/identify.py": "bikegym-identify",

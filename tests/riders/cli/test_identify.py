@@ -7,7 +7,6 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import gymnasium as gym
@@ -18,8 +17,7 @@ import bikegym  # noqa: F401
 from riders import paper
 from riders.base import rollout
 from riders.identified import IdentifiedRider
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 
 @pytest.fixture

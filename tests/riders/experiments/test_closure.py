@@ -5,15 +5,13 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import pytest
 
 from riders.experiments import Runner, apply
 from riders.experiments.cache import ResultCache, code_fingerprint
 from riders.experiments.closure import clear_cache, closure_files, module_closure
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 #: The hand-written list the validation's key hashed before the closure (packages: their
 #: __init__ and whatever the worker reaches in them).

@@ -6,7 +6,6 @@ equivalence skip without Stable-Baselines3.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 from pathlib import Path
@@ -27,12 +26,9 @@ from riders.rl.wrappers import (
     TorqueRateCost,
     table4_weights,
 )
+from tests.helpers import HUMANLIKE_STUDY_SH, HUMANLIKE_YAML, PPO_YAML, TINY_HUMANLIKE
 
-ROOT = Path(__file__).resolve().parents[1]
-HUMANLIKE_YAML = ROOT / "train" / "humanlike.yaml"
-PPO_YAML = ROOT / "train" / "ppo.yaml"
 HUMANLIKE_DIR = PRETRAINED_DIR / "humanlike"
-has_sb3 = importlib.util.find_spec("stable_baselines3") is not None and importlib.util.find_spec("torch")
 
 
 def _venv(n=2, steps=5, speed=4.0, **kw):
@@ -61,7 +57,7 @@ def test_every_variant_of_the_study_script_is_a_valid_config():
 
     from riders.rl.config import apply_overrides, config_from_dict
 
-    script = (ROOT / "train" / "humanlike_study.sh").read_text()
+    script = HUMANLIKE_STUDY_SH.read_text()
     default = re.search(r"variants=\$\{\*:-([^}]*)\}", script).group(1).split()
     cases = dict(re.findall(r"^\s+(\w+)\) (.*?) ;;$", script, flags=re.M))
     assert sorted(default) == sorted(set(cases) - {"*"})
@@ -282,31 +278,18 @@ def test_the_humanlike_rider_passes_the_gain_test_at_most_table3_speeds():
 
 
 # ---------------------------------------------------------------------------------- training
-TINY = {
-    "total_timesteps": 1024,
-    "env": {"num_envs": 8, "duration": 4.0},
-    "ppo": {"n_steps": 32, "batch_size": 128, "n_epochs": 1},
-    "eval": {"freq": 0},
-    "checkpoint": {"freq": 0},
-}
-
-
 def _tiny_config(**options):
+    """``train/humanlike.yaml`` on the ``TINY_HUMANLIKE`` budget, with ``options.<key>`` overrides."""
     from riders.rl.config import apply_overrides, config_from_dict
 
     data = config_to_dict(load_config(HUMANLIKE_YAML))
-    over = [f"{s}.{k}={json.dumps(v)}" for s, d in TINY.items() if isinstance(d, dict) for k, v in d.items()]
-    over += [f"total_timesteps={TINY['total_timesteps']}"] + [
-        f"options.{k}={json.dumps(v)}" for k, v in options.items()
-    ]
+    over = [*TINY_HUMANLIKE, *(f"options.{k}={json.dumps(v)}" for k, v in options.items())]
     return config_from_dict(apply_overrides(data, over))
 
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     """A rider of the human-like config trained for 1024 steps (a smoke run: it does not ride yet)."""
-    if not has_sb3:
-        pytest.skip("needs the [rl] extra (torch, stable-baselines3)")
     from riders.rl.training import train
 
     config = _tiny_config()
@@ -316,8 +299,6 @@ def tiny_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def tiny_delayed_run(tmp_path_factory):
     """The same smoke run with a 20 ms delay whose pending command the policy sees (the copy on)."""
-    if not has_sb3:
-        pytest.skip("needs the [rl] extra (torch, stable-baselines3)")
     from riders.rl.training import train
 
     config = _tiny_config(delay=0.02, policy_copy=True)
@@ -403,7 +384,7 @@ def test_the_rider_at_the_envs_200_hz_rides_as_at_its_training_period(tiny_delay
     """Held commands and the delay line at 0.005 s give the 0.02 s ride exactly (sampled alike).
 
     The rider's lag is removed here (its policy's lag inputs dropped): the lag's period-mean
-    output at 0.02 s is a coarser torque than its 0.005 s one (``tests/test_ppo_rider.py``).
+    output at 0.02 s is a coarser torque than its 0.005 s one (``tests/riders/ppo/test_rider.py``).
     """
     meta, arrays = load_rider_file(Path(tiny_delayed_run[1]) / "rider.npz")
     meta["config"]["options"].update(neuromuscular=False, observe_lag=False)

@@ -1,7 +1,7 @@
 """The PPO rider: its file format, NumPy inference, control-period hold, lag, errors, and the pre-trained rider.
 
 None of these tests needs torch or Stable-Baselines3 (the rider runs on NumPy alone); the check
-against SB3's own ``predict`` is in ``tests/test_train_smoke.py``.
+against SB3's own ``predict`` is in ``tests/riders/rl/test_train_smoke.py``.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from numpy.testing import assert_allclose
 import bikegym  # noqa: F401  (registers the env)
 from riders.neuromuscular import NeuromuscularLag, lag_matrices
 from riders.ppo import PRETRAINED_DIR, PPORider, load_rider_file, save_rider_file
+from tests.helpers import PPO_YAML
 
 OBS_SCALE = np.array([0.1, 0.1, 0.5, 1.0, 0.1, 0.25, 0.25, 1.6])
 OBS_OFFSET = np.array([0, 0, 0, 0, 0, 0, 0, 4.75])
@@ -274,14 +275,12 @@ def test_pretrained_rider_loads_and_rides_one_episode_in_the_plain_env():
 
 def test_pretrained_rider_was_made_by_the_shipped_config():
     """The committed rider's config is riders/ppo/pretrained/config.yaml, which is train/ppo.yaml."""
-    from pathlib import Path
-
     from riders.rl.config import config_from_dict, load_config
 
     rider = PPORider.pretrained()
     made_by = config_from_dict(rider.meta["config"])
     assert made_by == load_config(PRETRAINED_DIR / "config.yaml")
-    assert made_by == load_config(Path(__file__).resolve().parents[1] / "train" / "ppo.yaml")
+    assert made_by == load_config(PPO_YAML)
     assert rider.meta["num_timesteps"] <= 2_010_000  # the goal: at most 2 M env steps (+ one rollout)
     assert (PRETRAINED_DIR / "rider.npz").stat().st_size < 100_000
 

@@ -9,10 +9,10 @@ import pathlib
 
 import numpy as np
 import pytest
-from test_ppo_rider import synthetic  # tests/ is on sys.path (pytest's rootdir-less prepend mode)
 
 from riders.ppo import PPORider, load_rider_file, save_rider_file
 from riders.ppo.rider import MAX_TORQUE_SCALE
+from tests.riders.ppo.test_rider import synthetic
 
 
 def _write_raw(path, meta, arrays):

@@ -4,13 +4,12 @@ import os
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-pytest.importorskip("matplotlib")
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
+pytest.importorskip("matplotlib")
 
 
 @pytest.fixture(scope="module")

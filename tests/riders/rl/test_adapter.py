@@ -168,8 +168,7 @@ def test_fixed_observation_normalisation_transforms_final_observations_too():
 # ------------------------------------------------------------------------------------------- adapter
 @pytest.fixture
 def sb3():
-    """Skip without Stable-Baselines3; the adapter module and SB3's VecEnv tools otherwise."""
-    pytest.importorskip("stable_baselines3", reason="needs stable-baselines3 ([rl] extra)")
+    """The adapter module and SB3's VecEnv tools (for the tests marked ``rl``)."""
     from types import SimpleNamespace
 
     from stable_baselines3.common.utils import check_for_correct_spaces

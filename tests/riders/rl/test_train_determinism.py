@@ -5,46 +5,28 @@ compares a retrain with the shipped rider's weights.)"""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from riders.rl.config import load_config
-
-ROOT = Path(__file__).resolve().parents[1]
-
-# about 2,000 env steps: 8 envs x 64 steps per rollout, 2 rollouts
-TINY = [
-    "total_timesteps=1024",
-    "env.num_envs=8",
-    "ppo.n_steps=64",
-    "ppo.batch_size=128",
-    "ppo.n_epochs=2",
-    "eval.freq=512",
-    "eval.episodes=1",
-    "eval.duration=1.0",
-    "eval.speeds=[4.0]",
-    "checkpoint.freq=1024",
-]
+from tests.helpers import PPO_YAML, ROOT, TINY_DETERMINISM
 
 
 @pytest.mark.rl
 def test_same_seed_same_machine_gives_the_same_bits(tmp_path):
-    pytest.importorskip("stable_baselines3")
     from riders.rl.training import train
 
     def run(name, overrides):
-        config = load_config(ROOT / "train" / "ppo.yaml", "bikegym/Treadmill-v0", overrides)
+        config = load_config(PPO_YAML, "bikegym/Treadmill-v0", overrides)
         out = train(config, tmp_path / name, progress=False)
         with np.load(out / "rider.npz", allow_pickle=False) as f:
             return {k: f[k] for k in f.files if k != "meta"}
 
-    a, b = run("a", TINY), run("b", TINY)
+    a, b = run("a", TINY_DETERMINISM), run("b", TINY_DETERMINISM)
     assert a.keys() == b.keys() and "w0" in a
     for key in a:
         assert np.array_equal(a[key], b[key]), key  # bit for bit, not merely close
-    c = run("c", [*TINY, "seed=1"])
+    c = run("c", [*TINY_DETERMINISM, "seed=1"])
     assert not np.array_equal(a["w0"], c["w0"])  # ... and the seed matters
 
 

@@ -6,7 +6,6 @@ The configuration tests need no torch; the training tests skip without Stable-Ba
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,33 +21,13 @@ from riders.rl.config import (
     load_config,
     save_config,
 )
-
-ROOT = Path(__file__).resolve().parents[1]
-PPO_YAML = ROOT / "train" / "ppo.yaml"
-
-# a few thousand steps: 8 envs x 64 steps per rollout, evaluations of 2 s episodes
-TINY = [
-    "total_timesteps=3000",
-    "env.num_envs=8",
-    "ppo.n_steps=64",
-    "ppo.batch_size=128",
-    "ppo.n_epochs=2",
-    "eval.freq=1024",
-    "eval.episodes=1",
-    "eval.duration=2.0",
-    "eval.speeds=[2.5, 6.0]",
-    "checkpoint.freq=2048",
-]
+from tests.helpers import PPO_YAML, TINY_TRAINING, sets
 
 
 def cli():
     from riders.cli.train_ppo import main
 
     return main
-
-
-def sets(overrides):
-    return [a for o in overrides for a in ("-s", o)]
 
 
 # --------------------------------------------------------------------------------------- config
@@ -125,20 +104,15 @@ def test_config_dict_round_trip():
 
 
 # ------------------------------------------------------------------------------------ training
-@pytest.fixture
-def sb3():
-    return pytest.importorskip("stable_baselines3", reason="needs stable-baselines3 ([rl] extra)")
-
-
 @pytest.mark.rl
-def test_training_command_writes_a_loadable_rider_and_resumes(sb3, tmp_path, capsys):
+def test_training_command_writes_a_loadable_rider_and_resumes(tmp_path, capsys):
     from stable_baselines3 import PPO
 
     from riders.ppo import PPORider
 
     main = cli()
     run = tmp_path / "run"
-    assert main(["--config", str(PPO_YAML), "--out", str(run), "--no-progress", *sets(TINY)]) == 0
+    assert main(["--config", str(PPO_YAML), "--out", str(run), "--no-progress", *sets(TINY_TRAINING)]) == 0
     for name in (
         "config.yaml",
         "command.json",
@@ -192,14 +166,14 @@ def test_training_command_writes_a_loadable_rider_and_resumes(sb3, tmp_path, cap
     assert load_config(run / "config.yaml").total_timesteps == 5000
 
     # refusals: a new run over an existing one, a resume that changes the model's settings
-    assert main(["--config", str(PPO_YAML), "--out", str(run), "--no-progress", *sets(TINY)]) == 2
+    assert main(["--config", str(PPO_YAML), "--out", str(run), "--no-progress", *sets(TINY_TRAINING)]) == 2
     assert "already holds a run" in capsys.readouterr().err
     assert main(["--out", str(run), "--resume", "--no-progress", "-s", "ppo.n_steps=32"]) == 2
     assert "cannot change a run being resumed" in capsys.readouterr().err
 
 
 @pytest.mark.rl
-def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_rider(sb3, tmp_path):
+def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_rider(tmp_path):
     """Options that matter: running VecNormalize statistics, neuromuscular lag, LQR-cost reward."""
     import pickle
 
@@ -221,7 +195,10 @@ def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_ri
         "eval.freq=0",
         "checkpoint.freq=0",
     ]
-    assert cli()(["--config", str(PPO_YAML), "--out", str(run), "--no-progress", *sets(TINY + extra)]) == 0
+    assert (
+        cli()(["--config", str(PPO_YAML), "--out", str(run), "--no-progress", *sets(TINY_TRAINING + extra)])
+        == 0
+    )
     rider = PPORider.load(run)
     assert rider.neuromuscular == pytest.approx({"wc": 2 * np.pi * 2.17, "zeta": 2**-0.5})
     model = PPO.load(run / "model.zip", device="cpu")
@@ -247,7 +224,7 @@ def test_training_with_running_statistics_lag_and_lqr_cost_exports_a_matching_ri
 
 
 @pytest.mark.rl
-def test_training_rejects_a_config_key_that_does_not_exist(sb3, tmp_path, capsys):
+def test_training_rejects_a_config_key_that_does_not_exist(tmp_path, capsys):
     assert cli()(["--out", str(tmp_path / "x"), "-s", "ppo.epochs=3"]) == 2
     err = capsys.readouterr().err
     assert "unknown config key 'ppo.epochs'" in err and "n_epochs" in err

@@ -1,7 +1,8 @@
 """train/tune.py: an Optuna study of tiny PPO runs in a journal file, its search space and bad input.
 
-The search-space and bad-input tests need Optuna but no training; the study tests also need
-Stable-Baselines3 and torch (a few thousand env steps per trial).
+The search-space tests need Optuna but no training; the command's bad-input tests and the study
+tests (a few thousand env steps per trial) also need the ``[rl]`` extra, torch and
+Stable-Baselines3 (the command checks for it before it reads its inputs): they are marked ``rl``.
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import re
-from pathlib import Path
 
 import pytest
 import yaml
@@ -27,25 +27,10 @@ from riders.rl.tune import (  # noqa: E402
     make_sampler,
     parse_search_space,
 )
+from tests.helpers import PPO_YAML, ROOT, SEARCH_YAML, TINY_TRIAL, sets  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-PPO_YAML = ROOT / "train" / "ppo.yaml"
-SEARCH_YAML = ROOT / "train" / "ppo_search.yaml"
 ENV = "bikegym/Treadmill-v0"
 
-# a few thousand env steps per trial: 8 envs x 64 steps per rollout, evaluations of 2 s episodes
-TINY = [
-    "total_timesteps=2048",
-    "env.num_envs=8",
-    "ppo.n_steps=64",
-    "ppo.batch_size=128",
-    "ppo.n_epochs=2",
-    "eval.freq=1024",
-    "eval.episodes=1",
-    "eval.duration=2.0",
-    "eval.speeds=[2.5, 6.0]",
-    "checkpoint.freq=0",
-]
 SPACE = {
     ENV: {
         "ppo.learning_rate": {"type": "float", "low": 1e-4, "high": 1e-3, "log": True},
@@ -60,10 +45,6 @@ def cli():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.main
-
-
-def sets(overrides):
-    return [a for o in overrides for a in ("-s", o)]
 
 
 def write_space(path, space=SPACE):
@@ -175,6 +156,7 @@ def test_an_unwritable_storage_is_named(tmp_path):
         journal_storage(tmp_path)
 
 
+@pytest.mark.rl  # the command needs the extra before it reads its inputs
 @pytest.mark.parametrize(
     ("case", "message"),
     [
@@ -189,7 +171,7 @@ def test_an_unwritable_storage_is_named(tmp_path):
 def test_the_command_exits_2_naming_the_problem(tmp_path, capsys, case, message):
     space = {ENV: dict(SPACE[ENV])}
     storage = tmp_path / "study.log"
-    overrides = list(TINY)
+    overrides = list(TINY_TRIAL)
     if case == "missing key":
         space[ENV]["ppo.learnig_rate"] = space[ENV].pop("ppo.learning_rate")
     elif case == "unknown type":
@@ -220,19 +202,27 @@ def test_the_command_exits_2_naming_the_problem(tmp_path, capsys, case, message)
 # ------------------------------------------------------------------------------------- studies
 @pytest.mark.rl
 def test_a_tiny_study_records_its_trials_in_the_journal(tmp_path, capsys):
-    pytest.importorskip("stable_baselines3")
     space = write_space(tmp_path / "space.yaml")
     journal = tmp_path / "journal" / "study.log"
     out = tmp_path / "tune"
     argv = ["--config", str(PPO_YAML), "--search-space", str(space), "--trials", "1"]
-    argv += ["--storage", str(journal), "--out", str(out), "--study", "tiny", *sets(TINY), "--no-progress"]
+    argv += [
+        "--storage",
+        str(journal),
+        "--out",
+        str(out),
+        "--study",
+        "tiny",
+        *sets(TINY_TRIAL),
+        "--no-progress",
+    ]
     # two runs of the command on one journal: the second loads the study and adds its trial
     assert cli()(argv) == 0
     assert cli()([*argv, "--seed", "1"]) == 0
     study = load_study(journal, "tiny")
     assert len(study.trials) == 2
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.COMPLETE] * 2
-    base = load_config(PPO_YAML, overrides=TINY)
+    base = load_config(PPO_YAML, overrides=TINY_TRIAL)
     for t in study.trials:
         assert 1e-4 <= t.params["ppo.learning_rate"] <= 1e-3 and 1 <= t.params["ppo.n_epochs"] <= 3
         # the periodic evaluations were reported at 1024 and 2048 env steps (and are the run's)
@@ -265,10 +255,9 @@ def test_a_tiny_study_records_its_trials_in_the_journal(tmp_path, capsys):
 
 @pytest.mark.rl
 def test_a_pruned_trial_stops_at_its_evaluation(tmp_path):
-    pytest.importorskip("stable_baselines3")
     from riders.rl.tune import run_study
 
-    config = load_config(PPO_YAML, overrides=TINY)
+    config = load_config(PPO_YAML, overrides=TINY_TRIAL)
     space = parse_search_space(SPACE)
     result = run_study(
         config,

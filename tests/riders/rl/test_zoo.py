@@ -8,12 +8,10 @@ as zoo wraps them, so that it needs no rl_zoo3; one test runs zoo itself when it
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import subprocess
 import sys
 from collections import OrderedDict
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -25,10 +23,8 @@ import bikegym  # noqa: F401  (registers the env)
 from riders.rl.config import ConfigError, config_to_dict, load_config
 from riders.rl.wrappers import FixedObsNormalizationEnv, ScaledActionEnv
 from riders.rl.zoo import read_zoo_yaml, zoo_config, zoo_hyperparams
+from tests.helpers import PPO_YAML, ROOT, ZOO_YML, importable
 
-ROOT = Path(__file__).resolve().parents[1]
-ZOO_YML = ROOT / "train" / "zoo" / "ppo.yml"
-PPO_YAML = ROOT / "train" / "ppo.yaml"
 ENV = "bikegym/Treadmill-v0"
 
 
@@ -92,8 +88,8 @@ def test_zoo_settings_a_rider_file_cannot_describe_are_refused(change, message):
 
 
 def make_zoo_run(tmp_path, timesteps=512):
-    """A run folder as rl_zoo3.train writes it, from SB3 on zoo-style wrapped single envs."""
-    pytest.importorskip("stable_baselines3")
+    """A run folder as rl_zoo3.train writes it, from SB3 on zoo-style wrapped single envs (for the
+    tests marked ``rl``)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -157,7 +153,7 @@ def test_export_errors_exit_2(tmp_path, capsys):
 
 @pytest.mark.slow
 @pytest.mark.rl
-@pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None, reason="needs rl_zoo3 (the [zoo] extra)")
+@pytest.mark.skipif(not importable("rl_zoo3"), reason="needs rl_zoo3 (the [zoo] extra)")
 def test_rl_zoo3_trains_with_the_file_and_the_run_exports(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", ENV, "--gym-packages", "bikegym"]

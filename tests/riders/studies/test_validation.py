@@ -20,9 +20,8 @@ from riders.studies.validation import (
     case_seeds,
     make_rider,
     paper_cases,
-    run_case,
-    validate_runs,
 )
+from tests.helpers import TABLE3_VALIDATION_GROUP
 
 
 def test_remnant_is_seeded_coloured_noise_of_the_given_rms():
@@ -83,6 +82,8 @@ def test_the_final_run_has_the_calibration_runs_pulses():
     assert log.metadata["seed"] == info["env_seed"] == case_seeds(case, 3)[0]
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group(TABLE3_VALIDATION_GROUP)
 def test_one_table3_rider_with_the_paper_like_remnant(record252):
     """Run 252 with a remnant at 70 % steer FIR VAF: the reduced model keeps exactly the true
     gains, each within the tolerance, with a VAF of at least 90 %."""
@@ -97,22 +98,8 @@ def test_one_table3_rider_with_the_paper_like_remnant(record252):
     assert "table3-252" in table and "ok" in table
 
 
-@pytest.fixture(scope="module")
-def record252():
-    """Run 252, seed 0, with the paper-like remnant (validate_runs' record of that case and seed)."""
-    return run_case(next(c for c in paper_cases() if c.name == "table3-252"), seed=0)
-
-
-@pytest.fixture(scope="module")
-def table3_records(record252):
-    """The 15 Table 3 riders identified once (seed 0, in parallel; run 252 is ``record252``), shared below."""
-    cases = [c for c in paper_cases() if c.kind == "table3" and not c.delay and c.name != "table3-252"]
-    report = validate_runs(cases, seeds=(0,), processes=2, progress=False)
-    assert not report.errors()
-    return {r["case"]: r for r in report.records} | {"table3-252": record252}
-
-
 @pytest.mark.slow
+@pytest.mark.xdist_group(TABLE3_VALIDATION_GROUP)
 @pytest.mark.xfail(
     strict=True,
     reason="a known limit of the method (docs/identification.md): run 248's kphi_p = 5.17 (2.15 m/s) "
@@ -123,6 +110,7 @@ def test_run_248_keeps_its_structure(table3_records):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group(TABLE3_VALIDATION_GROUP)
 def test_the_15_table3_riders(table3_records):
     """The issue's claim over the other 14 Table 3 riders (seed 0). It does not hold for every
     run (docs/identification.md, 3 seeds): at a 70 % FIR VAF kphi_p scatters by about 5 % RMS, so

@@ -1,0 +1,116 @@
+"""Constants the test modules share: the repository's paths, the tiny training budgets, the rl extra.
+
+Import them by name (``from tests.helpers import PPO_YAML, TINY_TRAINING``); the fixtures and the
+hooks that apply the ``rl`` and ``xdist_group`` markers are in ``tests/conftest.py``. The test
+folders are packages (each has an ``__init__.py``), so that two modules may share a basename
+(``tests/riders/identification/test_figures.py``, ``tests/riders/report/test_figures.py``) and
+``tests.helpers`` imports from any of them.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+#: The repository's root folder (the one holding ``pyproject.toml``).
+ROOT = Path(__file__).resolve().parents[1]
+PYPROJECT = ROOT / "pyproject.toml"
+#: The thin wrapper scripts that users run by path (``eval/*.py``, ``train/*.py``).
+EVAL_DIR = ROOT / "eval"
+TRAIN_DIR = ROOT / "train"
+
+#: The training configurations the repository ships.
+PPO_YAML = TRAIN_DIR / "ppo.yaml"
+HUMANLIKE_YAML = TRAIN_DIR / "humanlike.yaml"
+SEARCH_YAML = TRAIN_DIR / "ppo_search.yaml"
+ZOO_YML = TRAIN_DIR / "zoo" / "ppo.yml"
+HUMANLIKE_STUDY_SH = TRAIN_DIR / "humanlike_study.sh"
+
+
+def importable(name: str) -> bool:
+    """Whether ``import name`` would find the module (without importing it)."""
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):  # a broken install, or an import hook that refuses the name
+        return False
+
+
+#: The modules of the ``[rl]`` extra. Tests marked ``rl`` are skipped without them (conftest hook).
+RL_EXTRA = ("torch", "stable_baselines3")
+HAS_RL = all(importable(name) for name in RL_EXTRA)
+
+#: The xdist group of the tests that read the 15 identified Table 3 riders (conftest's
+#: ``table3_records``): ``--dist loadgroup`` runs them on one worker, so they are identified once.
+TABLE3_VALIDATION_GROUP = "table3-validation"
+
+# --------------------------------------------------------------------------- tiny training budgets
+# ``section.key=value`` overrides of the shipped configs that make a training run take seconds.
+# The four budgets differ on purpose: each is the smallest that still shows what its tests check.
+# All share 8 envs; the numbers the tests assert (checkpoint and evaluation steps) follow from them.
+
+#: ``riders/rl/test_train_smoke.py``: one run of the training command, then a resume. 3000 steps
+#: give one checkpoint before the end (``checkpoints/model_2048.zip``) and evaluations every 1024
+#: steps, each at two speeds (the ``survival_2.5``, ``survival_6`` columns of evaluations.csv).
+TINY_TRAINING = [
+    "total_timesteps=3000",
+    "env.num_envs=8",
+    "ppo.n_steps=64",
+    "ppo.batch_size=128",
+    "ppo.n_epochs=2",
+    "eval.freq=1024",
+    "eval.episodes=1",
+    "eval.duration=2.0",
+    "eval.speeds=[2.5, 6.0]",
+    "checkpoint.freq=2048",
+]
+
+#: ``riders/rl/test_tune.py``: one Optuna trial. 2048 steps report exactly two evaluations, at 1024
+#: and 2048 steps (the pruner's and the journal's checks); a trial writes no checkpoints.
+TINY_TRIAL = [
+    "total_timesteps=2048",
+    "env.num_envs=8",
+    "ppo.n_steps=64",
+    "ppo.batch_size=128",
+    "ppo.n_epochs=2",
+    "eval.freq=1024",
+    "eval.episodes=1",
+    "eval.duration=2.0",
+    "eval.speeds=[2.5, 6.0]",
+    "checkpoint.freq=0",
+]
+
+#: ``riders/rl/test_train_determinism.py``: three runs compared weight for weight, so the smallest
+#: budget: 1024 steps (2 rollouts of 8 envs x 64 steps). The evaluation (every 512 steps, one 1 s
+#: episode at 4 m/s) and the checkpoint (at 1024) still run, so the bits compared are those of a
+#: run with them.
+TINY_DETERMINISM = [
+    "total_timesteps=1024",
+    "env.num_envs=8",
+    "ppo.n_steps=64",
+    "ppo.batch_size=128",
+    "ppo.n_epochs=2",
+    "eval.freq=512",
+    "eval.episodes=1",
+    "eval.duration=1.0",
+    "eval.speeds=[4.0]",
+    "checkpoint.freq=1024",
+]
+
+#: ``riders/ppo/test_humanlike.py``: smoke runs of ``train/humanlike.yaml`` (a rider file with the
+#: human constraints, not a rider that rides): 1024 steps of 4 s episodes, one epoch of 32-step
+#: rollouts, no evaluation, no checkpoint.
+TINY_HUMANLIKE = [
+    "env.num_envs=8",
+    "env.duration=4.0",
+    "ppo.n_steps=32",
+    "ppo.batch_size=128",
+    "ppo.n_epochs=1",
+    "eval.freq=0",
+    "checkpoint.freq=0",
+    "total_timesteps=1024",
+]
+
+
+def sets(overrides: list[str]) -> list[str]:
+    """The command-line form of config overrides: ``["-s", o1, "-s", o2, ...]``."""
+    return [arg for override in overrides for arg in ("-s", override)]
