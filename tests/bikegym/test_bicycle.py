@@ -66,6 +66,7 @@ def test_state_space_structure_and_stacking():
 
 def test_schwab2013_table7_model():
     bike = Bicycle.schwab2013()
+    # Schwab et al. 2013, Table 7: M and Hfw as printed
     assert_allclose(bike.M, [[133.31668525, 2.43885691], [2.43885691, 0.22419262]])
     assert_allclose(bike.Hfw, [0.91, 0.014408])
     # docs/reference.md: weave speed 5.8267 m/s (the paper reads 5.8 off Fig. 4).
@@ -93,7 +94,7 @@ def test_schwab2013_table6_parameters_give_original_code_matrices():
 def test_hfw_from_force_point_reproduces_table7():
     p = BicycleParameters.schwab2013()
     Hfw = lateral_force_input(p.w, p.c, p.lam, SEAT_POST_X, SEAT_POST_HEIGHT)
-    assert_allclose(Hfw, [0.91, 0.014408], rtol=1e-12)
+    assert_allclose(Hfw, [0.91, 0.014408], rtol=1e-12)  # Schwab et al. 2013, Table 7
     assert_allclose(Bicycle.from_parameters(p).Hfw, Hfw)
     # A force at the rear contact's height zero and x = 0 does no work.
     assert_allclose(lateral_force_input(p.w, p.c, p.lam, 0.0, 0.0), [0.0, 0.0])
@@ -101,6 +102,7 @@ def test_hfw_from_force_point_reproduces_table7():
 
 def test_from_matrices_and_validation():
     bike = Bicycle(BENCH_M, BENCH_C1, BENCH_K0, BENCH_K2, [1.0, 0.0], w=1.02, c=0.08, lam=math.pi / 10)
+    # the benchmark's weave speed, Meijaard et al. 2007, Section 5 (MEIJAARD2007["weave_speed"])
     assert_allclose(bike.weave_speed(), 4.29238253634111, atol=1e-8)
     with pytest.raises(ValueError, match="Bicycle.M must be symmetric"):
         Bicycle([[1, 2], [0, 1]], BENCH_C1, BENCH_K0, BENCH_K2, [1, 0], 1.0, 0.1, 0.3)
@@ -150,4 +152,4 @@ def test_modes_are_continuous_through_weave_birth():
     assert np.all(modes.caster.real < modes.capsize.real)
     # Birth of the weave pair: real for v < v_b, complex above.
     born = speeds[np.argmax(np.abs(modes.weave.imag) > 0)]
-    assert 0.6 < born < 0.7
+    assert 0.6 < born < 0.7  # Meijaard et al. 2007: the weave pair is born at v_d = 0.684 m/s

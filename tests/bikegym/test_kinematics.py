@@ -11,7 +11,8 @@ from bikegym.kinematics import front_contact_lateral
 
 
 def test_benchmark_heading_coefficient_meijaard2007():
-    # Meijaard et al. 2007, eq. (14): psi_dot = (v delta + c delta_dot) cos(lam) / w.
+    # Meijaard et al. 2007, eq. (14): psi_dot = (v delta + c delta_dot) cos(lam) / w, with the
+    # benchmark's lam = pi/10 and w = 1.02 m (their Table 1): cos(pi/10) / 1.02.
     assert_allclose(heading_coefficient(Bicycle.benchmark()), 0.932408349308974, rtol=0, atol=1e-15)
 
 

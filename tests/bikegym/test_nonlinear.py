@@ -62,6 +62,7 @@ def test_linearize_equals_linear_model(name):
         assert_allclose(B[:, 2], Bw, rtol=1e-6, atol=1e-6 * np.abs(Bw).max())
 
 
+@pytest.mark.slow
 def test_coasting_conserves_energy(benchmark):
     """No input, no speed hold: 20 s from 0.1 rad roll at 5 m/s keeps the total energy to 1e-8."""
     x0 = benchmark.upright(5.0)

@@ -225,6 +225,7 @@ def _draw(dist, n, seed):
 def test_default_pulses_reproduce_run_105():
     """20000 default pulses: run 105's ranges of impulse, width, peak and interval, and its mean impulse."""
     dist = PulseDistribution()
+    # the documented defaults (docs/environment.md, "Perturbations": the table of the default pulses)
     assert (dist.impulse, dist.width, dist.peak, dist.interval, dist.shape) == (
         (16.1, 18.1, 24.4), (0.21, 0.29), (160.0, 275.0), (5.7, 10.3), "measured"
     )  # fmt: skip
@@ -271,7 +272,12 @@ def test_the_sampled_default_pulses_measure_like_run_105():
 
 
 def test_run_105_pulses_and_the_shape_fit():
-    """The shipped run 105: the README's figures, and the least-squares fit gives MEASURED_SHAPE."""
+    """The shipped run 105: the README's figures, and the least-squares fit gives MEASURED_SHAPE.
+
+    The (min, mean, max) statistics are ``pulse_statistics(extract_pulses(...))`` of
+    ``bikegym/data/riderid/run105.csv``, as bikegym/data/riderid/README.md ("Measured on it") and
+    docs/environment.md ("Env beside run 105") quote them (there rounded to 3 digits).
+    """
     run = run105()
     found = extract_pulses(run["t"], run["w"])
     st = pulse_statistics(found)
@@ -373,7 +379,7 @@ def test_pulses_command_prints_both_sides(capsys):
     lines = {line.split("[")[0].strip(): line for line in out.splitlines()}
     assert "run 105 (8 pulses)" in out
     impulse = [float(x) for x in lines["impulse"].split("]")[1].split()]
-    assert_allclose(impulse[:3], (16.1, 19.5, 24.4), atol=0.05)  # run 105
+    assert_allclose(impulse[:3], (16.1, 19.5, 24.4), atol=0.05)  # run 105 (bikegym/data/riderid/README.md)
     assert 16.0 <= impulse[3] <= impulse[4] <= impulse[5] <= 24.5  # the env's
     assert main(["--duration", "-1"]) == 2
     assert "duration must be a positive" in capsys.readouterr().err

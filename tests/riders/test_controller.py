@@ -126,7 +126,7 @@ def test_rider_state_space_is_minimal_and_layout():
     reduced = GAIN_SETS["reduced_252"]
     A, B, C, D = rider_state_space(reduced)
     assert rider_state_names(reduced) == ("int_u", "nm1", "nm2")
-    assert_allclose(B[0], [0.0, 177.45])  # int_u' = kphi_i phi + kdelta_i delta
+    assert_allclose(B[0], [0.0, 177.45])  # int_u' = kphi_i phi + kdelta_i delta; Table 3, run 252
     Ao, Bo, Co, Do = rider_state_space(reduced, outer={"ky_p": 0.5, "kpsi_p": 2.0})
     assert Bo.shape == (3, 4) and Do.shape == (1, 4)
     assert_allclose(Ao, A)
@@ -139,6 +139,7 @@ def test_rider_state_space_is_minimal_and_layout():
     assert rider_state_names(no_int, keep_integrator=True) == ("int_u", "nm1", "nm2")
     # kdd gives direct feedthrough wc^2 kdd (no differentiation anywhere)
     full = GAIN_SETS["full_256"]
+    # Table 2, run 256, full model: kphi_dd = -6.67, kdelta_dd = -0.59
     assert_allclose(rider_state_space(full)[3], WC_DEFAULT**2 * np.array([[-6.67, -0.59]]))
 
 

@@ -322,6 +322,7 @@ def test_linear_rider_and_rollout_arguments_follow_the_validation_rules():
         rollout(env, IdentifiedRider.from_paper(252), duration=-1.0)
 
 
+@pytest.mark.slow
 def test_belt_command_measures_and_tables_every_run(tmp_path, capsys):
     """eval/belt.py (bikegym-belt) on one seed per run: every run, every rider, the figure."""
     from riders.cli.belt import main

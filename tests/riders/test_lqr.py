@@ -92,9 +92,11 @@ def test_lqr_bad_input():
 
 @pytest.fixture(scope="module")
 def inverse_results():
+    """The inverse LQR of the 15 Table 3 riders (about 9 s: the tests that read it are marked slow)."""
     return {r: inverse_lqr(BIKE, paper.RUN_SPEEDS[r], paper.table3_gains(r)) for r in paper.RUN_IDS}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("run_id", paper.RUN_IDS)
 def test_inverse_lqr_beats_the_paper(run_id, inverse_results):
     """Our J is no larger than the paper's (Table 4 prints J rounded to an integer, hence + 0.5)."""
@@ -108,12 +110,14 @@ def test_inverse_lqr_beats_the_paper(run_id, inverse_results):
     assert_allclose(res.J, gain_cost(paper.table3_gains(run_id), res.gains))
 
 
+@pytest.mark.slow
 def test_inverse_lqr_clearly_improves_the_outliers(inverse_results):
-    """The paper's optimiser stalled on runs 191 and 255 (J = 19153, 16352); a multi-start does not."""
+    """The paper's optimiser stalled on runs 191 and 255 (Table 4: J = 19153, 16352); a multi-start does not."""
     assert inverse_results[191].J < 0.3 * paper.TABLE4[191].J
     assert inverse_results[255].J < 0.3 * paper.TABLE4[255].J
 
 
+@pytest.mark.slow
 def test_inverse_lqr_reports_non_uniqueness(inverse_results):
     """An unconstrained weight can move a decade without changing J by 1 %; a constrained one cannot."""
     res = inverse_results[252]

@@ -43,6 +43,8 @@ def test_table3_gains_and_eigenvalues_layout():
 
 
 def test_run_248_gains_from_the_code():
+    """Schwab et al. 2013, Table 3, run 248: the reduced rider of the paper's results file
+    (docs/reference.md, "Exact run speeds and VAFs")."""
     assert paper.table3_gains(248) == {"kphi_p": 5.17, "kphi_d": 27.21, "kdelta_i": 14.39, "kdelta_d": -1.92}
 
 

@@ -68,7 +68,7 @@ def test_identify_a_runlog_csv(logfile, tmp_path, _run):
     assert res["speed"] == pytest.approx(4.25)  # from the log's v column
     assert set(res) >= {"speed", "fir", "full", "reduction", "reduced"}
     g = res["reduced"]["gains"]
-    assert g["kdelta_i"] == pytest.approx(177.45, rel=1e-3)
+    assert g["kdelta_i"] == pytest.approx(177.45, rel=1e-3)  # the simulated rider's: Table 3, run 252
     assert not list(out_json.parent.glob(".*.tmp"))  # written atomically
 
 

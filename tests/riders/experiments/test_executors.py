@@ -178,6 +178,7 @@ def test_unreachable_scheduler_is_a_clear_error_not_a_hang():
     assert time.perf_counter() - t0 < 60
 
 
+@pytest.mark.slow
 def test_results_are_bit_identical_on_every_executor(tmp_path):
     """Serial, a local pool and a real Dask LocalCluster (2 worker processes, 1 thread each)
     give the same records, bit for bit; Dask also reruns the case of a worker that died."""
@@ -241,6 +242,7 @@ def test_commands_reject_a_cache_folder_that_is_not_writable(capsys, tmp_path):
         assert "--cache" in err and "plain-file" in err and "not writable" in err
 
 
+@pytest.mark.slow
 def test_validate_with_an_unreachable_scheduler_exits_2(capsys):
     pytest.importorskip("distributed")
     from riders.cli.validate import main as validate

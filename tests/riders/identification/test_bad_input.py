@@ -307,5 +307,7 @@ def test_a_fit_below_the_threshold_exits_1_and_says_so(tmp_path, capsys):
     assert code == 1, err
     assert "the full model is already below the threshold" in out
     last = out.strip().splitlines()[-1]
+    # a noise-free log: the full model fits it to 99.9x % (as the noise-free run 252 of
+    # tests/riders/identification/test_pipeline.py, > 99.9 %)
     assert "the full model's VAF 99.9" in last and "below the threshold 100 %" in last
     assert "these gains are no identification (exit status 1)" in last

@@ -61,6 +61,7 @@ def test_noise_free_run_recovers_the_true_rider(result252):
 def test_result_json_and_summary(result252):
     out = json.loads(json.dumps(result252.to_json(), allow_nan=False))
     assert out["speed"] == pytest.approx(4.25)
+    # the default FIR of 768 taps, 3.84 s at 200 Hz (docs/identification.md, "The steps")
     assert out["fir"]["taps"] == 768 and set(out["fir"]["vaf"]) == {"phi", "delta"}
     assert set(out["full"]["gains"]) == set(GAIN_NAMES) and out["full"]["vaf"] > 99.9
     steps = out["reduction"]
@@ -83,6 +84,7 @@ def test_fir_consistent_criterion_removes_the_low_speed_bias():
     assert _max_rel_error(printed.reduced.gains, 249) > 2e-3
 
 
+@pytest.mark.slow
 def test_delay_is_estimated_exactly_without_noise():
     run, delay = 256, 0.030
     log = _noise_free_log(run, duration=40.0, delay=delay, seed=3)

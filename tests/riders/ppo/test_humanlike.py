@@ -40,7 +40,7 @@ def _venv(n=2, steps=5, speed=4.0, **kw):
 # ------------------------------------------------------------------------------------ config
 def test_the_humanlike_config_round_trips(tmp_path):
     config = load_config(HUMANLIKE_YAML)
-    opt = config.options
+    opt = config.options  # the values train/humanlike.yaml sets
     assert opt.neuromuscular and not opt.policy_copy and opt.delay == 0.0 and opt.gain_schedule == 2
     assert (
         "delta" not in opt.sensed and "y_Q" not in opt.sensed and config.env.kwargs["lateral_reward"] == 0.0
@@ -70,6 +70,7 @@ def test_every_variant_of_the_study_script_is_a_valid_config():
         configs[name] = config_from_dict(apply_overrides(config_to_dict(load_config(base)), over))
     assert configs["humanlike"] == load_config(HUMANLIKE_YAML)
     assert configs["plain"] == load_config(PPO_YAML)
+    # the values the script's variants set
     assert configs["lag"].options.neuromuscular and configs["delay"].options.delay == 0.04
     assert configs["effort"].env.kwargs["effort_reward"] == 5.0
     assert (
@@ -456,6 +457,7 @@ def test_the_human_fit_with_a_40_ms_delay_falls_at_4_25_m_s():
     assert entry["fell"] and not entry["reduced"] and not entry["pass"]
 
 
+@pytest.mark.slow
 def test_a_fast_lateral_position_loop_is_identified_as_a_steer_angle_gain():
     """docs/ppo.md, 'Why these constraints': people's controller with a lateral-position loop.
 

@@ -113,6 +113,7 @@ def test_lqr_riders_without_heading_feedback_have_a_free_heading_mode():
 def test_failed_validation_runs_are_diagnosed_from_their_records():
     from riders.report.identification_section import _diagnose
 
+    # a record like run 248's (its Table 3 gains, rounded), whose reduction removed kphi_p
     true = {g: 0.0 for g in GAIN_UNITS} | {"kphi_p": 5.17, "kphi_d": 27.2, "kdelta_i": 14.4, "kdelta_d": -1.9}
     true_kept = ["kphi_p", "kphi_d", "kdelta_i", "kdelta_d"]
     steps = [

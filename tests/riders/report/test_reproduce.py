@@ -14,6 +14,8 @@ pytest.importorskip("matplotlib")
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
+    """``eval/reproduce.py --quick`` run once: the report folder and its output (about 40 s: the
+    tests that read it are marked slow)."""
     out = tmp_path_factory.mktemp("report") / "report"
     proc = subprocess.run(
         [sys.executable, str(ROOT / "eval" / "reproduce.py"), "--out", str(out), "--quick", "--no-progress"],
@@ -23,6 +25,7 @@ def quick_report(tmp_path_factory):
     return out, proc.stdout
 
 
+@pytest.mark.slow
 def test_every_section_and_figure_is_written(quick_report):
     out, stdout = quick_report
     from riders.report import sections
@@ -45,13 +48,16 @@ def test_every_section_and_figure_is_written(quick_report):
     assert not [p for p in out.parent.iterdir() if ".partial-" in p.name or ".old-" in p.name]
 
 
+@pytest.mark.slow
 def test_bicycle_section_numbers(quick_report):
     out, _ = quick_report
     text = (out / "index.md").read_text()
+    # Table 7's model (docs/reference.md, "The paper's bicycle") beside Fig. 4's caption, "about 5.8"
     assert "| weave speed [m/s] | 5.8267 | 5.8000 |" in text
     assert "4.29238253634111" in text  # the Meijaard benchmark weave speed, to 15 digits
 
 
+@pytest.mark.slow
 def test_riders_section_numbers(quick_report):
     out, _ = quick_report
     text = (out / "index.md").read_text()
@@ -60,6 +66,7 @@ def test_riders_section_numbers(quick_report):
     assert "With `zeta = 1/sqrt(2)` **15 of 15** riders are stable" in text
 
 
+@pytest.mark.slow
 def test_lqr_section_numbers(quick_report):
     out, _ = quick_report
     text = (out / "index.md").read_text()
@@ -71,6 +78,7 @@ def test_lqr_section_numbers(quick_report):
     assert m and float(m.group(1)) <= 12.0  # Table 5 from Table 4 within 12 % per gain
 
 
+@pytest.mark.slow
 def test_identification_and_comparison_sections(quick_report):
     out, _ = quick_report
     text = (out / "index.md").read_text()

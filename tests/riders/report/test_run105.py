@@ -1,7 +1,7 @@
 """The measured run 105 shipped with bikegym: its data and attribution, and its identification.
 
 Pinned numbers: ``python eval/identify.py bikegym/data/riderid/run105.csv`` (default settings),
-docs/identification.md ("Worked example: run 105"); Table 3 (riders.paper) for runs 184-186.
+docs/identification.md ("Worked example: the measured run 105"); Table 3 (riders.paper) for runs 184-186.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from riders.report.run105_section import GAINS, NEIGHBOURS, identify_run105, run
 
 def test_run105_is_shipped_with_its_attribution():
     run = run105()
-    assert list(run) == list(RUN105_COLUMNS) and len(run["t"]) == 11938
+    assert list(run) == list(RUN105_COLUMNS) and len(run["t"]) == 11938  # the rows of run105.csv
     assert_allclose(np.diff(run["t"]), 0.005, atol=1e-9)
     readme = (run105_path().parent / "README.md").read_text(encoding="utf-8")
     for needle in ("CC-BY 3.0", "doi:10.6084/m9.figshare.659465", "de Lange", "Moore", "Schwab"):
@@ -27,9 +27,11 @@ def test_run105_is_shipped_with_its_attribution():
 
 @pytest.fixture(scope="module")
 def identified():
+    """Run 105 identified with the default settings (about 5 s: its tests are marked slow)."""
     return identify_run105()
 
 
+@pytest.mark.slow
 def test_run105_identifies_as_the_same_riders_table3_runs(identified):
     r = identified
     assert_allclose(r["speed"], 3.1718, atol=1e-4)  # mean of the measured v
@@ -49,6 +51,7 @@ def test_run105_identifies_as_the_same_riders_table3_runs(identified):
     assert min(TABLE3[rid].vaf for rid in NEIGHBOURS) - r["vaf"] < 3.0
 
 
+@pytest.mark.slow
 def test_run105_report_section(identified, tmp_path, monkeypatch):
     import riders.report.run105_section as mod
 

@@ -110,6 +110,7 @@ def _pulse_forces(kind: str, settings: CompareSettings, speeds, seed: int):
     return np.array(forces), np.array(live)
 
 
+@pytest.mark.slow
 def test_quick_comparison_tables_every_rider_and_identifies_the_learned_one(tmp_path):
     # runs 252 and 253 share a speed (4.25 m/s): rows are per run, not per speed
     # 12 s: the first pulse comes 5.7-10.3 s after the start

@@ -67,7 +67,7 @@ def test_cases_and_seeds():
     c252, c253 = (next(c for c in cases if c.name == n) for n in ("table3-252", "table3-253"))
     assert case_seeds(c252, 0)[0] == case_seeds(c252, 0)[0] != case_seeds(c253, 0)[0]
     rider, gains = make_rider(next(c for c in cases if c.name == "table2-249"))
-    assert gains["kphi_i"] == pytest.approx(-100.30)
+    assert gains["kphi_i"] == pytest.approx(-100.30)  # Table 2, run 249, full model
     with pytest.raises(ValueError, match="needs run_id"):
         ValidationCase("x", "table3", 4.0)
 
