@@ -14,10 +14,10 @@ import time
 
 import numpy as np
 import pytest
-from test_ppo_rider import synthetic  # tests/ is on sys.path
 
 from riders.ppo import PPORider, load_rider_file
 from riders.ppo.rider_file import MAX_LAYERS, MAX_WEIGHT
+from tests.riders.ppo.test_rider import synthetic
 
 PRETRAINED = "riders/ppo/pretrained/rider.npz"
 
