@@ -15,7 +15,7 @@ from bikegym.kinematics import augmented_state_space, heading_coefficient
 from bikegym.linear import zoh
 from bikegym.logs import RunLog
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 # Gymnasium registration; the entry points are strings, so bikegym.envs is imported only by make.
 if "bikegym/Treadmill-v0" not in _registry:
