@@ -18,8 +18,8 @@ ETA: before each section, its time in the last report written with this cache, b
 cases read from the cache and with them computed; after the section's cache lookup, the time of
 the cases it must compute, from the rate (worker-seconds per unit of case cost) measured when
 they were last computed; while they run, the progress bar's ETA counts the computed cases only
-(:mod:`riders.experiments.eta`). Those times are kept in ``report-timings.json`` in the cache
-folder; a file there that does not check out (:func:`riders.experiments.eta.check_timings`) is
+(riders.experiments.eta). Those times are kept in report-timings.json in the cache
+folder; a file there that does not check out (riders.experiments.eta.check_timings) is
 ignored with a warning and written anew.
 """
 

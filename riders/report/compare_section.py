@@ -104,7 +104,7 @@ def _drift_text(result) -> str:
     )
 
 
-def _identify_settings_text(settings: CompareSettings) -> str:
+def identify_settings_text(settings: CompareSettings) -> str:
     """The PPO identification's settings in words: the defaults, or the overrides."""
     if not settings.identify_settings:
         return "default settings"
@@ -151,7 +151,7 @@ appears to minimise). The PPO rider is the shipped one (`riders.PPORider.pretrai
 then identified like a human: a {settings.identify_duration:g} s perturbation run at 200 Hz
 (the env's default random pulses, episode seed {settings.identify_seed} + i at the i-th of runs
 {list(settings.identify_runs)}; no remnant: the rider is deterministic), the paper's FIR +
-gray-box pipeline and reduction ({_identify_settings_text(settings)}). The learned rider is no
+gray-box pipeline and reduction ({identify_settings_text(settings)}). The learned rider is no
 PID + lag rider, so its reduced model's gains are *equivalent* gains, poorly determined by the
 data, that depend on the pulses it met: other pulse seeds (`bikegym-compare`'s default is
 {CompareSettings().identify_seed}) give other values at the same runs, with the same structure

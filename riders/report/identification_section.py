@@ -266,7 +266,7 @@ def runs_text(records: list[dict[str, Any]], where: str, batch: Any = None) -> s
     )
 
 
-def _path_vaf(step: dict[str, Any]) -> str:
+def path_vaf(step: dict[str, Any]) -> str:
     """A reduction step's VAF, marked where its first fit failed (restarted, or not mended)."""
     text = fmt(step["vaf"])
     if step.get("mended_from") is not None:
@@ -276,7 +276,7 @@ def _path_vaf(step: dict[str, Any]) -> str:
     return text
 
 
-def _mend_text(records: list[dict[str, Any]]) -> str:
+def mend_text(records: list[dict[str, Any]]) -> str:
     """How many reductions had a failed refit (a nested model fitted better), mended or not."""
     mended = [r for r in records if any(s.get("mended_from") is not None for s in _steps(r))]
     failed = [r for r in records if any(s.get("failed") for s in _steps(r))]
@@ -379,7 +379,7 @@ def identification_section(ctx: Context) -> Section:
             removed_paper = None
             if paper is not None and i > 0:
                 removed_paper = ", ".join(sorted(set(TABLE2[rid][i - 1].gains) - set(paper.gains)))
-            prow.append((i, step.get("removed") or "—", _path_vaf(step), removed_paper or "—",
+            prow.append((i, step.get("removed") or "—", path_vaf(step), removed_paper or "—",
                          fmt(paper.vaf) if paper is not None else "—"))  # fmt: skip
         path_text.append(
             f"Run {rid} ({RUN_SPEEDS[rid]} m/s):\n\n"
@@ -446,7 +446,7 @@ true rider's gains, each within 10 % (`kdelta_d` 20 %), with VAF >= 90 %.
 Structure: {len(right)} of {len(t3)} reduced models keep exactly the true gains{f"; wrong in {structure_text}" if wrong else ""}.
 Gain errors, over the {len(right)} runs with the right structure (a removed gain counts as a structure
 error, not as a gain error of -100 %), largest relative error per gain: {worst_text}.{f" Runs that did not run: {[(e['case'], e['seed'], e['error']) for e in failed]}." if failed else ""}
-{_mend_text(recs)}
+{mend_text(recs)}
 
 {_failures_text(fail_rows, by_kind, fail_speeds)}
 

@@ -294,7 +294,7 @@ def test_a_file_size_limit_mid_run_is_a_warning_not_an_error(tmp_path):
 import resource, signal, warnings
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 from riders.experiments import Runner, ResultCache
-from tests.test_experiments_cache_trust import gains, INPUTS
+from tests.riders.experiments.test_cache_trust import gains, INPUTS
 cache = ResultCache({str(tmp_path / "c")!r}, max_bytes=None)
 resource.setrlimit(resource.RLIMIT_FSIZE, (50, 50))
 with warnings.catch_warnings(record=True) as w:

@@ -112,26 +112,26 @@ def test_the_median_of_a_removed_gain_keeps_its_sign():
 
 # ----------------------------------------------------------------- labels of the delay and the reduction
 def test_the_reduction_path_marks_a_restarted_step():
-    from riders.report.identification_section import _mend_text, _path_vaf
+    from riders.report.identification_section import mend_text, path_vaf
 
-    assert _path_vaf({"vaf": 66.43}) == "66.43"
-    assert _path_vaf({"vaf": 66.43, "mended_from": -21.8}) == "66.43 (first fit -21.80: failed, restarted)"
-    assert "not mended" in _path_vaf({"vaf": -21.8, "failed": "..."})
+    assert path_vaf({"vaf": 66.43}) == "66.43"
+    assert path_vaf({"vaf": 66.43, "mended_from": -21.8}) == "66.43 (first fit -21.80: failed, restarted)"
+    assert "not mended" in path_vaf({"vaf": -21.8, "failed": "..."})
     rec = {
         "case": "table3-256",
         "seed": 2013,
         "reduction": [{"vaf": 98.3}, {"vaf": 66.4, "mended_from": -21.8}],
     }
-    assert "table3-256 (seed 2013)" in _mend_text([rec, {"case": "x", "seed": 1, "reduction": []}])
-    assert _mend_text([]).startswith("No reduction had a failed refit")
+    assert "table3-256 (seed 2013)" in mend_text([rec, {"case": "x", "seed": 1, "reduction": []}])
+    assert mend_text([]).startswith("No reduction had a failed refit")
 
 
 def test_the_ppo_identification_settings_are_stated():
-    from riders.report.compare_section import _identify_settings_text
+    from riders.report.compare_section import identify_settings_text
     from riders.studies.comparison import CompareSettings
 
-    assert _identify_settings_text(CompareSettings()) == "default settings"
-    assert "n_walk = 20" in _identify_settings_text(CompareSettings.quick())
+    assert identify_settings_text(CompareSettings()) == "default settings"
+    assert "n_walk = 20" in identify_settings_text(CompareSettings.quick())
 
 
 # --------------------------------------------------------------------------- the filmstrip

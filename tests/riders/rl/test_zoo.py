@@ -122,7 +122,7 @@ def test_an_exported_zoo_model_rides_as_the_model(tmp_path, capsys):
     run, model, wrap, hp = make_zoo_run(tmp_path)
     assert main(["export", str(run)]) == 0
     assert "rider.npz" in capsys.readouterr().out
-    rider = PPORider.load(run / "rider.npz")
+    rider = PPORider.load(run / "rider.npz", dt=0.02)  # at its training period
     assert rider.dt == 0.02 and rider.meta["num_timesteps"] == model.num_timesteps
     # the same torque as the model on the same observations (raw for the rider, wrapped for the
     # model), along a real episode
