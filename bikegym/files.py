@@ -34,6 +34,7 @@ __all__ = [
     "write_bytes_atomic",
     "write_text_atomic",
     "check_writable",
+    "check_folder_writable",
     "read_npz",
     "pop_json_entry",
 ]
@@ -106,20 +107,46 @@ def check_writable(path: str | os.PathLike, what: str = "output file") -> Path:
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{what} {str(path)!r} is a folder; give a file name")
-    parent = path.parent
+    check_folder_writable(path.parent, what, named=path)
+    return path
+
+
+def check_folder_writable(
+    folder: str | os.PathLike, what: str, named: str | os.PathLike | None = None
+) -> Path:
+    """Refuse a folder whose nearest existing ancestor (or itself) this process may not write.
+
+    The missing folders between are created when writing. Returns the nearest existing folder.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder that is to hold the output (it need not exist yet).
+    what : str
+        What the output is, for the message (e.g. ``"--out"``).
+    named : str or os.PathLike, optional
+        The path the message names; ``folder`` when not given.
+
+    Raises
+    ------
+    ValueError
+        naming the path, the folder and what is wrong.
+    """
+    parent = Path(folder)
+    shown = str(Path(named) if named is not None else parent)
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise ValueError(f"{what} {str(path)!r}: {str(parent)!r} is not a folder")
+        raise ValueError(f"{what} {shown!r}: {str(parent)!r} is not a folder")
     try:  # os.access says yes to root everywhere: try it
         fd, probe = tempfile.mkstemp(prefix=".write-check.", dir=parent)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
         raise ValueError(
-            f"{what} {str(path)!r}: the folder {str(parent)!r} is not writable ({exc.strerror or exc})"
+            f"{what} {shown!r}: the folder {str(parent)!r} is not writable ({exc.strerror or exc})"
         ) from None
-    return path
+    return parent
 
 
 class _Refused(ValueError):

@@ -24,10 +24,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import tempfile
 import zipfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
+
+from bikegym.files import check_folder_writable
 
 __all__ = [
     "Own",
@@ -149,19 +150,7 @@ def _check_folder(path: str | os.PathLike, option: str) -> Path:
         raise ValueError(
             f"{option} {str(p)!r} is not a folder (it is a file); give a folder (created if missing)"
         )
-    parent = p
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ValueError(f"{option} {str(p)!r}: {str(parent)!r} is not a folder")
-    try:  # os.access says yes to root everywhere: try it
-        fd, probe = tempfile.mkstemp(prefix=".write-check.", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise ValueError(
-            f"{option} {str(p)!r}: the folder {str(parent)!r} is not writable ({exc.strerror or exc})"
-        ) from None
+    check_folder_writable(p, option)
     return p
 
 
