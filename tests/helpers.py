@@ -9,8 +9,13 @@ folders are packages (each has an ``__init__.py``), so that two modules may shar
 
 from __future__ import annotations
 
+import argparse
+import importlib
 import importlib.util
+import tomllib
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 #: The repository's root folder (the one holding ``pyproject.toml``).
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,6 +30,38 @@ HUMANLIKE_YAML = TRAIN_DIR / "humanlike.yaml"
 SEARCH_YAML = TRAIN_DIR / "ppo_search.yaml"
 ZOO_YML = TRAIN_DIR / "zoo" / "ppo.yml"
 HUMANLIKE_STUDY_SH = TRAIN_DIR / "humanlike_study.sh"
+
+
+#: The console commands: entry point name -> ``module:function``.
+SCRIPTS: dict[str, str] = tomllib.loads(PYPROJECT.read_text())["project"]["scripts"]
+
+
+def entry_point(name: str) -> Callable[..., Any]:
+    """The ``main`` function of the console command ``name`` (a key of :data:`SCRIPTS`)."""
+    module, _, attr = SCRIPTS[name].partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+class ParserCaught(Exception):
+    """Raised in place of parsing the arguments: carries the parser that was about to parse."""
+
+    def __init__(self, parser: argparse.ArgumentParser) -> None:
+        self.parser = parser
+
+
+def entry_parser(name: str, monkeypatch: Any) -> argparse.ArgumentParser:
+    """The ArgumentParser the console command ``name`` builds (caught at its parse_args)."""
+
+    def capture(self, *args, **kwargs):
+        raise ParserCaught(self)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", capture)
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", capture)
+    try:
+        entry_point(name)([])
+    except ParserCaught as caught:
+        return caught.parser
+    raise AssertionError(f"{name} returned without parsing its arguments")
 
 
 def importable(name: str) -> bool:
@@ -48,11 +85,9 @@ TABLE3_VALIDATION_GROUP = "table3-validation"
 # The four budgets differ on purpose: each is the smallest that still shows what its tests check.
 # All share 8 envs; the numbers the tests assert (checkpoint and evaluation steps) follow from them.
 
-#: ``riders/rl/test_train_smoke.py``: one run of the training command, then a resume. 3000 steps
-#: give one checkpoint before the end (``checkpoints/model_2048.zip``) and evaluations every 1024
-#: steps, each at two speeds (the ``survival_2.5``, ``survival_6`` columns of evaluations.csv).
-TINY_TRAINING = [
-    "total_timesteps=3000",
+#: What the smoke run and the trial share: 8 envs of 64 steps, and at every 1024 steps one 2 s
+#: evaluation episode at two speeds.
+TINY_EVERY_1024 = [
     "env.num_envs=8",
     "ppo.n_steps=64",
     "ppo.batch_size=128",
@@ -61,6 +96,14 @@ TINY_TRAINING = [
     "eval.episodes=1",
     "eval.duration=2.0",
     "eval.speeds=[2.5, 6.0]",
+]
+
+#: ``riders/rl/test_train_smoke.py``: one run of the training command, then a resume. 3000 steps
+#: give one checkpoint before the end (``checkpoints/model_2048.zip``) and evaluations every 1024
+#: steps, each at two speeds (the ``survival_2.5``, ``survival_6`` columns of evaluations.csv).
+TINY_TRAINING = [
+    "total_timesteps=3000",
+    *TINY_EVERY_1024,
     "checkpoint.freq=2048",
 ]
 
@@ -68,14 +111,7 @@ TINY_TRAINING = [
 #: and 2048 steps (the pruner's and the journal's checks); a trial writes no checkpoints.
 TINY_TRIAL = [
     "total_timesteps=2048",
-    "env.num_envs=8",
-    "ppo.n_steps=64",
-    "ppo.batch_size=128",
-    "ppo.n_epochs=2",
-    "eval.freq=1024",
-    "eval.episodes=1",
-    "eval.duration=2.0",
-    "eval.speeds=[2.5, 6.0]",
+    *TINY_EVERY_1024,
     "checkpoint.freq=0",
 ]
 

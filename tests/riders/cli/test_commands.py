@@ -3,17 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import subprocess
 import sys
-import tomllib
 
 import pytest
 
-from tests.helpers import PYPROJECT, ROOT
+from tests.helpers import ROOT, SCRIPTS, entry_parser, entry_point
 
-SCRIPTS = tomllib.loads(PYPROJECT.read_text())["project"]["scripts"]
 # the repository scripts that wrap an entry point: path -> entry point
 WRAPPERS = {
     "eval/identify.py": "bikegym-identify",
@@ -29,21 +26,16 @@ WRAPPERS = {
 }
 
 
-def _entry(name: str):
-    module, _, attr = SCRIPTS[name].partition(":")
-    return getattr(importlib.import_module(module), attr)
-
-
 def _help(name: str, capsys) -> str:
     with pytest.raises(SystemExit) as exc:
-        _entry(name)(["--help"])
+        entry_point(name)(["--help"])
     assert exc.value.code == 0
     return capsys.readouterr().out
 
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
 def test_every_entry_point_is_a_main_that_answers_help(name, capsys):
-    assert callable(_entry(name))
+    assert callable(entry_point(name))
     assert "usage:" in _help(name, capsys)
 
 
@@ -65,27 +57,9 @@ def test_the_wrapper_scripts_run_by_path(path):
     assert proc.returncode == 0 and "usage:" in proc.stdout, proc.stderr
 
 
-class _Parsed(Exception):
-    def __init__(self, parser: argparse.ArgumentParser) -> None:
-        self.parser = parser
-
-
-def _parser(name: str, monkeypatch) -> argparse.ArgumentParser:
-    """The ArgumentParser an entry point builds (caught at its parse_args)."""
-
-    def capture(self, *args, **kwargs):
-        raise _Parsed(self)
-
-    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", capture)
-    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", capture)
-    with pytest.raises(_Parsed) as caught:
-        _entry(name)([])
-    return caught.value.parser
-
-
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
 def test_help_names_every_default_in_percent_and_without_rest(name, monkeypatch):
-    parser = _parser(name, monkeypatch)
+    parser = entry_parser(name, monkeypatch)
     parsers = [parser] + [
         sub for action in parser._actions if isinstance(action, argparse._SubParsersAction)
         for sub in action.choices.values()
@@ -111,13 +85,13 @@ def test_the_named_defaults_are_the_library_defaults(monkeypatch):
     from riders.identification import IdentificationSettings
 
     defaults = IdentificationSettings()
-    parser = _parser("bikegym-identify", monkeypatch)
+    parser = entry_parser("bikegym-identify", monkeypatch)
     actions = {a.dest: a for a in parser._actions}
     assert f"(default: {defaults.criterion})" in actions["criterion"].help
     assert actions["taps"].default == defaults.taps and actions["threshold"].default == defaults.vaf_threshold
     assert actions["filter_order"].default == defaults.filter_order
     assert actions["filter_cutoff"].default == defaults.filter_cutoff
-    parser = _parser("bikegym-validate", monkeypatch)
+    parser = entry_parser("bikegym-validate", monkeypatch)
     assert f"(default: {defaults.criterion})" in {a.dest: a for a in parser._actions}["criterion"].help
 
 
@@ -132,14 +106,14 @@ def test_the_named_defaults_are_the_library_defaults(monkeypatch):
 )
 def test_bad_paths_exit_2_with_one_line_before_any_work(name, argv, message, tmp_path, capsys):
     (tmp_path / "file").write_text("")
-    code = _entry(name)([a.format(tmp=tmp_path) for a in argv] + ["--no-progress"])
+    code = entry_point(name)([a.format(tmp=tmp_path) for a in argv] + ["--no-progress"])
     err = capsys.readouterr().err
     assert code == 2 and message.format(tmp=tmp_path) in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_validate_refuses_an_output_folder_before_the_work(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        _entry("bikegym-validate")(["--cases", "table3-256", "--json", str(tmp_path), "--no-progress"])
+        entry_point("bikegym-validate")(["--cases", "table3-256", "--json", str(tmp_path), "--no-progress"])
     assert exc.value.code == 2 and f"--json '{tmp_path}' is a folder" in capsys.readouterr().err
 
 
@@ -155,6 +129,6 @@ def test_the_cli_package_lists_every_entry_point():
 @pytest.mark.parametrize("value", ["0", "-3", "2.5", "many"])
 def test_counts_must_be_positive_integers(name, option, value, capsys):
     with pytest.raises(SystemExit) as exc:
-        _entry(name)([option, value])
+        entry_point(name)([option, value])
     assert exc.value.code == 2
     assert f"expected a positive integer, got {value!r}" in capsys.readouterr().err

@@ -8,38 +8,15 @@ they were there; the install hints name the package's extra.
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
 
 from riders.cli import install_hint, is_checkout
-from tests.helpers import ROOT
-
-SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
-
-
-class _Parsed(Exception):
-    def __init__(self, parser: argparse.ArgumentParser) -> None:
-        self.parser = parser
-
-
-def _parser(name: str, monkeypatch) -> argparse.ArgumentParser:
-    """The ArgumentParser an entry point builds (caught at its parse_args)."""
-
-    def capture(self, *args, **kwargs):
-        raise _Parsed(self)
-
-    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", capture)
-    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", capture)
-    module, _, attr = SCRIPTS[name].partition(":")
-    with pytest.raises(_Parsed) as caught:
-        getattr(importlib.import_module(module), attr)([])
-    return caught.value.parser
+from tests.helpers import ROOT, SCRIPTS, entry_parser
 
 
 def _all_text(parser: argparse.ArgumentParser) -> str:
@@ -58,7 +35,7 @@ def _all_text(parser: argparse.ArgumentParser) -> str:
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
 def test_every_parser_is_named_after_its_console_command(name, monkeypatch):
-    parser = _parser(name, monkeypatch)
+    parser = entry_parser(name, monkeypatch)
     assert parser.prog == name
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
@@ -68,7 +45,7 @@ def test_every_parser_is_named_after_its_console_command(name, monkeypatch):
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
 def test_help_runs_the_console_commands_not_the_repository_scripts(name, monkeypatch):
-    text = _all_text(_parser(name, monkeypatch))
+    text = _all_text(entry_parser(name, monkeypatch))
     for script in ("python eval/", "python train/", "python -m riders.cli", "eval/reproduce.py"):
         assert script not in text, f"{name}: --help names {script!r}"
     assert ":mod:" not in text and "``" not in text, f"{name}: reST in --help"
@@ -114,6 +91,6 @@ def test_training_without_torch_names_the_extra(monkeypatch, capsys, tmp_path):
 
 
 def test_the_nonlinear_figure_defaults_to_out(monkeypatch):
-    parser = _parser("bikegym-nonlinear", monkeypatch)
+    parser = entry_parser("bikegym-nonlinear", monkeypatch)
     out = {a.dest: a for a in parser._actions}["out"]
     assert Path(out.default).parts[0] == "out" and "docs" not in str(out.default)
