@@ -17,6 +17,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 #: The repository's root folder (the one holding ``pyproject.toml``).
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = ROOT / "pyproject.toml"
@@ -150,3 +152,31 @@ TINY_HUMANLIKE = [
 def sets(overrides: list[str]) -> list[str]:
     """The command-line form of config overrides: ``["-s", o1, "-s", o2, ...]``."""
     return [arg for override in overrides for arg in ("-s", override)]
+
+
+def random_batch_state(benchmark: Any, rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    """Random states of ``n`` bicycles for comparing the batch kernels, and their inputs.
+
+    Returns ``(Y, Q, T, w)``: the states (8, n) (roll and steer in +-0.3 rad, their rates in
+    +-1 rad/s, rear wheel rates for 2 to 8 m/s), their pitch [rad] (n,), the steer torques in
+    +-5 N m (n,) and the rear wheel rates in +-200 rad/s (n,), drawn from ``rng`` in that order.
+    """
+    Y = np.zeros((8, n))
+    Y[0] = rng.uniform(-0.3, 0.3, n)
+    Y[1] = rng.uniform(-0.3, 0.3, n)
+    Y[2:4] = rng.uniform(-1, 1, (2, n))
+    Y[7] = rng.uniform(2, 8, n) / benchmark.params.rR
+    Q = np.array([benchmark.pitch(a, b) for a, b in zip(Y[0], Y[1], strict=True)])
+    T = rng.uniform(-5, 5, n)
+    w = rng.uniform(-200, 200, n)
+    return Y, Q, T, w
+
+
+def run_main(main: Callable[[list[str]], Any], capsys: Any, *argv: str) -> tuple[Any, str, str]:
+    """Run a command's ``main(argv)``: its exit code (a :class:`SystemExit`'s too), stdout, stderr."""
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err

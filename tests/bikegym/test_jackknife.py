@@ -18,6 +18,7 @@ from scipy.optimize import brentq
 
 from bikegym.nonlinear import JACKKNIFE_LIMIT, ConstraintError, NonlinearBicycle, kernels, numba_available
 from bikegym.nonlinear import _generated as g
+from tests.helpers import random_batch_state
 
 #: Singular steer [deg] of the benchmark bicycle at roll 0, 57 and 69 deg (positive steer).
 BENCHMARK_SINGULAR = {0.0: 91.7696, 57.0: 89.0376, 69.0: 74.8289}
@@ -132,16 +133,9 @@ def test_numba_equals_numpy_with_the_new_outputs(benchmark, hold):
     """Margin, drive torque and power of the batch step: compiled == NumPy (1e-12), every mode."""
     rng = np.random.default_rng(4)
     N = 16
-    Y = np.zeros((8, N))
-    Y[0] = rng.uniform(-0.3, 0.3, N)
-    Y[1] = rng.uniform(-0.3, 0.3, N)
-    Y[2:4] = rng.uniform(-1, 1, (2, N))
-    Y[7] = rng.uniform(2, 8, N) / benchmark.params.rR
-    Q = np.array([benchmark.pitch(a, b) for a, b in zip(Y[0], Y[1], strict=True)])
+    Y, Q, T, w = random_batch_state(benchmark, rng, N)
     om_set = Y[7].copy()
     Y2, Q2 = Y.copy(), Q.copy()
-    T = rng.uniform(-5, 5, N)
-    w = rng.uniform(-200, 200, N)
     zero = np.zeros(N)
     for _ in range(50):
         a = kernels("numba").step_batch_full(benchmark.p, hold, 0.005, 1, Y, Q, zero, T, w, om_set)

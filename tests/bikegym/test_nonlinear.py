@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from bikegym import Bicycle, BicycleParameters
 from bikegym.nonlinear import ConstraintError, NonlinearBicycle, kernels, numba_available
+from tests.helpers import random_batch_state
 
 
 @pytest.fixture(scope="module")
@@ -117,15 +118,8 @@ def test_numba_equals_numpy(benchmark):
     """The compiled kernel and the pure NumPy batch give the same numbers (to 1e-12)."""
     rng = np.random.default_rng(3)
     N = 16
-    Y = np.zeros((8, N))
-    Y[0] = rng.uniform(-0.3, 0.3, N)
-    Y[1] = rng.uniform(-0.3, 0.3, N)
-    Y[2:4] = rng.uniform(-1, 1, (2, N))
-    Y[7] = rng.uniform(2, 8, N) / benchmark.params.rR
-    Q = np.array([benchmark.pitch(a, b) for a, b in zip(Y[0], Y[1])])
+    Y, Q, T, w = random_batch_state(benchmark, rng, N)
     Y2, Q2 = Y.copy(), Q.copy()
-    T = rng.uniform(-5, 5, N)
-    w = rng.uniform(-200, 200, N)
     zero = np.zeros(N)
     for hold in (True, False):
         for _ in range(50):

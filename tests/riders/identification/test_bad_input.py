@@ -21,6 +21,7 @@ from bikegym.logs import COLUMNS, RunLog
 from riders.cli.identify import main
 from riders.identification import identify
 from riders.identification.prepare import load_run
+from tests.helpers import run_main
 
 N, DT = 2000, 0.005
 
@@ -44,12 +45,7 @@ def _csv(path, cols, header=None) -> str:
 
 
 def _run(capsys, *argv: str) -> tuple[int, str, str]:
-    try:
-        code = main([*argv, "--no-progress"])
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    return run_main(main, capsys, *argv, "--no-progress")
 
 
 def _one_line_error(capsys, *argv: str) -> str:

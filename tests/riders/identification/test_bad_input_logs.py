@@ -20,6 +20,7 @@ from riders.base import rollout
 from riders.cli.identify import main
 from riders.identification import IdentificationSettings, identify
 from riders.identification.prepare import RollColumnWarning, check_logged_speed, run_from_arrays
+from tests.helpers import run_main
 
 FAST = dict(n_walk=20, n_score=5, n_polish=1, refit_walk=10, max_nfev=20)
 
@@ -43,12 +44,7 @@ def _write(path, cols):
 
 
 def _cli(capsys, *argv):
-    try:
-        code = main([*argv, "--no-progress"])
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    return run_main(main, capsys, *argv, "--no-progress")
 
 
 def _one_line_error(code, err, *needles):
