@@ -92,6 +92,25 @@ def short(value: Any, n: int = 120) -> str:
     return text if len(text) <= n else text[: n - 15] + f"...({len(text)} chars)"
 
 
+def call_main(main, argv, out, err, quiet=False):
+    """``main(argv)`` with stdout into ``out``, stderr into ``err`` (warnings ignored if ``quiet``).
+
+    Returns ``(code, None)`` (a :class:`SystemExit`'s code too) or ``(None, error)`` for any
+    other exception but a :class:`Timeout`, which propagates.
+    """
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), warnings.catch_warnings():
+            if quiet:
+                warnings.simplefilter("ignore")
+            return main(argv), None
+    except SystemExit as exc:
+        return exc.code, None
+    except Timeout:
+        raise
+    except BaseException as exc:  # noqa: BLE001
+        return None, f"{type(exc).__name__}: {short(str(exc), 200)}"
+
+
 # ------------------------------------------------------------------------------------------ values
 HUGE_INT = 10**400
 #: Values that are never a number (a bool, a string, None, a list, a dict, a complex number).
@@ -517,15 +536,9 @@ def identify_case(rng: random.Random, tmp: Path, base: dict[str, np.ndarray]) ->
     CURRENT.clear()
     CURRENT.update(info)
     out, err = io.StringIO(), io.StringIO()
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    except Timeout:
-        raise
-    except BaseException as exc:  # noqa: BLE001
-        return "traceback", {**info, "error": f"{type(exc).__name__}: {short(str(exc), 200)}"}
+    code, error = call_main(main, argv, out, err)
+    if error is not None:
+        return "traceback", {**info, "error": error}
     text = err.getvalue()
     lines = [line for line in text.strip().splitlines() if not line.startswith(("usage", " "))]
     warned = "warning:" in text
@@ -695,20 +708,9 @@ def zoo_case(rng: random.Random, tmp: Path) -> tuple[str, dict[str, Any]]:
     CURRENT.clear()
     CURRENT.update(info)
     err = io.StringIO()
-    try:
-        with (
-            contextlib.redirect_stdout(io.StringIO()),
-            contextlib.redirect_stderr(err),
-            warnings.catch_warnings(),
-        ):
-            warnings.simplefilter("ignore")
-            code = main(["export", str(run)])
-    except SystemExit as exc:
-        code = exc.code
-    except Timeout:
-        raise
-    except BaseException as exc:  # noqa: BLE001
-        return "traceback", {**info, "error": f"{type(exc).__name__}: {short(str(exc), 200)}"}
+    code, error = call_main(main, ["export", str(run)], io.StringIO(), err, quiet=True)
+    if error is not None:
+        return "traceback", {**info, "error": error}
     lines = err.getvalue().strip().splitlines()
     if code == 2 and len(lines) == 1:
         return "refused", info
