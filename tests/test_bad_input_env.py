@@ -294,3 +294,11 @@ def test_random_pulses_that_start_beyond_max_start_end_the_draws():
         for _ in range(60):
             env.step(np.zeros((2, 1) if isinstance(env, TreadmillVectorEnv) else 1, np.float32))
         assert time.perf_counter() - t0 < 20
+
+
+def test_the_number_of_sub_envs_is_bounded():
+    for n in (10**9, 65537):
+        with pytest.raises(ValueError, match="num_envs must be at most 65536"):
+            TreadmillVectorEnv(n)
+    with pytest.raises(ValueError, match="num_envs must be a positive integer"):
+        TreadmillVectorEnv(True)

@@ -35,7 +35,10 @@ from bikegym.envs.physics import NonlinearBatch
 from bikegym.envs.render import render_frame
 from bikegym.envs.rewards import beyond_linear, episode_end, reward_terms, weighted_reward
 
-__all__ = ["TreadmillVectorEnv"]
+__all__ = ["TreadmillVectorEnv", "MAX_NUM_ENVS"]
+
+#: Most sub-envs of one batched env (training uses 64).
+MAX_NUM_ENVS = 65536
 
 
 class _MaskKeys(dict):
@@ -143,6 +146,11 @@ class TreadmillVectorEnv(VectorEnv):
             raise ValueError("record=True is only supported by the single env TreadmillEnv")
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if num_envs > MAX_NUM_ENVS:
+            raise ValueError(
+                f"num_envs must be at most {MAX_NUM_ENVS} (each sub-env holds its own state and buffers), "
+                f"got {num_envs!r}"
+            )
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool)
             or not isinstance(max_episode_steps, int | np.integer)
