@@ -333,8 +333,8 @@ def check_rider_file(meta: Mapping[str, Any], arrays: Mapping[str, NDArray], whe
             raise bad(
                 f"meta constraints gain_schedule must be null or a degree 0-{MAX_GAIN_SCHEDULE}, got {schedule!r}"
             )
-        mt = constraints.get("max_torque")
-        if not (_is_number(mt) and float(mt) > 0):
+        mt: Any = constraints.get("max_torque")
+        if not (_is_number(mt) and mt > 0):
             raise bad(f"meta constraints max_torque must be a positive torque [N m], got {mt!r}")
     dim = OBS_DIM + (2 if observe_lag else 0) + n_pending
     if arrays["obs_mean"].shape != (dim,) or arrays["obs_var"].shape != (dim,):
