@@ -81,7 +81,7 @@ def test_the_runs_compute_time_counts_cached_runs_by_their_own_times():
     warm = Batch("identification", n=3, cached=3, computed=0, cost=0.0, total_cost=3.0, eta=0.0, prior=None)
     text = runs_text(records, "local pool of 2 processes, with a result cache", warm)
     assert text.startswith("2 runs, 20 s of computing")  # not the seconds it took to read them back
-    assert "3 of the 3 cases read from the result cache" in text and "/" not in text
+    assert "3 of the section's 3 cases read from the result cache" in text and "/" not in text
     assert "read from the result cache" not in runs_text(records, "this process, no cache")
 
 

@@ -260,7 +260,7 @@ def runs_text(records: list[dict[str, Any]], where: str, batch: Any = None) -> s
     """
     seconds = sum(float(r.get("time_simulate", 0.0)) + float(r.get("time_identify", 0.0)) for r in records)
     cached = getattr(batch, "cached", 0)
-    from_cache = f"; {cached} of the {batch.n} cases read from the result cache" if cached else ""
+    from_cache = f"; {cached} of the section's {batch.n} cases read from the result cache" if cached else ""
     return (
         f"{len(records)} runs, {seconds:.0f} s of computing (simulation and identification summed over "
         f"the runs, each timed when it was computed; {where}{from_cache})"
