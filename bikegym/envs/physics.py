@@ -56,7 +56,7 @@ MODELS = ("linear", "nonlinear")
 #: ``"freewheel"`` may push but not brake.
 SPEED_HOLDS = ("fixed", "freewheel")
 #: RK4 steps per 5 ms physics step (the integration error is then below 1e-6 rad over 10 s of a
-#: perturbed ride against solve_ivp, tests/test_nonlinear_env.py).
+#: perturbed ride against solve_ivp, tests/bikegym/test_nonlinear_env.py).
 N_SUB = 1
 #: Largest ``max_roll`` [rad] for the nonlinear model (80 deg): from there a falling bicycle
 #: needs more than one physics step to reach 90 deg.

@@ -4,7 +4,7 @@
 log) and measures each one the same way; :func:`fit_measured_shape` fits the parametric shape
 of :mod:`bikegym.envs.perturbations` (``shape="measured"``) to them. The constants
 :data:`~bikegym.envs.perturbations.MEASURED_SHAPE` are this fit's result on run 105
-(``bikegym.data.run105()``); ``tests/test_perturbations.py`` refits and compares.
+(``bikegym.data.run105()``); ``tests/bikegym/test_perturbations.py`` refits and compares.
 
 Measurement of one pulse (both for run 105 and for the env):
 

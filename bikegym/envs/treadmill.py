@@ -501,7 +501,7 @@ class TreadmillEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _state_info(self, y_Q: float | None = None) -> dict[str, Any]:
         # the keys of OBS_NAMES, then "t": written out, which is twice as fast as zipping the names
-        # (tests/test_conventions.py checks them against bikegym.conventions)
+        # (tests/bikegym/test_conventions.py checks them against bikegym.conventions)
         phi, delta, phi_dot, delta_dot, psi, y_P = self._x  # type: ignore[misc]
         return {
             "phi": phi, "delta": delta, "phi_dot": phi_dot, "delta_dot": delta_dot, "psi": psi,

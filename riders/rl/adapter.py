@@ -14,7 +14,7 @@ autoreset mode (e.g. :class:`bikegym.envs.TreadmillVectorEnv` or the wrappers of
   passes reset options, both used once (as SB3's ``DummyVecEnv``).
 
 Under the same seeds, sub-env ``i`` of the adapter reproduces ``DummyVecEnv`` over single envs
-seeded ``s + i`` (``tests/test_rl_adapter.py``), because the vector env's sub-env reproduces the
+seeded ``s + i`` (``tests/riders/rl/test_adapter.py``), because the vector env's sub-env reproduces the
 single env.
 
 **Infos.** Building a dict per sub-env per step costs more than the step itself for a fast
