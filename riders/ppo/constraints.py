@@ -69,6 +69,7 @@ from riders.neuromuscular import WC_DEFAULT, ZETA_DEFAULT
 # OBS_NAMES (the env's observation names, in order) and delay_steps (a delay in whole control
 # periods) are bikegym.conventions', re-exported here
 __all__ = [
+    "read_yaml",
     "OBS_NAMES",
     "HUMAN_SENSED",
     "OPTION_DEFAULTS",
@@ -214,6 +215,27 @@ def constraints_of(config: Mapping[str, Any]) -> dict[str, Any]:
     )
 
 
+def read_yaml(path: str | os.PathLike, what: str) -> Any:
+    """The plain data of the YAML file ``path`` (``yaml.safe_load``: no code from the file runs).
+
+    ``what`` names the file in the errors (e.g. ``"config file"``).
+
+    Raises
+    ------
+    FileNotFoundError
+        if ``path`` is not a file.
+    ValueError
+        if it is not valid YAML.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} {str(path)!r} does not exist")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{what} {str(path)!r} is not valid YAML: {exc}") from None
+
+
 def read_config_section(path: str | os.PathLike, env_id: str = ENV_ID) -> dict[str, Any]:
     """One env's section of a training config file (YAML keyed by env id), as a plain dict.
 
@@ -236,12 +258,7 @@ def read_config_section(path: str | os.PathLike, env_id: str = ENV_ID) -> dict[s
         if the file is not valid YAML, has no section ``env_id``, or that section is not a mapping.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {str(path)!r} does not exist")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"config file {str(path)!r} is not valid YAML: {exc}") from None
+    raw = read_yaml(path, "config file")
     if not isinstance(raw, Mapping) or env_id not in raw:
         keys = list(raw) if isinstance(raw, Mapping) else []
         raise ValueError(

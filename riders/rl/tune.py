@@ -62,6 +62,7 @@ from typing import Any
 import yaml
 
 from bikegym.files import write_text_atomic
+from riders.ppo.constraints import read_yaml
 from riders.rl.config import (
     ENV_ID,
     ConfigError,
@@ -238,12 +239,10 @@ def parse_search_space(data: Any, env_id: str = ENV_ID, source: str = "search sp
 def load_search_space(path: str | os.PathLike, env_id: str = ENV_ID) -> list[Param]:
     """Read a search-space YAML file (module docstring); structure errors are :class:`SearchSpaceError`."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"search space file {str(path)!r} does not exist")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise SearchSpaceError(f"search space file {str(path)!r} is not valid YAML: {exc}") from None
+        data = read_yaml(path, "search space file")
+    except ValueError as exc:
+        raise SearchSpaceError(str(exc)) from None
     return parse_search_space(data, env_id, f"search space file {str(path)!r}")
 
 
